@@ -1,0 +1,62 @@
+cmake_minimum_required(VERSION 3.25)
+project(plumb VERSION 0.1.0 LANGUAGES C CXX)
+
+# Target selection: "host" (Linux simulator, tests) now; "board" comes with
+# the STM32F4 port and its arm-none-eabi toolchain file.
+set(PLUMB_TARGET "host" CACHE STRING "host or board")
+option(PLUMB_SANITIZE "Build with ASan and UBSan" OFF)
+option(PLUMB_TESTS "Build the tests" ON)
+set(PLUMB_MAX_WINDOW 4096 CACHE STRING "Largest estimator window K")
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+include(cmake/PlumbWarnings.cmake)
+
+# --- firmware: target-independent estimators and application ---------------
+add_library(plumb_estimators STATIC
+  firmware/src/types.c
+  firmware/src/osc.c
+  firmware/src/dline_f32.c
+  firmware/src/lsq_design.c
+  firmware/src/lsq_f32.c
+  firmware/src/kf_f32.c
+  firmware/src/adaline_f32.c
+  firmware/src/spsc.c)
+target_include_directories(plumb_estimators PUBLIC firmware/include)
+target_compile_definitions(plumb_estimators PUBLIC PLUMB_MAX_WINDOW=${PLUMB_MAX_WINDOW}u)
+plumb_strict(plumb_estimators)
+find_library(MATH_LIB m)
+if(MATH_LIB)
+  target_link_libraries(plumb_estimators PUBLIC ${MATH_LIB})
+endif()
+
+add_library(plumb_app STATIC firmware/src/app.c)
+target_include_directories(plumb_app PUBLIC hal/include)
+target_link_libraries(plumb_app PUBLIC plumb_estimators)
+plumb_strict(plumb_app)
+
+if(PLUMB_TARGET STREQUAL "host")
+  # --- HAL, Linux target ----------------------------------------------------
+  add_library(plumb_hal_linux STATIC hal/linux/hal_sensor_linux.c)
+  target_include_directories(plumb_hal_linux PUBLIC hal/include hal/linux)
+  plumb_strict(plumb_hal_linux)
+
+  # --- host simulator -------------------------------------------------------
+  add_executable(plumb-hostsim
+    host_sim/src/main.c
+    host_sim/src/offline.c
+    host_sim/src/csv.c)
+  target_compile_definitions(plumb-hostsim PRIVATE _POSIX_C_SOURCE=200809L)
+  target_link_libraries(plumb-hostsim PRIVATE plumb_app plumb_hal_linux)
+  plumb_strict(plumb-hostsim)
+
+  if(PLUMB_TESTS)
+    enable_testing()
+    add_subdirectory(tests)
+  endif()
+endif()

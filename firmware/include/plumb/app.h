@@ -1,0 +1,69 @@
+/*
+ * plumb application: the per-sample ISR body and what it owns.
+ *
+ * plumb_app_sample_isr() is the one function that runs once per sample: the
+ * board's timer IRQ handler calls it, and so does the host simulator (its
+ * timer thread, or the offline runner once per recorded sample). It reads
+ * the newest sample from the HAL, runs the selected estimator, computes the
+ * acceleration a = S*(alpha_r - alpha_0) and queues one plumb_record for
+ * the main loop. All three estimators are initialised (so the estimator can
+ * be switched at run time); only the selected one runs per sample.
+ */
+#ifndef PLUMB_APP_H
+#define PLUMB_APP_H
+
+#include "plumb/adaline.h"
+#include "plumb/kf.h"
+#include "plumb/lsq.h"
+#include "plumb/spsc.h"
+
+typedef enum {
+    PLUMB_ESTIMATOR_KF = 0,
+    PLUMB_ESTIMATOR_LSQ = 1,
+    PLUMB_ESTIMATOR_ADALINE = 2
+} plumb_estimator_id;
+
+/** Name ("kf", "lsq", "adaline") of an estimator id, NULL if unknown. */
+const char *plumb_estimator_name(plumb_estimator_id id);
+
+typedef struct {
+    plumb_estimator_id estimator;
+    plumb_kf_config kf;
+    plumb_lsq_config lsq;
+    plumb_adaline_config adaline;
+    double scale_mps2_per_rad; /**< S */
+    double null_rad;           /**< alpha_0 */
+} plumb_app_config;
+
+/** Counters, all since init. received = processed + missed. */
+typedef struct {
+    uint32_t isr_calls;   /**< plumb_app_sample_isr() calls */
+    uint32_t processed;   /**< samples run through the estimator */
+    uint32_t missed;      /**< ISR calls that found no new sample */
+    uint32_t queue_full;  /**< records dropped because the queue was full */
+} plumb_app_counters;
+
+typedef struct {
+    plumb_app_config cfg;
+    plumb_kf_f32 kf;
+    plumb_lsq_f32 lsq;
+    plumb_adaline_f32 adaline;
+    float scale, null_rad;
+    float target[3];
+    _Atomic int target_full;   /**< a training target waits for the ISR */
+    plumb_spsc queue;
+    plumb_app_counters cnt;
+} plumb_app;
+
+/** Validate and build everything; the app is usable only on PLUMB_OK. */
+plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg);
+/** Select the estimator that runs per sample (it is reset). */
+plumb_status plumb_app_select(plumb_app *app, plumb_estimator_id id);
+/** Hand a training target (alpha_r, alpha_c, alpha_s) to the next ISR. */
+void plumb_app_set_target(plumb_app *app, const float target[3]);
+/** The sample ISR body. */
+void plumb_app_sample_isr(plumb_app *app);
+/** Main loop: next record, 0 on success, -1 when none. */
+int plumb_app_pop(plumb_app *app, plumb_record *r);
+
+#endif /* PLUMB_APP_H */

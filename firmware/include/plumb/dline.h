@@ -1,0 +1,54 @@
+/*
+ * plumb: tapped delay line (float32), shared by least squares and ADALINE.
+ *
+ * Each sample is stored twice (at p and p+K), so the last K samples are
+ * always one contiguous array, oldest first: the three dot products run
+ * over plain pointers with no modulo in the inner loop (the CMSIS-DSP FIR
+ * state trick). Memory: 2*PLUMB_MAX_WINDOW floats.
+ *
+ * The window energy ||a||^2 is kept as a running sum (add the new square,
+ * subtract the oldest) and recomputed from scratch once per K samples, so
+ * its rounding error never builds up beyond one window's worth and it
+ * cannot drift negative.
+ */
+#ifndef PLUMB_DLINE_H
+#define PLUMB_DLINE_H
+
+#include "plumb/types.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct {
+    float buf[2u * PLUMB_MAX_WINDOW];
+    uint32_t k;       /**< window length K */
+    uint32_t pos;     /**< slot of the newest sample, 0..K-1 */
+    uint32_t count;   /**< samples pushed since reset, saturating at K */
+    float energy;     /**< ||a||^2 over the last K samples */
+} plumb_dline_f32;
+
+/** K must be 1..PLUMB_MAX_WINDOW (the caller validates). */
+void plumb_dline_f32_init(plumb_dline_f32 *d, uint32_t k);
+void plumb_dline_f32_reset(plumb_dline_f32 *d);
+/** Push one sample; returns the window (K floats, oldest first). */
+const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x);
+/** 1 once K samples have been pushed since reset. */
+static inline int plumb_dline_f32_full(const plumb_dline_f32 *d)
+{
+    return d->count >= d->k;
+}
+
+/**
+ * The three dot products y[m] = sum_j w[m*K + j] * a[j], m = 0..2, in one
+ * pass over a. Eight partial sums per output (fixed order, so the result is
+ * the same on every target and with every compiler that keeps IEEE
+ * semantics); error at most (K/8 + 3) u sum|w a| with u = 2^-24.
+ */
+void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3]);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PLUMB_DLINE_H */

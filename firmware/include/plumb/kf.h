@@ -1,0 +1,104 @@
+/*
+ * plumb: discrete Kalman filter of the pendulum state (ALGORITHMS.md s. 2).
+ *
+ * State x = [alpha_r, x2, x3], measurement z = C x + v, C = [1 1 0],
+ * var(v) = L = sigma_0^2.
+ *   Form 1 (quadrature): x2 = alpha_v, x3 = (alpha_v' + xi alpha_v)/w1;
+ *     Phi = e^{-xi dt} [[c, s], [-s, c]] (stable, c = cos w1dt, s = sin)
+ *     Phi = e^{-xi dt} [[ch, sh], [sh, ch]] (unstable).
+ *   Form 2 (ODE): x2 = alpha_v, x3 = alpha_v' (rad/s);
+ *     Phi = expm(A dt), A = [[0,1],[-/+w^2, -2 xi]], in closed form.
+ *   With xi = 0 both reduce to the matrices of ALGORITHMS.md; the alpha_r
+ *   element of Phi is 1.
+ *
+ * Q (diagonal, per sample, in state units^2) is process noise. Q = 0 is the
+ * source method: the gain decays to zero and the filter stops following
+ * changes. Default (plumb_kf_config_default): every state's q chosen so
+ * that the steady-state memory is about `memory` samples:
+ *     q_r = q_v = sigma_0^2 * (2/memory)^2
+ * (form 2: q_3 = q_v * w1^2, the same in alpha_v'/w1 units).
+ *
+ * Numerics (float32): the covariance update is the Joseph form
+ * P = (I-KC) P (I-KC)^T + K L K^T computed as the product, which keeps P
+ * symmetric positive semi-definite; P is propagated exploiting the block
+ * structure of Phi. alpha_r is held as an unevaluated sum hi + lo
+ * (compensated update, Fast2Sum) so that increments far below an ulp of
+ * alpha_r are not lost when the gain becomes small (Q = 0, long runs).
+ *
+ * The first updates cancel P0 against L: float32 keeps about
+ * 7 - log10(P0/L) digits there, so P0 is limited to
+ * P0 <= PLUMB_KF_MAX_P0_RATIO * sigma_0^2 per state (in alpha_v units), which
+ * is also the default. A prior that is too narrow for the true start-up
+ * error costs a short transient only: the data outweigh P0 within a few
+ * dozen samples (see docs/estimators.md).
+ *
+ * Output: alpha_r = hi + lo; (u, v) = (x2, x3) in form 1,
+ * (x2, (x3 + xi x2)/w1) in form 2, referenced to t = 0 as in osc.h.
+ * `valid` once sqrt(P_rr) <= valid_std (default sigma_0).
+ */
+#ifndef PLUMB_KF_H
+#define PLUMB_KF_H
+
+#include "plumb/osc.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** Largest P0 / sigma_0^2 the float32 filter accepts (and the default). */
+#define PLUMB_KF_MAX_P0_RATIO 1e4
+
+typedef enum {
+    PLUMB_KF_FORM_QUADRATURE = 1,
+    PLUMB_KF_FORM_ODE = 2
+} plumb_kf_form;
+
+typedef struct {
+    plumb_model_config model;
+    plumb_kf_form form;
+    double sigma0;     /**< angle-sensor noise RMS, rad (> 0) */
+    double x0[3];      /**< initial state (state units) */
+    double p0[3];      /**< P0 diagonal, state units^2 (> 0, see above) */
+    double q[3];       /**< Q diagonal per sample, state units^2 (>= 0) */
+    double valid_std;  /**< valid once sqrt(P_rr) <= this, rad (> 0) */
+} plumb_kf_config;
+
+/**
+ * Defaults for everything but the model and form: x0 = 0,
+ * P0 = (100 sigma_0)^2 each (form 2: times w1^2 for x3), Q for a memory of
+ * `memory` samples (see above; memory 0 gives Q = 0), valid_std = sigma_0.
+ */
+void plumb_kf_config_default(plumb_kf_config *cfg, const plumb_model_config *m,
+                             plumb_kf_form form, double sigma0, uint32_t memory);
+
+/** Validate without building; the same checks as `_init`. */
+plumb_status plumb_kf_config_validate(const plumb_kf_config *cfg);
+
+/** The 2x2 oscillator block of Phi in double (row major), for references. */
+void plumb_kf_phi2(const plumb_kf_config *cfg, double phi2[4]);
+
+typedef struct {
+    plumb_kf_config cfg;
+    float phi[4];       /**< oscillator block of Phi, row major */
+    float q[3];
+    float L;            /**< sigma_0^2 */
+    float v_scale;      /**< form 2: 1/w1; form 1: 1 */
+    float v_mix;        /**< form 2: xi/w1; form 1: 0 */
+    float valid_var;    /**< valid_std^2 */
+    /* state */
+    float xr_hi, xr_lo; /**< alpha_r as hi + lo */
+    float x2, x3;
+    float P[6];         /**< symmetric: P00 P01 P02 P11 P12 P22 */
+    plumb_osc_ref ref;
+} plumb_kf_f32;
+
+plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg);
+/** Back to x0, P0 and sample 0. */
+void plumb_kf_f32_reset(plumb_kf_f32 *s);
+void plumb_kf_f32_step(plumb_kf_f32 *s, float angle, plumb_estimate *out);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PLUMB_KF_H */

@@ -1,0 +1,142 @@
+#include "plumb/adaline.h"
+
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+void plumb_adaline_config_default(plumb_adaline_config *cfg,
+                                  const plumb_model_config *m, uint32_t window,
+                                  double sigma0)
+{
+    cfg->model = *m;
+    cfg->window = window;
+    cfg->sigma0 = sigma0;
+    cfg->mu = 0.02;
+    cfg->eps = (double)window * sigma0 * sigma0 * 1e-3;
+    cfg->tol = sigma0 / sqrt(3.0);
+    cfg->hold = window;
+}
+
+plumb_status plumb_adaline_config_validate(const plumb_adaline_config *cfg)
+{
+    if (cfg == NULL) return PLUMB_ERR_NULL;
+    const plumb_lsq_config l = {cfg->model, cfg->window};
+    plumb_status st = plumb_lsq_config_validate(&l);
+    if (st != PLUMB_OK) return st;
+    if (!isfinite(cfg->sigma0) || cfg->sigma0 <= 0.0) return PLUMB_ERR_SIGMA;
+    if (!isfinite(cfg->mu) || cfg->mu <= 0.0 || cfg->mu >= 2.0) return PLUMB_ERR_MU;
+    if (!isfinite(cfg->eps) || cfg->eps <= 0.0) return PLUMB_ERR_EPS;
+    if (!isfinite(cfg->tol) || cfg->tol <= 0.0) return PLUMB_ERR_TOL;
+    if (cfg->hold == 0u) return PLUMB_ERR_HOLD;
+    return PLUMB_OK;
+}
+
+plumb_status plumb_adaline_f32_init(plumb_adaline_f32 *s,
+                                    const plumb_adaline_config *cfg)
+{
+    if (s == NULL) return PLUMB_ERR_NULL;
+    plumb_status st = plumb_adaline_config_validate(cfg);
+    if (st != PLUMB_OK) return st;
+    const plumb_lsq_config l = {cfg->model, cfg->window};
+    st = plumb_lsq_design_f32(&l, s->w, NULL);
+    if (st != PLUMB_OK) return st;
+    s->cfg = *cfg;
+    s->mu = (float)cfg->mu;
+    s->eps = (float)cfg->eps;
+    s->tol = (float)cfg->tol;
+    s->mode = PLUMB_ADALINE_FROZEN;
+    s->within = 0;
+    s->trained = 0;
+    s->updates = 0;
+    plumb_dline_f32_init(&s->dl, cfg->window);
+    plumb_osc_ref_init(&s->ref, &cfg->model);
+    return PLUMB_OK;
+}
+
+void plumb_adaline_f32_reset(plumb_adaline_f32 *s)
+{
+    plumb_dline_f32_reset(&s->dl);
+    plumb_osc_ref_reset(&s->ref);
+    s->within = 0;
+}
+
+void plumb_adaline_f32_train_start(plumb_adaline_f32 *s)
+{
+    s->mode = PLUMB_ADALINE_TRAINING;
+    s->within = 0;
+    s->trained = 0;
+}
+
+void plumb_adaline_f32_freeze(plumb_adaline_f32 *s) { s->mode = PLUMB_ADALINE_FROZEN; }
+
+void plumb_adaline_f32_unfreeze(plumb_adaline_f32 *s) { s->mode = PLUMB_ADALINE_TRAINING; }
+
+void plumb_adaline_f32_step(plumb_adaline_f32 *s, float angle,
+                            const float *target, plumb_estimate *out)
+{
+    const uint32_t k = s->dl.k;
+    const float *a = plumb_dline_f32_push(&s->dl, angle);
+    float y[3];
+    plumb_dot3_f32(s->w, a, k, y);
+    out->alpha_r = y[0];
+    plumb_osc_ref_to_abs(&s->ref, y[1], y[2], &out->alpha_c, &out->alpha_s);
+    out->innovation = 0.0f;
+    out->innov_var = 0.0f;
+    const int full = plumb_dline_f32_full(&s->dl);
+    uint32_t flags = full ? PLUMB_EST_VALID : 0u;
+
+    if (s->mode == PLUMB_ADALINE_TRAINING && full) {
+        if (target == NULL) {
+            flags |= PLUMB_EST_NOTARGET;
+        } else {
+            /* Stopping rule on the outputs referenced to t = 0. */
+            const int ok = fabsf(target[0] - out->alpha_r) <= s->tol &&
+                           fabsf(target[1] - out->alpha_c) <= s->tol &&
+                           fabsf(target[2] - out->alpha_s) <= s->tol;
+            s->within = ok ? s->within + 1u : 0u;
+            if (s->within >= s->cfg.hold) {
+                s->mode = PLUMB_ADALINE_FROZEN;
+                s->trained = 1;
+            } else {
+                float tu, tv;
+                plumb_osc_ref_to_local(&s->ref, target[1], target[2], &tu, &tv);
+                const float g = s->mu / (s->eps + s->dl.energy);
+                const float e0 = g * (target[0] - y[0]);
+                const float e1 = g * (tu - y[1]);
+                const float e2 = g * (tv - y[2]);
+                float *w0 = s->w, *w1 = s->w + k, *w2 = s->w + 2u * k;
+                for (uint32_t j = 0; j < k; j++) {
+                    const float x = a[j];
+                    w0[j] += e0 * x;
+                    w1[j] += e1 * x;
+                    w2[j] += e2 * x;
+                }
+                s->updates++;
+            }
+        }
+    }
+    if (s->mode == PLUMB_ADALINE_TRAINING) flags |= PLUMB_EST_TRAINING;
+    if (s->trained) flags |= PLUMB_EST_TRAINED;
+    out->flags = flags;
+    plumb_osc_ref_advance(&s->ref);
+}
+
+plumb_status plumb_adaline_f32_export(const plumb_adaline_f32 *s, float *dst,
+                                      uint32_t n)
+{
+    if (s == NULL || dst == NULL) return PLUMB_ERR_NULL;
+    if (n != 3u * s->dl.k) return PLUMB_ERR_SIZE;
+    memcpy(dst, s->w, (size_t)n * sizeof *dst);
+    return PLUMB_OK;
+}
+
+plumb_status plumb_adaline_f32_load(plumb_adaline_f32 *s, const float *src,
+                                    uint32_t n)
+{
+    if (s == NULL || src == NULL) return PLUMB_ERR_NULL;
+    if (n != 3u * s->dl.k) return PLUMB_ERR_SIZE;
+    for (uint32_t i = 0; i < n; i++)
+        if (!isfinite(src[i])) return PLUMB_ERR_VALUE;
+    memcpy(s->w, src, (size_t)n * sizeof *src);
+    return PLUMB_OK;
+}

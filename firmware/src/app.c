@@ -1,0 +1,89 @@
+#include "plumb/app.h"
+
+#include <math.h>
+#include <stddef.h>
+
+#include "hal/hal.h"
+
+const char *plumb_estimator_name(plumb_estimator_id id)
+{
+    switch (id) {
+    case PLUMB_ESTIMATOR_KF: return "kf";
+    case PLUMB_ESTIMATOR_LSQ: return "lsq";
+    case PLUMB_ESTIMATOR_ADALINE: return "adaline";
+    }
+    return NULL;
+}
+
+plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
+{
+    if (app == NULL || cfg == NULL) return PLUMB_ERR_NULL;
+    if (plumb_estimator_name(cfg->estimator) == NULL) return PLUMB_ERR_ESTIMATOR;
+    if (!isfinite(cfg->scale_mps2_per_rad) || !isfinite(cfg->null_rad))
+        return PLUMB_ERR_SCALE;
+    plumb_status st = plumb_kf_f32_init(&app->kf, &cfg->kf);
+    if (st == PLUMB_OK) st = plumb_lsq_f32_init(&app->lsq, &cfg->lsq);
+    if (st == PLUMB_OK) st = plumb_adaline_f32_init(&app->adaline, &cfg->adaline);
+    if (st != PLUMB_OK) return st;
+    app->cfg = *cfg;
+    app->scale = (float)cfg->scale_mps2_per_rad;
+    app->null_rad = (float)cfg->null_rad;
+    atomic_store(&app->target_full, 0);
+    plumb_spsc_init(&app->queue);
+    app->cnt = (plumb_app_counters){0};
+    return PLUMB_OK;
+}
+
+plumb_status plumb_app_select(plumb_app *app, plumb_estimator_id id)
+{
+    if (plumb_estimator_name(id) == NULL) return PLUMB_ERR_ESTIMATOR;
+    app->cfg.estimator = id;
+    switch (id) {
+    case PLUMB_ESTIMATOR_KF: plumb_kf_f32_reset(&app->kf); break;
+    case PLUMB_ESTIMATOR_LSQ: plumb_lsq_f32_reset(&app->lsq); break;
+    case PLUMB_ESTIMATOR_ADALINE: plumb_adaline_f32_reset(&app->adaline); break;
+    }
+    return PLUMB_OK;
+}
+
+void plumb_app_set_target(plumb_app *app, const float target[3])
+{
+    app->target[0] = target[0];
+    app->target[1] = target[1];
+    app->target[2] = target[2];
+    atomic_store_explicit(&app->target_full, 1, memory_order_release);
+}
+
+void plumb_app_sample_isr(plumb_app *app)
+{
+    hal_isr_busy(1);
+    app->cnt.isr_calls++;
+    hal_sample in;
+    if (!hal_sensor_read(&in)) {
+        app->cnt.missed++;
+        hal_isr_busy(0);
+        return;
+    }
+    const float *target = NULL;
+    if (atomic_load_explicit(&app->target_full, memory_order_acquire)) {
+        target = app->target;
+        atomic_store_explicit(&app->target_full, 0, memory_order_relaxed);
+    }
+    plumb_record r;
+    r.seq = in.seq;
+    r.estimator = (uint8_t)app->cfg.estimator;
+    r.angle = in.angle_rad;
+    switch (app->cfg.estimator) {
+    case PLUMB_ESTIMATOR_KF: plumb_kf_f32_step(&app->kf, in.angle_rad, &r.est); break;
+    case PLUMB_ESTIMATOR_LSQ: plumb_lsq_f32_step(&app->lsq, in.angle_rad, &r.est); break;
+    case PLUMB_ESTIMATOR_ADALINE:
+        plumb_adaline_f32_step(&app->adaline, in.angle_rad, target, &r.est);
+        break;
+    }
+    r.accel_mps2 = app->scale * (r.est.alpha_r - app->null_rad);
+    app->cnt.processed++;
+    if (plumb_spsc_push(&app->queue, &r) != 0) app->cnt.queue_full++;
+    hal_isr_busy(0);
+}
+
+int plumb_app_pop(plumb_app *app, plumb_record *r) { return plumb_spsc_pop(&app->queue, r); }

@@ -1,0 +1,177 @@
+#include "plumb/kf.h"
+
+#include <math.h>
+#include <stddef.h>
+
+void plumb_kf_config_default(plumb_kf_config *cfg, const plumb_model_config *m,
+                             plumb_kf_form form, double sigma0, uint32_t memory)
+{
+    cfg->model = *m;
+    cfg->form = form;
+    cfg->sigma0 = sigma0;
+    const double q = memory == 0u ? 0.0
+                                  : sigma0 * sigma0 * (2.0 / memory) * (2.0 / memory);
+    for (int i = 0; i < 3; i++) {
+        cfg->x0[i] = 0.0;
+        cfg->p0[i] = PLUMB_KF_MAX_P0_RATIO * sigma0 * sigma0;
+        cfg->q[i] = q;
+    }
+    if (form == PLUMB_KF_FORM_ODE) { /* x3 = alpha_v' is w1 times larger */
+        const double w1 = plumb_model_w1(m);
+        cfg->p0[2] *= w1 * w1;
+        cfg->q[2] *= w1 * w1;
+    }
+    cfg->valid_std = sigma0;
+}
+
+static int finite_pos(double v) { return isfinite(v) && v > 0.0; }
+
+plumb_status plumb_kf_config_validate(const plumb_kf_config *cfg)
+{
+    if (cfg == NULL) return PLUMB_ERR_NULL;
+    plumb_status st = plumb_model_validate(&cfg->model);
+    if (st != PLUMB_OK) return st;
+    if (cfg->form != PLUMB_KF_FORM_QUADRATURE && cfg->form != PLUMB_KF_FORM_ODE)
+        return PLUMB_ERR_FORM;
+    if (!finite_pos(cfg->sigma0)) return PLUMB_ERR_SIGMA;
+    for (int i = 0; i < 3; i++) {
+        if (!isfinite(cfg->x0[i])) return PLUMB_ERR_X0;
+        if (!finite_pos(cfg->p0[i])) return PLUMB_ERR_P0;
+        /* In alpha_v units (form 2 x3 is w1 times larger). */
+        const double w1 = plumb_model_w1(&cfg->model);
+        const double unit = (cfg->form == PLUMB_KF_FORM_ODE && i == 2) ? w1 * w1 : 1.0;
+        if (cfg->p0[i] / unit > PLUMB_KF_MAX_P0_RATIO * cfg->sigma0 * cfg->sigma0 * (1.0 + 1e-9))
+            return PLUMB_ERR_P0;
+        if (!isfinite(cfg->q[i]) || cfg->q[i] < 0.0) return PLUMB_ERR_Q;
+    }
+    if (!finite_pos(cfg->valid_std)) return PLUMB_ERR_VALID;
+    return PLUMB_OK;
+}
+
+void plumb_kf_phi2(const plumb_kf_config *cfg, double phi[4])
+{
+    const plumb_model_config *m = &cfg->model;
+    const double w = m->omega_rad_s, xi = m->xi_per_s, dt = m->dt_s;
+    const double w1 = plumb_model_w1(m);
+    const double d = exp(-xi * dt);
+    const int stable = m->equilibrium == PLUMB_EQ_STABLE;
+    const double c = stable ? cos(w1 * dt) : cosh(w1 * dt);
+    const double s = stable ? sin(w1 * dt) : sinh(w1 * dt);
+    const double sg = stable ? -1.0 : 1.0; /* sign of w^2 in A */
+    if (cfg->form == PLUMB_KF_FORM_QUADRATURE) {
+        phi[0] = d * c;
+        phi[1] = d * s;
+        phi[2] = sg * d * s;
+        phi[3] = d * c;
+    } else {
+        phi[0] = d * (c + xi / w1 * s);
+        phi[1] = d * s / w1;
+        phi[2] = sg * d * w * w / w1 * s;
+        phi[3] = d * (c - xi / w1 * s);
+    }
+}
+
+plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg)
+{
+    if (s == NULL) return PLUMB_ERR_NULL;
+    plumb_status st = plumb_kf_config_validate(cfg);
+    if (st != PLUMB_OK) return st;
+    s->cfg = *cfg;
+    double phi[4];
+    plumb_kf_phi2(cfg, phi);
+    for (int i = 0; i < 4; i++) s->phi[i] = (float)phi[i];
+    for (int i = 0; i < 3; i++) s->q[i] = (float)cfg->q[i];
+    s->L = (float)(cfg->sigma0 * cfg->sigma0);
+    const double w1 = plumb_model_w1(&cfg->model);
+    if (cfg->form == PLUMB_KF_FORM_ODE) {
+        s->v_scale = (float)(1.0 / w1);
+        s->v_mix = (float)(cfg->model.xi_per_s / w1);
+    } else {
+        s->v_scale = 1.0f;
+        s->v_mix = 0.0f;
+    }
+    s->valid_var = (float)(cfg->valid_std * cfg->valid_std);
+    plumb_osc_ref_init(&s->ref, &cfg->model);
+    plumb_kf_f32_reset(s);
+    return PLUMB_OK;
+}
+
+void plumb_kf_f32_reset(plumb_kf_f32 *s)
+{
+    const plumb_kf_config *c = &s->cfg;
+    s->xr_hi = (float)c->x0[0];
+    s->xr_lo = (float)(c->x0[0] - (double)s->xr_hi);
+    s->x2 = (float)c->x0[1];
+    s->x3 = (float)c->x0[2];
+    s->P[0] = (float)c->p0[0];
+    s->P[1] = 0.0f;
+    s->P[2] = 0.0f;
+    s->P[3] = (float)c->p0[1];
+    s->P[4] = 0.0f;
+    s->P[5] = (float)c->p0[2];
+    plumb_osc_ref_reset(&s->ref);
+}
+
+void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
+{
+    const float *F = s->phi;
+    float *P = s->P;
+
+    /* Predict: x(k|k-1) = Phi x, P(k|k-1) = Phi P Phi^T + Q. */
+    const float x2 = F[0] * s->x2 + F[1] * s->x3;
+    const float x3 = F[2] * s->x2 + F[3] * s->x3;
+    {
+        const float b = P[1], c = P[2], d = P[3], e = P[4], f = P[5];
+        const float t00 = F[0] * d + F[1] * e, t01 = F[0] * e + F[1] * f;
+        const float t10 = F[2] * d + F[3] * e, t11 = F[2] * e + F[3] * f;
+        P[0] = P[0] + s->q[0];
+        P[1] = b * F[0] + c * F[1];
+        P[2] = b * F[2] + c * F[3];
+        P[3] = t00 * F[0] + t01 * F[1] + s->q[1];
+        P[4] = t00 * F[2] + t01 * F[3];
+        P[5] = t10 * F[2] + t11 * F[3] + s->q[2];
+    }
+
+    /* Scalar innovation: no matrix inverse. */
+    const float h[3] = {P[0] + P[1], P[1] + P[3], P[2] + P[4]};
+    const float S = (h[0] + h[1]) + s->L;
+    const float Kg[3] = {h[0] / S, h[1] / S, h[2] / S};
+    const float nu = ((z - s->xr_hi) - s->xr_lo) - x2;
+
+    /* alpha_r += K0 nu, compensated (TwoSum, then renormalise). */
+    {
+        const float d = Kg[0] * nu;
+        const float sum = s->xr_hi + d;
+        const float bp = sum - s->xr_hi;
+        const float err = (s->xr_hi - (sum - bp)) + (d - bp);
+        const float lo = s->xr_lo + err;
+        const float hi = sum + lo;
+        s->xr_lo = lo - (hi - sum);
+        s->xr_hi = hi;
+    }
+    s->x2 = x2 + Kg[1] * nu;
+    s->x3 = x3 + Kg[2] * nu;
+
+    /* Joseph form: A = (I - K C) P = P - K h^T;
+     * P = A (I - K C)^T + L K K^T, i.e. P_ij = A_ij - K_j (A_i0 + A_i1) + L K_i K_j. */
+    {
+        const float full[3][3] = {{P[0], P[1], P[2]}, {P[1], P[3], P[4]}, {P[2], P[4], P[5]}};
+        float A[3][3];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) A[i][j] = full[i][j] - Kg[i] * h[j];
+        int n = 0;
+        for (int i = 0; i < 3; i++) {
+            const float ai = A[i][0] + A[i][1];
+            for (int j = i; j < 3; j++)
+                P[n++] = (A[i][j] - Kg[j] * ai) + s->L * Kg[i] * Kg[j];
+        }
+    }
+
+    out->alpha_r = s->xr_hi + s->xr_lo;
+    const float v = s->x3 * s->v_scale + s->v_mix * s->x2;
+    plumb_osc_ref_to_abs(&s->ref, s->x2, v, &out->alpha_c, &out->alpha_s);
+    out->innovation = nu;
+    out->innov_var = S;
+    out->flags = P[0] <= s->valid_var ? PLUMB_EST_VALID : 0u;
+    plumb_osc_ref_advance(&s->ref);
+}

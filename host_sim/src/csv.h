@@ -1,0 +1,25 @@
+/* Reading recording CSV files (see docs/formats.md). */
+#ifndef PLUMB_HOSTSIM_CSV_H
+#define PLUMB_HOSTSIM_CSV_H
+
+#include <stddef.h>
+#include <stdio.h>
+
+typedef struct {
+    double *t;          /**< t_s */
+    double *angle;      /**< angle_rad */
+    float *truth;       /**< 3 per row (alpha_r, alpha_c, alpha_s) or NULL */
+    size_t n;           /**< rows */
+    double dt;          /**< (t_last - t_first) / (n - 1) */
+} recording;
+
+/**
+ * Read a whole recording. Returns 0, or -1 with a message in err
+ * ("FILE:LINE: what"). Checks: header has t_s and angle_rad, every row has
+ * as many fields as the header, every needed field is a finite number, at
+ * least 2 rows, t_s increasing with uniform spacing within 1e-6 relative.
+ */
+int recording_read(const char *path, recording *rec, char *err, size_t errlen);
+void recording_free(recording *rec);
+
+#endif

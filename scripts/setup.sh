@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Install everything plumb needs on Debian 12, idempotently:
+# apt packages (compiler, CMake, Ninja, cmocka, Eigen, Python venv) and a
+# project venv (.venv) with the tools package and its test dependencies.
+# Run as root or as a user with sudo. Safe to run again.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+APT_PKGS=(build-essential cmake ninja-build pkg-config libcmocka-dev libeigen3-dev
+          python3 python3-venv python3-pip)
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+  if command -v sudo >/dev/null 2>&1; then SUDO="sudo"; else
+    echo "setup: run as root or install sudo" >&2; exit 1; fi
+fi
+
+missing=()
+for p in "${APT_PKGS[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -qq
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# Debian's python3, not whatever python3 comes first on PATH.
+PY=/usr/bin/python3
+if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import sys; sys.exit(0)' 2>/dev/null; then
+  rm -rf .venv
+  "$PY" -m venv .venv
+fi
+stamp=.venv/.plumb-tools-stamp
+if [ ! -f "$stamp" ] || [ tools/pyproject.toml -nt "$stamp" ]; then
+  .venv/bin/pip install -q --upgrade pip
+  .venv/bin/pip install -q -e "tools[test]"
+  touch "$stamp"
+fi
+echo "setup: ok"

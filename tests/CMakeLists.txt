@@ -1,0 +1,35 @@
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+set(PLUMB_VECTORS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/vectors)
+
+# One cmocka suite per firmware module.
+foreach(mod types osc dline lsq kf adaline spsc app)
+  add_executable(test_${mod} unit/test_${mod}.c)
+  target_link_libraries(test_${mod} PRIVATE plumb_app plumb_hal_linux PkgConfig::CMOCKA)
+  target_compile_definitions(test_${mod} PRIVATE
+    PLUMB_VECTORS_DIR="${PLUMB_VECTORS_DIR}" _POSIX_C_SOURCE=200809L)
+  plumb_strict(test_${mod})
+  target_compile_options(test_${mod} PRIVATE -Wno-double-promotion)
+  add_test(NAME unit.${mod} COMMAND test_${mod})
+endforeach()
+
+# float64 Eigen references held against the C float32 estimators.
+foreach(ref lsq kf nlms)
+  if(NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/ref/ref_${ref}.cpp)
+    continue()
+  endif()
+  add_executable(ref_${ref} ref/ref_${ref}.cpp)
+  target_link_libraries(ref_${ref} PRIVATE plumb_estimators Eigen3::Eigen PkgConfig::CMOCKA)
+  plumb_strict(ref_${ref})
+  target_compile_options(ref_${ref} PRIVATE -Wno-double-promotion)
+  add_test(NAME ref.${ref} COMMAND ref_${ref})
+endforeach()
+
+# The offline runner's command-line contract.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/hostsim/test_cli.sh)
+add_test(NAME hostsim.cli
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/hostsim/test_cli.sh $<TARGET_FILE:plumb-hostsim>
+          ${CMAKE_CURRENT_BINARY_DIR}/cli-work)
+endif()

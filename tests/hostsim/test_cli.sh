@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# plumb-hostsim offline: the command-line contract (exit codes, messages,
+# no partial output). Usage: test_cli.sh PLUMB_HOSTSIM WORKDIR
+set -u
+bin=$1; work=$2
+rm -rf "$work"; mkdir -p "$work"; cd "$work"
+pass=0; fail=0
+check() { # name expected_rc pattern -- command...
+  local name=$1 want=$2 pat=$3; shift 4
+  "$@" >out.txt 2>err.txt; local rc=$?
+  if [ "$rc" -eq "$want" ] && { [ -z "$pat" ] || grep -qE -- "$pat" out.txt err.txt; }; then pass=$((pass+1));
+  else fail=$((fail+1)); echo "FAIL $name: rc=$rc (want $want), pattern '$pat'"; cat err.txt; fi
+}
+awk 'BEGIN { print "t_s,angle_rad,true_alpha_r,true_alpha_c,true_alpha_s,extra";
+            for (i = 0; i < 600; i++) printf "%.3f,0.001,1e-3,0,0,x\n", i * 0.001 }' > good.csv
+run=(offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5)
+
+check help 0 "usage: plumb-hostsim offline" -- "$bin" offline --help
+check top-help 0 "Commands:" -- "$bin" --help
+check no-command 2 "usage" -- "$bin"
+check bad-command 2 "unknown command" -- "$bin" fly
+check ok-lsq 0 "estimator loop" -- "$bin" "${run[@]}" --estimator lsq --window 100 --stats
+head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL header"; }
+[ "$(wc -l < est.csv)" -eq 601 ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL row count"; }
+# valid=0 while the window fills (99 rows), then 1
+[ "$(awk -F, 'NR>1 && $2==0' est.csv | wc -l)" -eq 99 ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL valid count"; }
+check ok-kf 0 "" -- "$bin" "${run[@]}" --estimator kf --kf-form 2 --q-r 0 --q-v 0
+check ok-adaline-train 0 "NLMS updates" -- "$bin" "${run[@]}" --estimator adaline --window 100 --train --stats
+check missing-estimator 2 "--estimator is required" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5
+check bad-estimator 2 "must be kf, lsq or adaline" -- "$bin" "${run[@]}" --estimator pid
+check bad-number 2 "not a finite number" -- "$bin" "${run[@]}" --estimator lsq --xi abc
+check unknown-option 2 "unknown option" -- "$bin" "${run[@]}" --estimator lsq --frobnicate
+check q-pair 2 "go together" -- "$bin" "${run[@]}" --estimator kf --q-r 0
+check train-needs-adaline 2 "adaline only" -- "$bin" "${run[@]}" --estimator lsq --train
+check bad-mu 2 "mu outside" -- "$bin" "${run[@]}" --estimator adaline --mu 2
+check window-too-big 2 "window K" -- "$bin" "${run[@]}" --estimator lsq --window 100000
+check bad-form 2 "kf-form" -- "$bin" "${run[@]}" --estimator kf --kf-form 3
+check hint 2 "Try 'plumb-hostsim offline --help'" -- "$bin" "${run[@]}" --estimator pid
+
+# Bad input files: exit 3 with FILE:LINE, and no output file left behind.
+rm -f est.csv
+# data row 298 (file line 300) is 0.5 ms late
+awk -F, -v OFS=, 'NR == 300 { $1 = "0.2985" } { print }' good.csv > jitter.csv
+check nonuniform 3 "jitter.csv:300: t_s spacing" -- "$bin" offline --input jitter.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5 --window 100
+[ ! -e est.csv ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL partial output left"; }
+sed '1s/angle_rad/angle/' good.csv > nocol.csv
+check missing-column 3 "nocol.csv:1: header lacks the required column angle_rad" -- "$bin" offline --input nocol.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5
+sed '50s/,0\.001,/,zz,/' good.csv > nan.csv
+check bad-value 3 "nan.csv:50: angle_rad is not a finite number" -- "$bin" offline --input nan.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5
+sed '77s/,x$//' good.csv > short.csv
+check short-row 3 "short.csv:77: 5 fields, the header has 6" -- "$bin" offline --input short.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5
+cut -d, -f1,2 good.csv > notruth.csv
+check train-needs-truth 3 "needs the columns" -- "$bin" offline --input notruth.csv --output est.csv --estimator adaline --omega-hz 2 --sigma 1e-5 --train
+check missing-file 3 "cannot open" -- "$bin" offline --input nope.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5
+: > empty.csv
+check empty-file 3 "empty file" -- "$bin" offline --input empty.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5
+check unwritable 4 "cannot write" -- "$bin" offline --input good.csv --output /nonexistent/dir/est.csv --estimator lsq --omega-hz 2 --sigma 1e-5 --window 100
+[ ! -e est.csv ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL output after errors"; }
+
+echo "$pass passed, $fail failed"
+[ "$fail" -eq 0 ]

@@ -1,0 +1,110 @@
+#include "test_common.h"
+
+#include <string.h>
+
+#include "hal_linux.h"
+#include "plumb/app.h"
+
+static plumb_app app;
+
+static plumb_app_config cfg(plumb_estimator_id id)
+{
+    plumb_app_config c;
+    memset(&c, 0, sizeof c);
+    const plumb_model_config m = test_model();
+    c.estimator = id;
+    plumb_kf_config_default(&c.kf, &m, PLUMB_KF_FORM_QUADRATURE, 1e-5, 500);
+    c.lsq.model = m;
+    c.lsq.window = 500;
+    plumb_adaline_config_default(&c.adaline, &m, 500, 1e-5);
+    c.scale_mps2_per_rad = 9.80665;
+    c.null_rad = 1e-4;
+    return c;
+}
+
+static void init_errors(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg((plumb_estimator_id)9);
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_ESTIMATOR);
+    c = cfg(PLUMB_ESTIMATOR_LSQ); c.scale_mps2_per_rad = NAN;
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_SCALE);
+    c = cfg(PLUMB_ESTIMATOR_LSQ); c.kf.sigma0 = 0;
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_SIGMA);
+    c = cfg(PLUMB_ESTIMATOR_LSQ); c.adaline.mu = 2.0;
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_MU);
+    assert_int_equal(plumb_app_select(&app, (plumb_estimator_id)5), PLUMB_ERR_ESTIMATOR);
+    assert_null(plumb_estimator_name((plumb_estimator_id)5));
+}
+
+static void isr_counts_and_records(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg(PLUMB_ESTIMATOR_LSQ);
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+    plumb_record r;
+    plumb_app_sample_isr(&app); /* nothing arrived: counted, nothing invented */
+    assert_int_equal(app.cnt.missed, 1);
+    assert_int_equal(plumb_app_pop(&app, &r), -1);
+    for (uint32_t i = 0; i < 600; i++) {
+        const hal_sample s = {2e-3f, 100 + i};
+        hal_linux_sensor_inject(&s);
+        plumb_app_sample_isr(&app);
+        assert_int_equal(plumb_app_pop(&app, &r), 0);
+        assert_int_equal(r.seq, 100 + i);
+        assert_int_equal(r.estimator, PLUMB_ESTIMATOR_LSQ);
+    }
+    assert_true(r.est.flags & PLUMB_EST_VALID);
+    assert_near(r.accel_mps2, 9.80665 * (2e-3 - 1e-4), 1e-6);
+    assert_int_equal(app.cnt.processed, 600);
+    assert_int_equal(app.cnt.isr_calls, 601);
+    assert_int_equal(app.cnt.processed + app.cnt.missed, app.cnt.isr_calls);
+    assert_int_equal(hal_linux_isr_busy_count(), 601);
+}
+
+static void queue_overflow_is_counted(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg(PLUMB_ESTIMATOR_KF);
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+    for (uint32_t i = 0; i < PLUMB_SPSC_CAPACITY + 5; i++) {
+        const hal_sample s = {0.0f, i};
+        hal_linux_sensor_inject(&s);
+        plumb_app_sample_isr(&app);
+    }
+    assert_int_equal(app.cnt.queue_full, 5);
+    plumb_record r;
+    assert_int_equal(plumb_app_pop(&app, &r), 0);
+    assert_int_equal(r.seq, 0); /* the oldest were kept */
+}
+
+static void select_and_train_target(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg(PLUMB_ESTIMATOR_KF);
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+    assert_int_equal(plumb_app_select(&app, PLUMB_ESTIMATOR_ADALINE), PLUMB_OK);
+    plumb_adaline_f32_train_start(&app.adaline);
+    plumb_record r;
+    const float tg[3] = {0.0f, 0.0f, 0.0f};
+    for (uint32_t i = 0; i < 501; i++) {
+        const hal_sample s = {1e-3f, i};
+        hal_linux_sensor_inject(&s);
+        plumb_app_set_target(&app, tg);
+        plumb_app_sample_isr(&app);
+        assert_int_equal(plumb_app_pop(&app, &r), 0);
+    }
+    assert_int_equal(r.estimator, PLUMB_ESTIMATOR_ADALINE);
+    assert_true(app.adaline.updates >= 1);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(init_errors),
+        cmocka_unit_test(isr_counts_and_records),
+        cmocka_unit_test(queue_overflow_is_counted),
+        cmocka_unit_test(select_and_train_target),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

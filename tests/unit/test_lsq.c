@@ -1,0 +1,152 @@
+#include "test_common.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "plumb/lsq.h"
+
+static plumb_lsq_f32 lsq;
+
+static plumb_lsq_config cfg_k(uint32_t k)
+{
+    plumb_lsq_config c = {test_model(), k};
+    return c;
+}
+
+static void config_each_bad_field(void **st)
+{
+    (void)st;
+    plumb_lsq_config c = cfg_k(500);
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_OK);
+    assert_int_equal(plumb_lsq_f32_init(NULL, &c), PLUMB_ERR_NULL);
+    assert_int_equal(plumb_lsq_f32_init(&lsq, NULL), PLUMB_ERR_NULL);
+    c = cfg_k(3);
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_ERR_WINDOW);
+    c = cfg_k(PLUMB_MAX_WINDOW + 1u);
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_ERR_WINDOW);
+    c = cfg_k(500); c.model.dt_s = NAN;
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_ERR_RATE);
+    c = cfg_k(500); c.model.omega_rad_s = -1;
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_ERR_OMEGA);
+    /* 4 samples of a 1000 s period: cos(w tau) ~ 1, not separable from alpha_r. */
+    c = cfg_k(4);
+    c.model.omega_rad_s = TWO_PI * 1e-3;
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_ERR_SINGULAR);
+}
+
+/* The firmware's design (double) against the shared numpy vectors. */
+static void design_matches_shared_vectors(void **st)
+{
+    (void)st;
+    FILE *f = fopen(PLUMB_VECTORS_DIR "/lsq_cases.txt", "r");
+    assert_non_null(f);
+    char line[512];
+    int cases = 0;
+    static double coef[3 * PLUMB_MAX_WINDOW];
+    while (fgets(line, sizeof line, f)) {
+        if (strncmp(line, "case", 4) != 0) continue;
+        unsigned k;
+        int eq;
+        double dt, w, xi, crb;
+        assert_int_equal(sscanf(line, "case %u %lf %lf %lf %d %lf", &k, &dt, &w, &xi, &eq, &crb), 6);
+        plumb_lsq_config c = {{dt, w, xi, eq ? PLUMB_EQ_UNSTABLE : PLUMB_EQ_STABLE, 0.0}, k};
+        plumb_lsq_design_info info;
+        assert_int_equal(plumb_lsq_design_f64(&c, coef, &info), PLUMB_OK);
+        assert_near(info.crb_factor, crb, 1e-9 * crb);
+        double maxc = 0.0;
+        for (unsigned j = 0; j < k; j++) {
+            unsigned jj;
+            double l[3];
+            assert_non_null(fgets(line, sizeof line, f));
+            assert_int_equal(sscanf(line, "%u %lf %lf %lf", &jj, &l[0], &l[1], &l[2]), 4);
+            assert_int_equal(jj, j);
+            for (int r = 0; r < 3; r++) {
+                /* Both are double; cond(H) < 1e3 here, so 1e-10 is loose. */
+                assert_near(coef[r * k + j], l[r], 1e-10);
+                if (fabs(l[r]) > maxc) maxc = fabs(l[r]);
+            }
+        }
+        assert_true(maxc > 0.0);
+        cases++;
+    }
+    fclose(f);
+    assert_int_equal(cases, 6);
+}
+
+static void pure_constant(void **st)
+{
+    (void)st;
+    plumb_lsq_config c = cfg_k(500);
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_OK);
+    plumb_estimate e;
+    for (int i = 0; i < 1500; i++) {
+        plumb_lsq_f32_step(&lsq, 2.5e-3f, &e);
+        assert_int_equal((e.flags & PLUMB_EST_VALID) != 0, i >= 499);
+    }
+    /* float32: dot-product rounding ~ (K/8+3) 2^-24 |x| sum|l| */
+    assert_near(e.alpha_r, 2.5e-3, 2.5e-3 * 1e-5);
+    assert_near(e.alpha_c, 0.0, 2.5e-3 * 1e-5);
+    assert_near(e.alpha_s, 0.0, 2.5e-3 * 1e-5);
+}
+
+static void pure_sinusoid_no_noise(void **st)
+{
+    (void)st;
+    plumb_lsq_config c = cfg_k(300); /* 0.6 periods: not whole periods */
+    c.model.t0_s = 0.25;
+    assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_OK);
+    const double r = -1e-3, ac = 4e-4, as = -9e-4, w = c.model.omega_rad_s;
+    plumb_estimate e = {0};
+    for (int i = 0; i < 2000; i++) {
+        const double t = c.model.t0_s + i * c.model.dt_s;
+        plumb_lsq_f32_step(&lsq, (float)(r + ac * cos(w * t) + as * sin(w * t)), &e);
+        if (i >= 299) {
+            assert_near(e.alpha_r, r, 2e-8);
+            assert_near(e.alpha_c, ac, 2e-8);
+            assert_near(e.alpha_s, as, 2e-8);
+        }
+    }
+    plumb_lsq_f32_reset(&lsq);
+    plumb_lsq_f32_step(&lsq, 1.0f, &e);
+    assert_false(e.flags & PLUMB_EST_VALID);
+}
+
+static void damped_and_unstable_known_answer(void **st)
+{
+    (void)st;
+    for (int eq = 0; eq < 2; eq++) {
+        plumb_lsq_config c = cfg_k(400);
+        c.model.xi_per_s = 0.7;
+        c.model.equilibrium = eq ? PLUMB_EQ_UNSTABLE : PLUMB_EQ_STABLE;
+        assert_int_equal(plumb_lsq_f32_init(&lsq, &c), PLUMB_OK);
+        const double w1 = plumb_model_w1(&c.model), r = 3e-4, ac = 2e-6, as = 1e-6;
+        plumb_estimate e = {0};
+        for (int i = 0; i < 600; i++) {
+            const double t = i * c.model.dt_s, d = exp(-0.7 * t);
+            const double v = eq ? d * (ac * cosh(w1 * t) + as * sinh(w1 * t))
+                                : d * (ac * cos(w1 * t) + as * sin(w1 * t));
+            plumb_lsq_f32_step(&lsq, (float)(r + v), &e);
+        }
+        const double t = 599e-3, d = exp(-0.7 * t); /* instantaneous amplitudes */
+        /* Referencing (u, v) back to t = 0 multiplies float32 rounding by
+         * ch(w1 t) when unstable: bound 8 * 2^-24 (|u| + |v|) ch(w1 t). */
+        const double uv = d * (fabs(ac) + fabs(as)) * (eq ? cosh(w1 * t) : 1.0);
+        const double tol = 8.0 * 5.96e-8 * uv * (eq ? cosh(w1 * t) : 1.0) + 2e-8;
+        assert_near(e.alpha_r, r, 1e-9);
+        assert_near(e.alpha_c, d * ac, tol);
+        assert_near(e.alpha_s, d * as, tol);
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(config_each_bad_field),
+        cmocka_unit_test(design_matches_shared_vectors),
+        cmocka_unit_test(pure_constant),
+        cmocka_unit_test(pure_sinusoid_no_noise),
+        cmocka_unit_test(damped_and_unstable_known_answer),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}

@@ -1,0 +1,52 @@
+"""The tools against the real plumb-hostsim (PLUMB_HOSTSIM or the build tree)."""
+import subprocess
+
+import numpy as np
+import pytest
+
+from plumb_tools import demo, gen
+from plumb_tools.hostsim import find_hostsim, run_offline
+from plumb_tools.model import crb_alpha_r
+from plumb_tools.recording import read_estimates, read_recording
+
+try:
+    HOSTSIM = find_hostsim()
+except FileNotFoundError:  # pragma: no cover
+    HOSTSIM = None
+needs = pytest.mark.skipif(HOSTSIM is None, reason="plumb-hostsim not built")
+
+
+@needs
+def test_lsq_reaches_the_bound_on_the_ideal_model(tmp_path):
+    rec = tmp_path / "i.csv"
+    assert gen.main(["ideal", "-o", str(rec), "--duration-s", "20", "--seed", "9"]) == 0
+    out = tmp_path / "e.csv"
+    run_offline(HOSTSIM, str(rec), str(out), "lsq", 2.0, 1e-5, window=500)
+    r, e = read_recording(str(rec)), read_estimates(str(out))
+    v = e["valid"] > 0
+    assert np.argmax(v) == 499
+    # 39 independent windows: the RMS is within +-35 % of the bound (99.9 %)
+    idx = np.arange(499, len(r.t), 500)
+    rms = np.sqrt(np.mean((e["alpha_r"][idx] - r.truth[idx, 0]) ** 2))
+    bound = crb_alpha_r(1e-5, 500, 1e-3, 2 * np.pi * 2.0)
+    assert 0.65 < rms / bound < 1.35
+
+
+@needs
+def test_demo_runs_and_writes_a_plot(tmp_path, capsys):
+    assert demo.main(["--hostsim", HOSTSIM, "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    for name in ("kf", "lsq", "adaline"):
+        assert f"\n{name} " in text
+    png = tmp_path / "demo.png"
+    assert png.stat().st_size > 10000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+@needs
+def test_runner_reports_bad_input(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t_s,angle_rad\n0,1\n0.001,x\n")
+    p = subprocess.run([HOSTSIM, "offline", "--input", str(bad), "--output", str(tmp_path / "o"),
+                        "--estimator", "kf", "--omega-hz", "1", "--sigma", "1e-5"],
+                       capture_output=True, text=True)
+    assert p.returncode == 3 and "bad.csv:3:" in p.stderr
