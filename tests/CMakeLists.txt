@@ -17,9 +17,6 @@ endforeach()
 
 # float64 Eigen references held against the C float32 estimators.
 foreach(ref lsq kf nlms)
-  if(NOT EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/ref/ref_${ref}.cpp)
-    continue()
-  endif()
   add_executable(ref_${ref} ref/ref_${ref}.cpp)
   target_link_libraries(ref_${ref} PRIVATE plumb_estimators Eigen3::Eigen PkgConfig::CMOCKA)
   plumb_strict(ref_${ref})
@@ -28,8 +25,6 @@ foreach(ref lsq kf nlms)
 endforeach()
 
 # The offline runner's command-line contract.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/hostsim/test_cli.sh)
 add_test(NAME hostsim.cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/hostsim/test_cli.sh $<TARGET_FILE:plumb-hostsim>
           ${CMAKE_CURRENT_BINARY_DIR}/cli-work)
-endif()

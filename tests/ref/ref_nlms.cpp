@@ -1,0 +1,129 @@
+// ADALINE / NLMS: float64 Eigen reference (weights from the QR pseudo-inverse,
+// the normalised Widrow-Hoff update) against the firmware's float32 network
+// on identical inputs and targets.
+#include "ref_common.hpp"
+
+extern "C" {
+#include "plumb/adaline.h"
+}
+
+namespace {
+
+constexpr uint32_t kK = 256;
+
+Eigen::MatrixXd lsq_rows(const plumb_model_config &m) {
+    const double w1 = plumb_model_w1(&m);
+    Eigen::MatrixXd h(kK, 3);
+    for (uint32_t j = 0; j < kK; j++) {
+        const double tau = (static_cast<double>(j) - (kK - 1.0)) * m.dt_s;
+        h(j, 0) = 1.0;
+        h(j, 1) = std::cos(w1 * tau);
+        h(j, 2) = std::sin(w1 * tau);
+    }
+    return Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd>(h).pseudoInverse();
+}
+
+// Stated bound. The NLMS map w -> w + mu e a/(eps + |a|^2) is non-expansive
+// in the weight error (I - mu a a^T/(eps+|a|^2) has norm <= 1 for 0 < mu < 2),
+// so |dw_n| <= |dw_0| + sum_k |delta_k|, where delta_k is the float32
+// rounding of step k: at most 3u |w| (the add) + 3u |g e| |a| (the scaled
+// input), and dw_0 = u |w_0| (weights rounded to float). The output error is
+// then |dw_n| |a| plus the dot product's own (gamma_{K/8+3} + u) sum|w a|,
+// plus the targets' and the rotation's float rounding of the error e.
+void training_trajectory_within_stated_bound(void **) {
+    plumb_model_config m{1e-3, kTwoPi * 4.0, 0.0, PLUMB_EQ_STABLE, 0.0};
+    plumb_adaline_config c;
+    plumb_adaline_config_default(&c, &m, kK, 1e-5);
+    c.mu = 0.1;
+    c.hold = 0xffffffffu; // train throughout
+    static plumb_adaline_f32 s;
+    assert_int_equal(plumb_adaline_f32_init(&s, &c), PLUMB_OK);
+    plumb_adaline_f32_train_start(&s);
+
+    Eigen::MatrixXd w = lsq_rows(m); // 3 x K
+    Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
+    double dw[3];
+    for (int r = 0; r < 3; r++) dw[r] = kU * w.row(r).norm();
+    Rng rng{2024};
+    const double wt = m.omega_rad_s * 1.04; // 4 % off: the weights must move
+    const double nk = std::ceil(kK / 8.0) + 3.0, gamma = nk * kU / (1.0 - nk * kU);
+    double worst = 0.0, moved = 0.0;
+    for (int i = 0; i < 6000; i++) {
+        const double t = i * 1e-3;
+        const float x = static_cast<float>(1e-3 + 5e-4 * std::sin(wt * t + 0.7) + 1e-5 * rng.gauss());
+        // targets referenced to t = 0 with the model's w
+        const double th = m.omega_rad_s * t;
+        const double u_t = 5e-4 * std::sin(wt * t + 0.7), v_t = 5e-4 * std::cos(wt * t + 0.7);
+        double tc, ts;
+        ref_to_abs(true, th, u_t, v_t, tc, ts);
+        const float target[3] = {1e-3f, static_cast<float>(tc), static_cast<float>(ts)};
+        plumb_estimate e;
+        plumb_adaline_f32_step(&s, x, target, &e);
+
+        for (uint32_t j = 0; j + 1 < kK; j++) a(j) = a(j + 1);
+        a(kK - 1) = static_cast<double>(x);
+        if (i + 1 < static_cast<int>(kK)) continue;
+        const Eigen::Vector3d y = w * a;
+        double ac, as;
+        ref_to_abs(true, th, y(1), y(2), ac, as);
+        const double an = a.norm();
+        const double got[3] = {e.alpha_r, e.alpha_c, e.alpha_s}, want[3] = {y(0), ac, as};
+        for (int r = 0; r < 3; r++) {
+            const double dot = (gamma + kU) * (w.row(r).cwiseAbs() * a.cwiseAbs())(0, 0);
+            const double rot = r ? 8 * kU * (std::fabs(y(1)) + std::fabs(y(2))) : 0.0;
+            const double tol = dw[r] * an * (r ? 2.0 : 1.0) + dot + rot;
+            REF_NEAR(got[r], want[r], tol);
+            worst = std::fmax(worst, std::fabs(got[r] - want[r]) / tol);
+        }
+        // the reference update, in local (u, v) coordinates
+        const double tl[3] = {static_cast<double>(target[0]), u_t, v_t};
+        const double g = c.mu / (c.eps + a.squaredNorm());
+        for (int r = 0; r < 3; r++) {
+            const double ge = g * (tl[r] - y(r));
+            w.row(r) += ge * a.transpose();
+            // targets are floats: their rounding, u |target|, enters e
+            dw[r] += 3 * kU * w.row(r).norm() + 3 * kU * std::fabs(ge) * an +
+                     g * an * kU * (std::fabs(tl[r]) + 4e-4);
+        }
+        moved = std::fmax(moved, (w.row(0) - lsq_rows(m).row(0)).norm());
+    }
+    print_message("NLMS K %u: worst |y32 - y64| / stated bound = %.3f; weights moved by %.3g\n",
+                  kK, worst, moved);
+    assert_true(moved > 1e-4); // the test exercised training
+}
+
+// The stopping rule: stop when all three errors are within tol on `hold`
+// consecutive samples. On a noiseless ideal signal the least-squares start
+// weights are exact (errors ~1e-10 << tol), so it stops exactly `hold`
+// samples after the window filled.
+void stopping_rule_counts_hold_samples(void **) {
+    plumb_model_config m{1e-3, kTwoPi * 4.0, 0.0, PLUMB_EQ_STABLE, 0.0};
+    plumb_adaline_config c;
+    plumb_adaline_config_default(&c, &m, kK, 1e-5);
+    c.hold = 50;
+    static plumb_adaline_f32 s;
+    assert_int_equal(plumb_adaline_f32_init(&s, &c), PLUMB_OK);
+    plumb_adaline_f32_train_start(&s);
+    // noiseless ideal signal: LSQ weights are exact, errors ~1e-10 << tol
+    int stopped = -1;
+    for (int i = 0; i < 2000 && stopped < 0; i++) {
+        const double t = i * 1e-3;
+        const float x = static_cast<float>(1e-3 + 3e-4 * std::cos(m.omega_rad_s * t));
+        const float target[3] = {1e-3f, 3e-4f, 0.0f};
+        plumb_estimate e;
+        plumb_adaline_f32_step(&s, x, target, &e);
+        if (e.flags & PLUMB_EST_TRAINED) stopped = i;
+    }
+    // window full at sample K-1, then hold samples within tolerance
+    assert_int_equal(stopped, static_cast<int>(kK) - 1 + 50 - 1);
+}
+
+} // namespace
+
+int main() {
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(training_trajectory_within_stated_bound),
+        cmocka_unit_test(stopping_rule_counts_hold_samples),
+    };
+    return cmocka_run_group_tests(tests, nullptr, nullptr);
+}
