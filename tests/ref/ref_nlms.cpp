@@ -40,7 +40,8 @@ void training_trajectory_within_stated_bound(void **) {
     assert_int_equal(plumb_adaline_f32_init(&s, &c), PLUMB_OK);
     plumb_adaline_f32_train_start(&s);
 
-    Eigen::MatrixXd w = lsq_rows(m); // 3 x K
+    const Eigen::MatrixXd w0 = lsq_rows(m);
+    Eigen::MatrixXd w = w0; // 3 x K
     Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
     double dw[3];
     for (int r = 0; r < 3; r++) dw[r] = kU * w.row(r).norm();
@@ -85,7 +86,7 @@ void training_trajectory_within_stated_bound(void **) {
             dw[r] += 3 * kU * w.row(r).norm() + 3 * kU * std::fabs(ge) * an +
                      g * an * kU * (std::fabs(tl[r]) + 4e-4);
         }
-        moved = std::fmax(moved, (w.row(0) - lsq_rows(m).row(0)).norm());
+        moved = std::fmax(moved, (w.row(0) - w0.row(0)).norm());
     }
     print_message("NLMS K %u: worst |y32 - y64| / stated bound = %.3f; weights moved by %.3g\n",
                   kK, worst, moved);
