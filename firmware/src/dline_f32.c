@@ -47,11 +47,63 @@ const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x)
     return win;
 }
 
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__)
+/*
+ * Host (x86-64 Linux) only: sixteen partial sums per output in two 8-lane
+ * vectors (lo lane m: taps j = m mod 16; hi lane m: j = m + 8 mod 16), enough
+ * independent add chains to cover a vector add's latency, folded to eight
+ * (s[m] + s[m+8]) and then reduced by the portable loop's tree. An AVX2
+ * clone is picked at run time (glibc ifunc); the default clone runs on any
+ * x86-64; both add in the same order, so every x86-64 host (and a QEMU guest
+ * without AVX2) gives bit-identical results. (AVX-512 measured slower here:
+ * every 64-byte load of the sliding window splits a cache line.) The board's
+ * portable loop uses eight partial sums; both stay within
+ * (ceil(K/8) + 4) u sum|w a|. FMA contraction is off everywhere.
+ */
+#include <string.h>
+typedef float plumb_v8sf __attribute__((vector_size(32)));
+#define PLUMB_DOT3_VECTOR 1
+__attribute__((target_clones("avx2", "default")))
+static uint32_t dot3_main(const float *w0, const float *w1, const float *w2, const float *a,
+                          uint32_t k, float s0[8], float s1[8], float s2[8])
+{
+    plumb_v8sf lo0 = {0}, lo1 = {0}, lo2 = {0}, hi0 = {0}, hi1 = {0}, hi2 = {0};
+    uint32_t j = 0;
+    for (; j + 16u <= k; j += 16u) {
+        plumb_v8sf x, y, c;
+        memcpy(&x, a + j, sizeof x);
+        memcpy(&y, a + j + 8u, sizeof y);
+        memcpy(&c, w0 + j, sizeof c);
+        lo0 += c * x;
+        memcpy(&c, w0 + j + 8u, sizeof c);
+        hi0 += c * y;
+        memcpy(&c, w1 + j, sizeof c);
+        lo1 += c * x;
+        memcpy(&c, w1 + j + 8u, sizeof c);
+        hi1 += c * y;
+        memcpy(&c, w2 + j, sizeof c);
+        lo2 += c * x;
+        memcpy(&c, w2 + j + 8u, sizeof c);
+        hi2 += c * y;
+    }
+    lo0 += hi0;
+    lo1 += hi1;
+    lo2 += hi2;
+    memcpy(s0, &lo0, sizeof lo0);
+    memcpy(s1, &lo1, sizeof lo1);
+    memcpy(s2, &lo2, sizeof lo2);
+    return j;
+}
+#endif
+
 void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
 {
     const float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
     float s0[8] = {0}, s1[8] = {0}, s2[8] = {0};
     uint32_t j = 0;
+#ifdef PLUMB_DOT3_VECTOR
+    j = dot3_main(w0, w1, w2, a, k, s0, s1, s2);
+#else
     for (; j + 8u <= k; j += 8u) {
         for (uint32_t m = 0; m < 8u; m++) {
             const float x = a[j + m];
@@ -60,11 +112,12 @@ void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
             s2[m] += w2[j + m] * x;
         }
     }
-    for (uint32_t m = 0; j < k; j++, m++) {
+#endif
+    for (; j < k; j++) { /* tail: tap j joins partial sum j mod 8 */
         const float x = a[j];
-        s0[m] += w0[j] * x;
-        s1[m] += w1[j] * x;
-        s2[m] += w2[j] * x;
+        s0[j & 7u] += w0[j] * x;
+        s1[j & 7u] += w1[j] * x;
+        s2[j & 7u] += w2[j] * x;
     }
     y[0] = ((s0[0] + s0[4]) + (s0[1] + s0[5])) + ((s0[2] + s0[6]) + (s0[3] + s0[7]));
     y[1] = ((s1[0] + s1[4]) + (s1[1] + s1[5])) + ((s1[2] + s1[6]) + (s1[3] + s1[7]));

@@ -63,7 +63,7 @@ typedef struct {
     plumb_adaline_config cfg;
     plumb_dline_f32 dl;
     plumb_osc_ref ref;
-    float w[3u * PLUMB_MAX_WINDOW]; /**< l_r | l_u | l_v, K each */
+    PLUMB_ALIGN64 float w[3u * PLUMB_MAX_WINDOW]; /**< l_r | l_u | l_v, K each */
     float mu, eps, tol;
     plumb_adaline_mode mode;
     uint32_t within;   /**< consecutive samples within tol */

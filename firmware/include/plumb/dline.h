@@ -21,7 +21,7 @@ extern "C" {
 #endif
 
 typedef struct {
-    float buf[2u * PLUMB_MAX_WINDOW];
+    PLUMB_ALIGN64 float buf[2u * PLUMB_MAX_WINDOW];
     uint32_t k;       /**< window length K */
     uint32_t pos;     /**< slot of the newest sample, 0..K-1 */
     uint32_t count;   /**< samples pushed since reset, saturating at K */
@@ -41,9 +41,9 @@ static inline int plumb_dline_f32_full(const plumb_dline_f32 *d)
 
 /**
  * The three dot products y[m] = sum_j w[m*K + j] * a[j], m = 0..2, in one
- * pass over a. Eight partial sums per output (fixed order, so the result is
- * the same on every target and with every compiler that keeps IEEE
- * semantics); error at most (K/8 + 3) u sum|w a| with u = 2^-24.
+ * pass over a. Eight partial sums per output in a fixed order (sixteen on an
+ * x86-64 host, vectorised, then folded to eight), then a pairwise tree;
+ * error at most (ceil(K/8) + 4) u sum|w a| with u = 2^-24 on every target.
  */
 void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3]);
 

@@ -53,7 +53,7 @@ typedef struct {
     plumb_lsq_design_info info;
     plumb_dline_f32 dl;
     plumb_osc_ref ref;
-    float coef[3u * PLUMB_MAX_WINDOW]; /**< l_r | l_u | l_v, K each */
+    PLUMB_ALIGN64 float coef[3u * PLUMB_MAX_WINDOW]; /**< l_r | l_u | l_v, K each */
 } plumb_lsq_f32;
 
 plumb_status plumb_lsq_f32_init(plumb_lsq_f32 *s, const plumb_lsq_config *cfg);

@@ -22,6 +22,13 @@
 extern "C" {
 #endif
 
+/** Alignment of the delay lines and coefficient arrays (vector loads). */
+#ifdef __cplusplus
+#define PLUMB_ALIGN64 alignas(64)
+#else
+#define PLUMB_ALIGN64 _Alignas(64)
+#endif
+
 /** Largest window K (delay-line length) any instance supports. Sizes every
  *  instance struct, so targets with little RAM set it lower (-D). */
 #ifndef PLUMB_MAX_WINDOW
