@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
-# The whole test suite: set up, build the host tree with ASan + UBSan and
-# -Werror, run every cmocka / Eigen / CLI test (ctest), then the Python tools'
-# tests (pytest) against the same build.
+# The whole test suite: set up, build the host tree twice (Debug with ASan +
+# UBSan, and the optimised Release build the demo and benchmarks use; both
+# -Werror), run every cmocka / Eigen / CLI test (ctest) on each, then the
+# Python tools' tests (pytest) against the Debug build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
-cmake --preset host-debug >/dev/null
-cmake --build --preset host-debug
-ctest --preset host-debug
+for preset in host-debug host-release; do
+  cmake --preset "$preset" >/dev/null
+  cmake --build --preset "$preset"
+  ctest --preset "$preset"
+done
 PLUMB_HOSTSIM="$PWD/build/host-debug/plumb-hostsim" .venv/bin/python -m pytest -q tools/tests

@@ -63,9 +63,14 @@ const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x)
 #include <string.h>
 typedef float plumb_v8sf __attribute__((vector_size(32)));
 #define PLUMB_DOT3_VECTOR 1
+/* External linkage: GCC 12 at -O3 otherwise rewrites a static
+ * target_clones function's signature behind its ifunc dispatcher (the
+ * arguments then land in the wrong places). */
+uint32_t plumb_dot3_x86(const float *w0, const float *w1, const float *w2, const float *a,
+                        uint32_t k, float s[3][8]);
 __attribute__((target_clones("avx2", "default")))
-static uint32_t dot3_main(const float *w0, const float *w1, const float *w2, const float *a,
-                          uint32_t k, float s0[8], float s1[8], float s2[8])
+uint32_t plumb_dot3_x86(const float *w0, const float *w1, const float *w2, const float *a,
+                        uint32_t k, float s[3][8])
 {
     plumb_v8sf lo0 = {0}, lo1 = {0}, lo2 = {0}, hi0 = {0}, hi1 = {0}, hi2 = {0};
     uint32_t j = 0;
@@ -89,9 +94,9 @@ static uint32_t dot3_main(const float *w0, const float *w1, const float *w2, con
     lo0 += hi0;
     lo1 += hi1;
     lo2 += hi2;
-    memcpy(s0, &lo0, sizeof lo0);
-    memcpy(s1, &lo1, sizeof lo1);
-    memcpy(s2, &lo2, sizeof lo2);
+    memcpy(s[0], &lo0, sizeof lo0);
+    memcpy(s[1], &lo1, sizeof lo1);
+    memcpy(s[2], &lo2, sizeof lo2);
     return j;
 }
 #endif
@@ -99,10 +104,11 @@ static uint32_t dot3_main(const float *w0, const float *w1, const float *w2, con
 void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
 {
     const float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
-    float s0[8] = {0}, s1[8] = {0}, s2[8] = {0};
+    float s[3][8] = {{0}};
+    float *s0 = s[0], *s1 = s[1], *s2 = s[2];
     uint32_t j = 0;
 #ifdef PLUMB_DOT3_VECTOR
-    j = dot3_main(w0, w1, w2, a, k, s0, s1, s2);
+    j = plumb_dot3_x86(w0, w1, w2, a, k, s);
 #else
     for (; j + 8u <= k; j += 8u) {
         for (uint32_t m = 0; m < 8u; m++) {
