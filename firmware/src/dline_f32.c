@@ -51,26 +51,48 @@ const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x)
 /*
  * Host (x86-64 Linux) only: sixteen partial sums per output in two 8-lane
  * vectors (lo lane m: taps j = m mod 16; hi lane m: j = m + 8 mod 16), enough
- * independent add chains to cover a vector add's latency, folded to eight
- * (s[m] + s[m+8]) and then reduced by the portable loop's tree. An AVX2
- * clone is picked at run time (glibc ifunc); the default clone runs on any
- * x86-64; both add in the same order, so every x86-64 host (and a QEMU guest
- * without AVX2) gives bit-identical results. (AVX-512 measured slower here:
- * every 64-byte load of the sliding window splits a cache line.) The board's
- * portable loop uses eight partial sums; both stay within
- * (ceil(K/8) + 4) u sum|w a|. FMA contraction is off everywhere.
+ * independent chains to cover the add latency, folded to eight
+ * (s[m] + s[m+8]) and reduced by the portable loop's tree. Picked at load
+ * time (glibc ifunc): with AVX2 and FMA, each product is fused with its add
+ * (one rounding instead of two: a little more accurate, and the loop becomes
+ * load-bound instead of add-bound); without them, separate multiply and add.
+ * The two differ in the last bits, so float32 estimates can differ between
+ * CPUs by rounding (the fixed-point variants are bit-exact everywhere). The
+ * board's portable loop uses eight partial sums. All stay within
+ * (ceil(K/8) + 4) u sum|w a| (u = 2^-24).
+ * (AVX-512 measured slower here: every 64-byte load of the sliding window
+ * splits a cache line.)
  */
+#include <immintrin.h>
 #include <string.h>
 typedef float plumb_v8sf __attribute__((vector_size(32)));
+typedef uint32_t (*plumb_dot3_fn)(const float *, const float *, const float *, const float *,
+                                  uint32_t, float (*)[8]);
 #define PLUMB_DOT3_VECTOR 1
-/* External linkage: GCC 12 at -O3 otherwise rewrites a static
- * target_clones function's signature behind its ifunc dispatcher (the
- * arguments then land in the wrong places). */
-uint32_t plumb_dot3_x86(const float *w0, const float *w1, const float *w2, const float *a,
-                        uint32_t k, float s[3][8]);
-__attribute__((target_clones("avx2", "default")))
-uint32_t plumb_dot3_x86(const float *w0, const float *w1, const float *w2, const float *a,
-                        uint32_t k, float s[3][8])
+
+__attribute__((target("avx2,fma"))) static uint32_t
+dot3_fma(const float *w0, const float *w1, const float *w2, const float *a, uint32_t k,
+         float s[3][8])
+{
+    __m256 lo0 = _mm256_setzero_ps(), lo1 = lo0, lo2 = lo0, hi0 = lo0, hi1 = lo0, hi2 = lo0;
+    uint32_t j = 0;
+    for (; j + 16u <= k; j += 16u) {
+        const __m256 x = _mm256_loadu_ps(a + j), y = _mm256_loadu_ps(a + j + 8u);
+        lo0 = _mm256_fmadd_ps(_mm256_loadu_ps(w0 + j), x, lo0);
+        hi0 = _mm256_fmadd_ps(_mm256_loadu_ps(w0 + j + 8u), y, hi0);
+        lo1 = _mm256_fmadd_ps(_mm256_loadu_ps(w1 + j), x, lo1);
+        hi1 = _mm256_fmadd_ps(_mm256_loadu_ps(w1 + j + 8u), y, hi1);
+        lo2 = _mm256_fmadd_ps(_mm256_loadu_ps(w2 + j), x, lo2);
+        hi2 = _mm256_fmadd_ps(_mm256_loadu_ps(w2 + j + 8u), y, hi2);
+    }
+    _mm256_storeu_ps(s[0], _mm256_add_ps(lo0, hi0));
+    _mm256_storeu_ps(s[1], _mm256_add_ps(lo1, hi1));
+    _mm256_storeu_ps(s[2], _mm256_add_ps(lo2, hi2));
+    return j;
+}
+
+static uint32_t dot3_plain(const float *w0, const float *w1, const float *w2, const float *a,
+                           uint32_t k, float s[3][8])
 {
     plumb_v8sf lo0 = {0}, lo1 = {0}, lo2 = {0}, hi0 = {0}, hi1 = {0}, hi2 = {0};
     uint32_t j = 0;
@@ -99,6 +121,21 @@ uint32_t plumb_dot3_x86(const float *w0, const float *w1, const float *w2, const
     memcpy(s[2], &lo2, sizeof lo2);
     return j;
 }
+
+/* The resolver runs once, at load time, during relocation: before the
+ * sanitizer runtimes exist, so it must not be instrumented. External
+ * linkage: GCC 12 at -O3 may otherwise rewrite a static multiversioned
+ * function's signature behind its dispatcher. */
+plumb_dot3_fn plumb_dot3_x86_resolve(void);
+__attribute__((no_sanitize_address, no_sanitize_undefined)) plumb_dot3_fn
+plumb_dot3_x86_resolve(void)
+{
+    __builtin_cpu_init();
+    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return dot3_fma;
+    return dot3_plain;
+}
+uint32_t plumb_dot3_x86(const float *w0, const float *w1, const float *w2, const float *a,
+                        uint32_t k, float s[3][8]) __attribute__((ifunc("plumb_dot3_x86_resolve")));
 #endif
 
 void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
