@@ -18,22 +18,23 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 include(cmake/PlumbWarnings.cmake)
 
 # --- firmware: target-independent estimators and application ---------------
-add_library(plumb_estimators STATIC
-  firmware/src/types.c
-  firmware/src/osc.c
-  firmware/src/dline_f32.c
-  firmware/src/lsq_design.c
-  firmware/src/lsq_f32.c
-  firmware/src/kf_f32.c
-  firmware/src/adaline_f32.c
-  firmware/src/spsc.c)
-target_include_directories(plumb_estimators PUBLIC firmware/include)
-target_compile_definitions(plumb_estimators PUBLIC PLUMB_MAX_WINDOW=${PLUMB_MAX_WINDOW}u)
-plumb_strict(plumb_estimators)
+set(PLUMB_ESTIMATOR_SOURCES)
+foreach(src types osc dline_f32 lsq_design lsq_f32 kf_f32 adaline_f32 spsc)
+  list(APPEND PLUMB_ESTIMATOR_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/firmware/src/${src}.c)
+endforeach()
 find_library(MATH_LIB m)
-if(MATH_LIB)
-  target_link_libraries(plumb_estimators PUBLIC ${MATH_LIB})
-endif()
+# plumb_estimator_library(NAME [DEFINITIONS...]): the estimators, optionally
+# with the dot product forced to one implementation (for the tests).
+function(plumb_estimator_library name)
+  add_library(${name} STATIC ${PLUMB_ESTIMATOR_SOURCES})
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/firmware/include)
+  target_compile_definitions(${name} PUBLIC PLUMB_MAX_WINDOW=${PLUMB_MAX_WINDOW}u PRIVATE ${ARGN})
+  plumb_strict(${name})
+  if(MATH_LIB)
+    target_link_libraries(${name} PUBLIC ${MATH_LIB})
+  endif()
+endfunction()
+plumb_estimator_library(plumb_estimators)
 
 add_library(plumb_app STATIC firmware/src/app.c)
 target_include_directories(plumb_app PUBLIC hal/include)

@@ -24,6 +24,26 @@ foreach(ref lsq kf nlms)
   add_test(NAME ref.${ref} COMMAND ref_${ref})
 endforeach()
 
+# The dot product's other implementations, which this CPU may not select:
+# the board's portable loop and the x86 vector loop without FMA.
+plumb_estimator_library(plumb_estimators_portable PLUMB_DOT3_PORTABLE)
+plumb_estimator_library(plumb_estimators_nofma PLUMB_DOT3_NO_FMA)
+foreach(variant portable nofma)
+  foreach(t dline lsq)
+    add_executable(test_${t}_${variant} unit/test_${t}.c)
+    target_link_libraries(test_${t}_${variant} PRIVATE plumb_estimators_${variant} PkgConfig::CMOCKA)
+    target_compile_definitions(test_${t}_${variant} PRIVATE PLUMB_VECTORS_DIR="${PLUMB_VECTORS_DIR}")
+    plumb_strict(test_${t}_${variant})
+    target_compile_options(test_${t}_${variant} PRIVATE -Wno-double-promotion)
+    add_test(NAME unit.${t}.${variant} COMMAND test_${t}_${variant})
+  endforeach()
+  add_executable(ref_lsq_${variant} ref/ref_lsq.cpp)
+  target_link_libraries(ref_lsq_${variant} PRIVATE plumb_estimators_${variant} Eigen3::Eigen PkgConfig::CMOCKA)
+  plumb_strict(ref_lsq_${variant})
+  target_compile_options(ref_lsq_${variant} PRIVATE -Wno-double-promotion)
+  add_test(NAME ref.lsq.${variant} COMMAND ref_lsq_${variant})
+endforeach()
+
 # The offline runner's command-line contract.
 add_test(NAME hostsim.cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/hostsim/test_cli.sh $<TARGET_FILE:plumb-hostsim>

@@ -47,7 +47,8 @@ const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x)
     return win;
 }
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__)
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__) && \
+    !defined(PLUMB_DOT3_PORTABLE)
 /*
  * Host (x86-64 Linux) only: sixteen partial sums per output in two 8-lane
  * vectors (lo lane m: taps j = m mod 16; hi lane m: j = m + 8 mod 16), enough
@@ -57,69 +58,96 @@ const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x)
  * (one rounding instead of two: a little more accurate, and the loop becomes
  * load-bound instead of add-bound); without them, separate multiply and add.
  * The two differ in the last bits, so float32 estimates can differ between
- * CPUs by rounding (the fixed-point variants are bit-exact everywhere). The
- * board's portable loop uses eight partial sums. All stay within
- * (ceil(K/8) + 4) u sum|w a| (u = 2^-24).
+ * CPUs by rounding (on one CPU they are deterministic). The board's portable
+ * loop uses eight partial sums. All stay within (ceil(K/8) + 4) u sum|w a|
+ * (u = 2^-24). The tail (K mod 16 taps) is folded into the eight sums and
+ * the same pairwise tree reduces them, in registers.
  * (AVX-512 measured slower here: every 64-byte load of the sliding window
  * splits a cache line.)
  */
 #include <immintrin.h>
 #include <string.h>
 typedef float plumb_v8sf __attribute__((vector_size(32)));
-typedef uint32_t (*plumb_dot3_fn)(const float *, const float *, const float *, const float *,
-                                  uint32_t, float (*)[8]);
-#define PLUMB_DOT3_VECTOR 1
+typedef void (*plumb_dot3_fn)(const float *, const float *, uint32_t, float *);
 
-__attribute__((target("avx2,fma"))) static uint32_t
-dot3_fma(const float *w0, const float *w1, const float *w2, const float *a, uint32_t k,
-         float s[3][8])
+static void dot3_finish(const float *w, const float *a, uint32_t k, uint32_t j, float s[3][8],
+                        float y[3]);
+
+/* ((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7)): the portable tree. */
+__attribute__((target("avx2,fma"))) static float hsum_tree(__m256 v)
 {
+    const __m128 h = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+    const __m128 u = _mm_hadd_ps(h, h);
+    return _mm_cvtss_f32(_mm_add_ss(u, _mm_shuffle_ps(u, u, 1)));
+}
+
+__attribute__((target("avx2,fma"), unused)) static void
+dot3_fma(const float *w, const float *a, uint32_t k, float y[3])
+{
+    const float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
     __m256 lo0 = _mm256_setzero_ps(), lo1 = lo0, lo2 = lo0, hi0 = lo0, hi1 = lo0, hi2 = lo0;
     uint32_t j = 0;
     for (; j + 16u <= k; j += 16u) {
-        const __m256 x = _mm256_loadu_ps(a + j), y = _mm256_loadu_ps(a + j + 8u);
+        const __m256 x = _mm256_loadu_ps(a + j), z = _mm256_loadu_ps(a + j + 8u);
         lo0 = _mm256_fmadd_ps(_mm256_loadu_ps(w0 + j), x, lo0);
-        hi0 = _mm256_fmadd_ps(_mm256_loadu_ps(w0 + j + 8u), y, hi0);
+        hi0 = _mm256_fmadd_ps(_mm256_loadu_ps(w0 + j + 8u), z, hi0);
         lo1 = _mm256_fmadd_ps(_mm256_loadu_ps(w1 + j), x, lo1);
-        hi1 = _mm256_fmadd_ps(_mm256_loadu_ps(w1 + j + 8u), y, hi1);
+        hi1 = _mm256_fmadd_ps(_mm256_loadu_ps(w1 + j + 8u), z, hi1);
         lo2 = _mm256_fmadd_ps(_mm256_loadu_ps(w2 + j), x, lo2);
-        hi2 = _mm256_fmadd_ps(_mm256_loadu_ps(w2 + j + 8u), y, hi2);
+        hi2 = _mm256_fmadd_ps(_mm256_loadu_ps(w2 + j + 8u), z, hi2);
     }
-    _mm256_storeu_ps(s[0], _mm256_add_ps(lo0, hi0));
-    _mm256_storeu_ps(s[1], _mm256_add_ps(lo1, hi1));
-    _mm256_storeu_ps(s[2], _mm256_add_ps(lo2, hi2));
-    return j;
+    __m256 v0 = _mm256_add_ps(lo0, hi0), v1 = _mm256_add_ps(lo1, hi1), v2 = _mm256_add_ps(lo2, hi2);
+    /* tail: tap j joins partial sum j mod 8 (j0 is a multiple of 16) */
+    if (j + 8u <= k) {
+        const __m256 x = _mm256_loadu_ps(a + j);
+        v0 = _mm256_fmadd_ps(_mm256_loadu_ps(w0 + j), x, v0);
+        v1 = _mm256_fmadd_ps(_mm256_loadu_ps(w1 + j), x, v1);
+        v2 = _mm256_fmadd_ps(_mm256_loadu_ps(w2 + j), x, v2);
+        j += 8u;
+    }
+    if (j < k) { /* masked: unused lanes add 0 * 0 */
+        const __m256i m = _mm256_cmpgt_epi32(_mm256_set1_epi32((int)(k - j)),
+                                             _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+        const __m256 x = _mm256_maskload_ps(a + j, m);
+        v0 = _mm256_fmadd_ps(_mm256_maskload_ps(w0 + j, m), x, v0);
+        v1 = _mm256_fmadd_ps(_mm256_maskload_ps(w1 + j, m), x, v1);
+        v2 = _mm256_fmadd_ps(_mm256_maskload_ps(w2 + j, m), x, v2);
+    }
+    y[0] = hsum_tree(v0);
+    y[1] = hsum_tree(v1);
+    y[2] = hsum_tree(v2);
 }
 
-static uint32_t dot3_plain(const float *w0, const float *w1, const float *w2, const float *a,
-                           uint32_t k, float s[3][8])
+static void dot3_plain(const float *w, const float *a, uint32_t k, float y[3])
 {
+    const float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
     plumb_v8sf lo0 = {0}, lo1 = {0}, lo2 = {0}, hi0 = {0}, hi1 = {0}, hi2 = {0};
     uint32_t j = 0;
     for (; j + 16u <= k; j += 16u) {
-        plumb_v8sf x, y, c;
+        plumb_v8sf x, z, c;
         memcpy(&x, a + j, sizeof x);
-        memcpy(&y, a + j + 8u, sizeof y);
+        memcpy(&z, a + j + 8u, sizeof z);
         memcpy(&c, w0 + j, sizeof c);
         lo0 += c * x;
         memcpy(&c, w0 + j + 8u, sizeof c);
-        hi0 += c * y;
+        hi0 += c * z;
         memcpy(&c, w1 + j, sizeof c);
         lo1 += c * x;
         memcpy(&c, w1 + j + 8u, sizeof c);
-        hi1 += c * y;
+        hi1 += c * z;
         memcpy(&c, w2 + j, sizeof c);
         lo2 += c * x;
         memcpy(&c, w2 + j + 8u, sizeof c);
-        hi2 += c * y;
+        hi2 += c * z;
     }
     lo0 += hi0;
     lo1 += hi1;
     lo2 += hi2;
+    float s[3][8];
     memcpy(s[0], &lo0, sizeof lo0);
     memcpy(s[1], &lo1, sizeof lo1);
     memcpy(s[2], &lo2, sizeof lo2);
-    return j;
+    dot3_finish(w, a, k, j, s, y);
 }
 
 /* The resolver runs once, at load time, during relocation: before the
@@ -131,38 +159,45 @@ __attribute__((no_sanitize_address, no_sanitize_undefined)) plumb_dot3_fn
 plumb_dot3_x86_resolve(void)
 {
     __builtin_cpu_init();
+#ifndef PLUMB_DOT3_NO_FMA /* tests build without it to cover the other path */
     if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return dot3_fma;
+#endif
     return dot3_plain;
 }
-uint32_t plumb_dot3_x86(const float *w0, const float *w1, const float *w2, const float *a,
-                        uint32_t k, float s[3][8]) __attribute__((ifunc("plumb_dot3_x86_resolve")));
-#endif
+void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
+    __attribute__((ifunc("plumb_dot3_x86_resolve")));
+
+#else /* portable: the board */
+
+static void dot3_finish(const float *w, const float *a, uint32_t k, uint32_t j, float s[3][8],
+                        float y[3]);
 
 void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
 {
     const float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
     float s[3][8] = {{0}};
-    float *s0 = s[0], *s1 = s[1], *s2 = s[2];
     uint32_t j = 0;
-#ifdef PLUMB_DOT3_VECTOR
-    j = plumb_dot3_x86(w0, w1, w2, a, k, s);
-#else
     for (; j + 8u <= k; j += 8u) {
         for (uint32_t m = 0; m < 8u; m++) {
             const float x = a[j + m];
-            s0[m] += w0[j + m] * x;
-            s1[m] += w1[j + m] * x;
-            s2[m] += w2[j + m] * x;
+            s[0][m] += w0[j + m] * x;
+            s[1][m] += w1[j + m] * x;
+            s[2][m] += w2[j + m] * x;
         }
     }
+    dot3_finish(w, a, k, j, s, y);
+}
 #endif
-    for (; j < k; j++) { /* tail: tap j joins partial sum j mod 8 */
+
+/* Tail from tap j (tap j joins partial sum j mod 8), then the tree. */
+static void dot3_finish(const float *w, const float *a, uint32_t k, uint32_t j, float s[3][8],
+                        float y[3])
+{
+    for (; j < k; j++) {
         const float x = a[j];
-        s0[j & 7u] += w0[j] * x;
-        s1[j & 7u] += w1[j] * x;
-        s2[j & 7u] += w2[j] * x;
+        for (uint32_t r = 0; r < 3u; r++) s[r][j & 7u] += w[r * k + j] * x;
     }
-    y[0] = ((s0[0] + s0[4]) + (s0[1] + s0[5])) + ((s0[2] + s0[6]) + (s0[3] + s0[7]));
-    y[1] = ((s1[0] + s1[4]) + (s1[1] + s1[5])) + ((s1[2] + s1[6]) + (s1[3] + s1[7]));
-    y[2] = ((s2[0] + s2[4]) + (s2[1] + s2[5])) + ((s2[2] + s2[6]) + (s2[3] + s2[7]));
+    for (uint32_t r = 0; r < 3u; r++)
+        y[r] = ((s[r][0] + s[r][4]) + (s[r][1] + s[r][5])) +
+               ((s[r][2] + s[r][6]) + (s[r][3] + s[r][7]));
 }

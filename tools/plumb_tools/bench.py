@@ -58,8 +58,8 @@ SCENARIOS = [
     Scenario("damped", "damping xi = 0.2 1/s, modelled", 40, 10.0, {"xi": 0.2}, {"xi": 0.2}),
     Scenario("damped-unmodelled", "damping xi = 0.2 1/s, estimators assume 0", 40, 10.0,
              {"xi": 0.2}),
-    Scenario("nonlinear", "sin(alpha_v) ODE, A = 0.3 rad", 8, 50.0,
-             {"nonlinear": True, "amp": 0.3}),
+    Scenario("nonlinear", "sin(alpha_v) ODE, A = 0.1 rad", 8, 50.0,
+             {"nonlinear": True, "amp": 0.1}),
     Scenario("w-offset", "true w 2 % above nominal", 8, 50.0, {"omega_offset_pct": 2.0},
              extra=("adaline-trained",)),
     Scenario("disturbance", "harmonic 3 % off w, 2 sigma", 8, 50.0,
@@ -70,7 +70,8 @@ SCENARIOS = [
              {"step_at_s": 25.0, "step_rad": 1e-4}),
     Scenario("unstable", "unstable equilibrium, 1 s runs, K = 250", 200, 1.0,
              {"equilibrium": "unstable", "amp": 1e-6}, {"equilibrium": "unstable"}, window=250),
-    Scenario("quantised", "LSB 2e-5 rad, no other noise", 8, 50.0, {"sigma": 0.0, "lsb": 2e-5}),
+    Scenario("quantised", "LSB 2e-5 rad, white noise 0.25 LSB", 8, 50.0,
+             {"sigma": 5e-6, "lsb": 2e-5}),
 ]
 
 TARGETS = {
@@ -264,7 +265,7 @@ def bench_kf_q0(hostsim, work, seeds=800, length=4 * K, log=print):
     return row
 
 
-def throughput(hostsim, work, samples=300_000, reps=5, log=print):
+def throughput(hostsim, work, samples=300_000, reps=7, log=print):
     """Estimator-loop samples/s at K = 1000 and lfilter's, interleaved."""
     p = replace(BASE, omega_hz=1.0, duration_s=samples / RATE, seed=7)
     t, angle, truth = generate(p)

@@ -72,49 +72,57 @@ def from_amplitudes(ac, as_, th, equilibrium):
 
 
 def oscillation(p: SignalParams, t: np.ndarray):
-    """alpha_v(t) and the truth (alpha_c, alpha_s)(t)."""
+    """alpha_v(t) and the truth (alpha_c, alpha_s)(t).
+
+    The truth amplitudes are referenced to the recording's *nominal* model
+    (omega_hz and xi: what an estimator is configured with), so that
+    alpha_v(t) = alpha_c(t) cos(w1 t) + alpha_s(t) sin(w1 t) holds with the
+    nominal w1 at every t. When the true frequency differs (w-offset, drift,
+    the amplitude-dependent frequency of the sin ODE) they rotate slowly at
+    the difference; alpha_r is unaffected.
+    """
     stable = p.equilibrium == "stable"
     if p.equilibrium not in ("stable", "unstable"):
         raise ValueError("equilibrium must be stable or unstable")
-    w0 = TWO_PI * p.omega_hz * (1.0 + p.omega_offset_pct / 100.0)
-    if stable and p.xi >= w0:
+    w_nom = TWO_PI * p.omega_hz
+    w0 = w_nom * (1.0 + p.omega_offset_pct / 100.0)
+    if stable and (p.xi >= w0 or p.xi >= w_nom):
         raise ValueError("xi must be below w for the stable equilibrium")
     phi = np.deg2rad(p.phase_deg)
     ac0, as0 = p.amp * np.sin(phi), p.amp * np.cos(phi)
     drift = p.omega_drift_pct_per_s / 100.0
+    w1_0 = w1_of(w0, p.xi, p.equilibrium)
 
     if not p.nonlinear and drift == 0.0:
-        # Closed form of the linear ODE.
-        w1 = w1_of(w0, p.xi, p.equilibrium)
-        th = w1 * t
+        # Closed form of the linear ODE: the state (x, x').
         d = np.exp(-p.xi * t)
-        ac, as_ = d * ac0, d * as0
-        u, _ = from_amplitudes(ac, as_, th, p.equilibrium)
-        return u, ac, as_
+        if stable:
+            c, s = np.cos(w1_0 * t), np.sin(w1_0 * t)
+            x = d * (ac0 * c + as0 * s)
+            xd = d * (w1_0 * (as0 * c - ac0 * s)) - p.xi * x
+        else:
+            c, s = np.cosh(w1_0 * t), np.sinh(w1_0 * t)
+            x = d * (ac0 * c + as0 * s)
+            xd = d * (w1_0 * (ac0 * s + as0 * c)) - p.xi * x
+    else:
+        def w_of(tt):
+            return w0 * (1.0 + drift * tt)
 
-    def w_of(tt):
-        return w0 * (1.0 + drift * tt)
+        sgn = -1.0 if stable else 1.0
 
-    sgn = -1.0 if stable else 1.0
+        def rhs(tt, y):
+            w = w_of(tt)
+            f = np.sin(y[0]) if p.nonlinear else y[0]
+            return [y[1], -2.0 * p.xi * y[1] + sgn * w * w * f]
 
-    def rhs(tt, y):
-        w = w_of(tt)
-        f = np.sin(y[0]) if p.nonlinear else y[0]
-        return [y[1], -2.0 * p.xi * y[1] + sgn * w * w * f]
-
-    w1_0 = w1_of(w0, p.xi, p.equilibrium)
-    y0 = [ac0, w1_0 * as0 - p.xi * ac0]
-    sol = solve_ivp(rhs, (t[0], t[-1]), y0, method="DOP853", t_eval=t,
-                    rtol=1e-12, atol=1e-15 * max(p.amp, 1e-12))
-    if not sol.success:
-        raise RuntimeError(f"ODE integration failed: {sol.message}")
-    x, xd = sol.y
-    w1 = w1_of(w_of(t), p.xi, p.equilibrium)
-    # th = integral of w1 dt (trapezoid on the sample grid; w1 is smooth).
-    th = np.concatenate(([0.0], np.cumsum(0.5 * (w1[1:] + w1[:-1]) * np.diff(t))))
-    th += w1[0] * t[0]
-    v = (xd + p.xi * x) / w1
-    ac, as_ = to_amplitudes(x, v, th, p.equilibrium)
+        y0 = [ac0, w1_0 * as0 - p.xi * ac0]
+        sol = solve_ivp(rhs, (t[0], t[-1]), y0, method="DOP853", t_eval=t,
+                        rtol=1e-12, atol=1e-15 * max(p.amp, 1e-12))
+        if not sol.success:
+            raise RuntimeError(f"ODE integration failed: {sol.message}")
+        x, xd = sol.y
+    w1n = w1_of(w_nom, p.xi, p.equilibrium)
+    ac, as_ = to_amplitudes(x, (xd + p.xi * x) / w1n, w1n * t, p.equilibrium)
     return x, ac, as_
 
 

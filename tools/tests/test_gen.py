@@ -91,3 +91,16 @@ def test_quantisation_and_step():
     p = gen.scenario_params("step", duration_s=2.0)
     _, _, truth = generate(p)
     assert truth[999, 0] == pytest.approx(1e-3) and truth[1000, 0] == pytest.approx(1.1e-3)
+
+
+def test_truth_is_referenced_to_the_nominal_frequency():
+    """w 2 % off: alpha_v = ac cos(w t) + as sin(w t) with the nominal w at
+    every t, the amplitudes rotate at the 2 % difference, modulus kept."""
+    p = SignalParams(duration_s=2.0, omega_offset_pct=2.0, sigma=0.0)
+    t = np.arange(2000) / 1000.0
+    x, ac, as_ = oscillation(p, t)
+    w = 2 * np.pi * p.omega_hz
+    np.testing.assert_allclose(ac * np.cos(w * t) + as_ * np.sin(w * t), x, atol=1e-15)
+    np.testing.assert_allclose(np.hypot(ac, as_), p.amp, rtol=2.5e-2)
+    rot = np.unwrap(np.arctan2(as_, ac))
+    assert abs((rot[-1] - rot[0]) / (t[-1] - t[0]) + 0.02 * w) < 0.002 * w

@@ -50,3 +50,19 @@ def test_runner_reports_bad_input(tmp_path):
                         "--estimator", "kf", "--omega-hz", "1", "--sigma", "1e-5"],
                        capture_output=True, text=True)
     assert p.returncode == 3 and "bad.csv:3:" in p.stderr
+
+
+@needs
+def test_bench_smoke(tmp_path):
+    """The benchmark runs end to end on a small subset and writes its files."""
+    from plumb_tools import bench
+    assert bench.main(["--quick", "--scenarios", "ideal,step", "--no-throughput",
+                       "--hostsim", HOSTSIM, "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "bench.md").read_text()
+    assert "| ideal | lsq |" in md and "| ideal | kf-q0 |" in md and "| step | kf |" in md
+    assert (tmp_path / "bench.png").stat().st_size > 10000
+    import json
+    rows = json.loads((tmp_path / "bench.json").read_text())["rows"]
+    lsq = next(r for r in rows if r["scenario"] == "ideal" and r["estimator"] == "lsq")
+    assert 0.7 < lsq["eff"] < 1.3 and lsq["num_ratio"] < 0.1
+    assert next(r for r in rows if r["scenario"] == "step" and r["estimator"] == "lsq")["settle_s"] < 1.0
