@@ -54,23 +54,23 @@ class Scenario:
 
 
 SCENARIOS = [
-    Scenario("ideal", "ideal model", 8, 50.0),
-    Scenario("damped", "damping xi = 0.2 1/s, modelled", 40, 10.0, {"xi": 0.2}, {"xi": 0.2}),
-    Scenario("damped-unmodelled", "damping xi = 0.2 1/s, estimators assume 0", 40, 10.0,
+    Scenario("ideal", "ideal model", 10, 50.0),
+    Scenario("damped", "damping xi = 0.2 1/s, modelled", 50, 10.0, {"xi": 0.2}, {"xi": 0.2}),
+    Scenario("damped-unmodelled", "damping xi = 0.2 1/s, estimators assume 0", 50, 10.0,
              {"xi": 0.2}),
-    Scenario("nonlinear", "sin(alpha_v) ODE, A = 0.1 rad", 8, 50.0,
+    Scenario("nonlinear", "sin(alpha_v) ODE, A = 0.1 rad", 10, 50.0,
              {"nonlinear": True, "amp": 0.1}),
-    Scenario("w-offset", "true w 2 % above nominal", 8, 50.0, {"omega_offset_pct": 2.0},
+    Scenario("w-offset", "true w 2 % above nominal", 10, 50.0, {"omega_offset_pct": 2.0},
              extra=("adaline-trained",)),
-    Scenario("disturbance", "harmonic 3 % off w, 2 sigma", 8, 50.0,
+    Scenario("disturbance", "harmonic 3 % off w, 2 sigma", 10, 50.0,
              {"dist_amp": 2e-5, "dist_hz": F0 * 1.03}),
-    Scenario("drift", "alpha_r 1e-6 rad/s, w +3 % over 50 s", 8, 50.0,
+    Scenario("drift", "alpha_r 1e-6 rad/s, w +3 % over 50 s", 10, 50.0,
              {"alpha_r_drift": 1e-6, "omega_drift_pct_per_s": 0.06}, extra=("adaline-trained",)),
-    Scenario("step", "alpha_r step +1e-4 rad at 25 s", 8, 50.0,
+    Scenario("step", "alpha_r step +1e-4 rad at 25 s", 10, 50.0,
              {"step_at_s": 25.0, "step_rad": 1e-4}),
-    Scenario("unstable", "unstable equilibrium, 1 s runs, K = 250", 200, 1.0,
+    Scenario("unstable", "unstable equilibrium, 1 s runs, K = 250", 250, 1.0,
              {"equilibrium": "unstable", "amp": 1e-6}, {"equilibrium": "unstable"}, window=250),
-    Scenario("quantised", "LSB 2e-5 rad, white noise 0.25 LSB", 8, 50.0,
+    Scenario("quantised", "LSB 2e-5 rad, white noise 0.25 LSB", 10, 50.0,
              {"sigma": 5e-6, "lsb": 2e-5}),
 ]
 
@@ -200,7 +200,8 @@ def bench_scenario(hostsim, sc: Scenario, work, seeds_scale=1.0, num_limit=20000
             row.update(rms=float(np.sqrt(ms)), eff=np.sqrt(ms) / bound, eff_lo=lo / bound,
                        eff_hi=hi / bound, n=len(e))
             if n == "kf":
-                row["note"] = "default Q (memory K); window ends are not independent for it"
+                row["note"] = ("default Q (memory about K samples): its errors at window ends are "
+                               "correlated, so its interval is only indicative")
             if n == "adaline-trained":
                 row["note"] = "NLMS on the truth until the stopping rule; scored after"
         if b4:
@@ -217,7 +218,7 @@ def bench_scenario(hostsim, sc: Scenario, work, seeds_scale=1.0, num_limit=20000
     return rows
 
 
-def bench_kf_q0(hostsim, work, seeds=800, length=4 * K, log=print):
+def bench_kf_q0(hostsim, work, seeds=1000, length=4 * K, log=print):
     """The source method (Q = 0): efficiency against the bound for all the
     samples it has seen, at several checkpoints, over independent runs."""
     sc = Scenario("ideal", "ideal model", seeds, length / RATE)
@@ -255,7 +256,8 @@ def bench_kf_q0(hostsim, work, seeds=800, length=4 * K, log=print):
     worst = max(effs, key=lambda r: r["eff"])
     bound = crb_alpha_r(SIGMA, K, 1 / RATE, w)
     row = {"scenario": "ideal", "what": "ideal model", "estimator": "kf-q0", "bound": worst["bound"],
-           "target": TARGETS[("ideal", "kf-q0")], "rms": None, "eff": worst["eff"],
+           "target": TARGETS[("ideal", "kf-q0")], "rms": worst["eff"] * worst["bound"],
+           "eff": worst["eff"],
            "eff_lo": worst["lo"], "eff_hi": worst["hi"], "n": seeds, "checkpoints": effs,
            "num_rms": num[0], "num_max": num[1], "num_ratio": num[0] / bound,
            "note": "Q = 0, worst over n = " + ", ".join(str(c) for c in checkpoints) +
@@ -313,7 +315,8 @@ def markdown(rows, tp, meta):
         "Cramer-Rao bound of alpha_r for the window, w known (bound4: w unknown too). "
         "Efficiency = RMS error / bound over disjoint windows (independent), 95 % chi-square "
         "interval. Numerical error: float32 firmware vs float64 reference on the same samples "
-        "(first seed, first 20000 samples), RMS, in bounds.",
+        "(first seed, first 20000 samples), RMS, in bounds. A Kalman filter efficiency below 1 "
+        "means its memory is longer than the window the bound is for.",
         "",
         "| scenario | estimator | RMS err, rad | bound, rad | bound4, rad | efficiency [95 %] | "
         "target | settling, s | float32 err / bound (target <= 0.1) | n |",
@@ -323,7 +326,7 @@ def markdown(rows, tp, meta):
         lines.append(
             f"| {r['scenario']} | {r['estimator']} | {fmt(r['rms'], '.3g')} | {r['bound']:.3g} | "
             f"{fmt(r.get('bound4'), '.3g')} | {r['eff']:.3f} [{r['eff_lo']:.3f}, {r['eff_hi']:.3f}] | "
-            f"{fmt(r['target'], '<=.2f') if r['target'] else '-'} | {fmt(r.get('settle_s'), '.2f')} | "
+            f"{'<= ' + format(r['target'], '.2f') if r['target'] else '-'} | {fmt(r.get('settle_s'), '.2f')} | "
             f"{fmt(r.get('num_ratio'), '.2e')} | {r['n']} |")
     lines += ["", "Scenarios: " + "; ".join(f"**{s.name}**: {s.what}" for s in SCENARIOS) + "."]
     notes = sorted({f"{r['estimator']}: {r['note']}" for r in rows if r.get("note")})
@@ -418,7 +421,7 @@ def main(argv=None) -> int:
                 log(f"scenario {sc.name} ...")
                 rows += bench_scenario(hostsim, sc, work, 0.1 if a.quick else 1.0, log=log)
                 if sc.name == "ideal":
-                    rows.append(bench_kf_q0(hostsim, work, 80 if a.quick else 800, log=log))
+                    rows.append(bench_kf_q0(hostsim, work, 100 if a.quick else 1000, log=log))
             if not a.no_throughput:
                 log("throughput ...")
                 tp = throughput(hostsim, work, 100_000 if a.quick else 300_000, log=log)
