@@ -36,6 +36,11 @@ function(plumb_estimator_library name)
 endfunction()
 plumb_estimator_library(plumb_estimators)
 
+# CAN codec generated from tools/plumb.dbc (python -m plumb_tools.codegen).
+add_library(plumb_can STATIC firmware/src/gen/plumb_can.c)
+target_include_directories(plumb_can PUBLIC firmware/include PRIVATE firmware/include/plumb/gen)
+plumb_strict(plumb_can)
+
 add_library(plumb_app STATIC firmware/src/app.c)
 target_include_directories(plumb_app PUBLIC hal/include)
 target_link_libraries(plumb_app PUBLIC plumb_estimators)

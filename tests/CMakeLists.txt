@@ -15,6 +15,15 @@ foreach(mod types osc dline lsq kf adaline spsc app)
   add_test(NAME unit.${mod} COMMAND test_${mod})
 endforeach()
 
+# The generated CAN codec against cantools' vectors.
+add_executable(test_proto unit/test_proto.c)
+target_include_directories(test_proto PRIVATE unit)
+target_link_libraries(test_proto PRIVATE plumb_can PkgConfig::CMOCKA)
+target_compile_definitions(test_proto PRIVATE PLUMB_VECTORS_DIR="${PLUMB_VECTORS_DIR}"
+  _POSIX_C_SOURCE=200809L)
+plumb_strict(test_proto)
+add_test(NAME unit.proto COMMAND test_proto)
+
 # float64 Eigen references held against the C float32 estimators.
 foreach(ref lsq kf nlms)
   add_executable(ref_${ref} ref/ref_${ref}.cpp)

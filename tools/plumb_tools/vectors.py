@@ -53,18 +53,27 @@ def read_cases(path):
     return cases
 
 
-def main(argv=None):
+def write_vector_file(argv, doc: str, lines_of) -> int:
+    """CLI of the vector writers: one argument, the file; --help prints doc."""
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1 or argv[0] in ("-h", "--help"):
-        print(__doc__)
+        print(doc)
         return 0 if argv and argv[0] in ("-h", "--help") else 2
+    with open(argv[0], "w") as f:
+        f.write("\n".join(lines_of()) + "\n")
+    return 0
+
+
+def _lsq_lines():
     lines = ["# Least-squares coefficient vectors (numpy pinv). Regenerate with:",
              "#   python -m plumb_tools.vectors tests/vectors/lsq_cases.txt"]
     for c in CASES:
         lines += case_lines(*c)
-    with open(argv[0], "w") as f:
-        f.write("\n".join(lines) + "\n")
-    return 0
+    return lines
+
+
+def main(argv=None):
+    return write_vector_file(argv, __doc__, _lsq_lines)
 
 
 if __name__ == "__main__":
