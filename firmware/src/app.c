@@ -21,6 +21,7 @@ plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
     if (plumb_estimator_name(cfg->estimator) == NULL) return PLUMB_ERR_ESTIMATOR;
     if (!isfinite(cfg->scale_mps2_per_rad) || !isfinite(cfg->null_rad))
         return PLUMB_ERR_SCALE;
+    if (!isfinite(cfg->lsb_rad) || cfg->lsb_rad <= 0.0) return PLUMB_ERR_LSB;
     plumb_status st = plumb_kf_f32_init(&app->kf, &cfg->kf);
     if (st == PLUMB_OK) st = plumb_lsq_f32_init(&app->lsq, &cfg->lsq);
     if (st == PLUMB_OK) st = plumb_adaline_f32_init(&app->adaline, &cfg->adaline);
@@ -28,6 +29,7 @@ plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
     app->cfg = *cfg;
     app->scale = (float)cfg->scale_mps2_per_rad;
     app->null_rad = (float)cfg->null_rad;
+    app->lsb_rad = (float)cfg->lsb_rad;
     atomic_store(&app->target_full, 0);
     plumb_spsc_init(&app->queue);
     app->cnt = (plumb_app_counters){0};
@@ -46,8 +48,9 @@ plumb_status plumb_app_select(plumb_app *app, plumb_estimator_id id)
     return PLUMB_OK;
 }
 
-void plumb_app_set_target(plumb_app *app, const float target[3])
+void plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq)
 {
+    app->target_seq = seq;
     app->target[0] = target[0];
     app->target[1] = target[1];
     app->target[2] = target[2];
@@ -66,18 +69,20 @@ void plumb_app_sample_isr(plumb_app *app)
     }
     const float *target = NULL;
     if (atomic_load_explicit(&app->target_full, memory_order_acquire)) {
-        target = app->target;
+        /* a target is for the sample with its sequence number (16 bits on CAN) */
+        if ((uint16_t)app->target_seq == (uint16_t)in.seq) target = app->target;
         atomic_store_explicit(&app->target_full, 0, memory_order_relaxed);
     }
+    const float angle = in.is_code ? (float)in.code * app->lsb_rad : in.angle_rad;
     plumb_record r;
     r.seq = in.seq;
     r.estimator = (uint8_t)app->cfg.estimator;
-    r.angle = in.angle_rad;
+    r.angle = angle;
     switch (app->cfg.estimator) {
-    case PLUMB_ESTIMATOR_KF: plumb_kf_f32_step(&app->kf, in.angle_rad, &r.est); break;
-    case PLUMB_ESTIMATOR_LSQ: plumb_lsq_f32_step(&app->lsq, in.angle_rad, &r.est); break;
+    case PLUMB_ESTIMATOR_KF: plumb_kf_f32_step(&app->kf, angle, &r.est); break;
+    case PLUMB_ESTIMATOR_LSQ: plumb_lsq_f32_step(&app->lsq, angle, &r.est); break;
     case PLUMB_ESTIMATOR_ADALINE:
-        plumb_adaline_f32_step(&app->adaline, in.angle_rad, target, &r.est);
+        plumb_adaline_f32_step(&app->adaline, angle, target, &r.est);
         break;
     }
     r.accel_mps2 = app->scale * (r.est.alpha_r - app->null_rad);

@@ -30,6 +30,7 @@ const char *plumb_status_str(plumb_status s)
     case PLUMB_ERR_SIZE: return "buffer size does not match 3*K";
     case PLUMB_ERR_VALUE: return "value not finite";
     case PLUMB_ERR_VALID: return "validity threshold not finite or <= 0";
+    case PLUMB_ERR_LSB: return "ADC lsb_rad not finite or <= 0";
     }
     return "unknown status";
 }

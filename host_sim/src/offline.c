@@ -62,6 +62,10 @@ static const char offline_usage[] =
     "  --hold N            samples within tolerance to stop (default K)\n"
     "  --train             train on the truth columns until the stopping rule\n"
     "Output:\n"
+    "  --lsb-rad L         quantise angle_rad to signed 24-bit ADC codes,\n"
+    "                      code = floor(angle/L + 0.5) saturated to +-2^23, and feed\n"
+    "                      the codes (as the CAN simulator does); default: feed\n"
+    "                      angle_rad as it is\n"
     "  --scale S           scale factor, m/s^2 per rad (default 1)\n"
     "  --null A0           null alpha_0, rad (default 0)\n"
     "  --stats             print throughput (samples/s) to stderr\n"
@@ -152,7 +156,7 @@ int hostsim_offline(int argc, char **argv)
 {
     enum { O_INPUT = 256, O_OUTPUT, O_EST, O_OMEGA, O_SIGMA, O_WINDOW, O_XI, O_FORM, O_EQ,
            O_QR, O_QV, O_X0, O_P0, O_MU, O_EPS, O_TOL, O_HOLD, O_TRAIN, O_SCALE, O_NULL,
-           O_STATS, O_HELP };
+           O_STATS, O_HELP, O_LSB };
     static const struct option opts[] = {
         {"input", required_argument, 0, O_INPUT},   {"output", required_argument, 0, O_OUTPUT},
         {"estimator", required_argument, 0, O_EST}, {"omega-hz", required_argument, 0, O_OMEGA},
@@ -165,10 +169,11 @@ int hostsim_offline(int argc, char **argv)
         {"hold", required_argument, 0, O_HOLD},     {"train", no_argument, 0, O_TRAIN},
         {"scale", required_argument, 0, O_SCALE},   {"null", required_argument, 0, O_NULL},
         {"stats", no_argument, 0, O_STATS},         {"help", no_argument, 0, O_HELP},
+        {"lsb-rad", required_argument, 0, O_LSB},
         {0, 0, 0, 0}};
     const char *input = NULL, *output = NULL, *est = NULL;
     double omega_hz = NAN, sigma = NAN, xi = 0.0, qr = NAN, qv = NAN, mu = NAN, eps = NAN,
-           tol = NAN, scale = 1.0, null_rad = 0.0, hold_d = NAN, window_d = NAN;
+           tol = NAN, scale = 1.0, null_rad = 0.0, hold_d = NAN, window_d = NAN, lsb = NAN;
     double x0[3] = {0, 0, 0}, p0[3] = {NAN, NAN, NAN};
     int form = 1, train = 0, stats = 0, have_p0 = 0;
     plumb_equilibrium eq = PLUMB_EQ_STABLE;
@@ -193,6 +198,7 @@ int hostsim_offline(int argc, char **argv)
         case O_HOLD: dst = &hold_d; break;
         case O_SCALE: dst = &scale; break;
         case O_NULL: dst = &null_rad; break;
+        case O_LSB: dst = &lsb; break;
         case O_FORM:
             if (!strcmp(optarg, "1")) form = 1;
             else if (!strcmp(optarg, "2")) form = 2;
@@ -232,6 +238,7 @@ int hostsim_offline(int argc, char **argv)
     if (isnan(omega_hz)) return usage_error("%s", "--omega-hz is required");
     if (isnan(sigma)) return usage_error("%s", "--sigma is required");
     if (isnan(qr) != isnan(qv)) return usage_error("%s", "--q-r and --q-v go together");
+    if (!isnan(lsb) && !(lsb > 0.0)) return usage_error("%s", "--lsb-rad must be > 0");
     if (train && id != PLUMB_ESTIMATOR_ADALINE)
         return usage_error("%s", "--train applies to --estimator adaline only");
     if (!isnan(window_d) && (window_d != floor(window_d) || window_d < 1 || window_d > 1e9))
@@ -269,6 +276,7 @@ int hostsim_offline(int argc, char **argv)
     cfg.estimator = id;
     cfg.scale_mps2_per_rad = scale;
     cfg.null_rad = null_rad;
+    cfg.lsb_rad = isnan(lsb) ? 1e-8 : lsb;
     plumb_kf_config_default(&cfg.kf, &m, form == 2 ? PLUMB_KF_FORM_ODE : PLUMB_KF_FORM_QUADRATURE,
                             sigma, k);
     const double w1 = (plumb_model_validate(&m) == PLUMB_OK) ? plumb_model_w1(&m) : 1.0;
@@ -305,11 +313,16 @@ int hostsim_offline(int argc, char **argv)
         fprintf(stderr, "plumb-hostsim offline: out of memory for %zu rows\n", rec.n);
         return EXIT_INPUT;
     }
+    size_t saturated = 0;
     const double t_start = now_s();
     for (size_t i = 0; i < rec.n; i++) {
-        const hal_sample s = {.angle_rad = (float)rec.angle[i], .seq = (uint32_t)i};
+        hal_sample s = {.angle_rad = (float)rec.angle[i], .seq = (uint32_t)i};
+        if (!isnan(lsb)) {
+            s.is_code = 1;
+            s.code = hostsim_quantise(rec.angle[i], lsb, &saturated);
+        }
         hal_linux_sensor_inject(&s);
-        if (train) plumb_app_set_target(&app, &rec.truth[3 * i]);
+        if (train) plumb_app_set_target(&app, &rec.truth[3 * i], (uint32_t)i);
         plumb_app_sample_isr(&app);
         if (plumb_app_pop(&app, &out[i]) != 0) {
             /* Cannot happen offline: one fresh sample per call. */
@@ -320,6 +333,9 @@ int hostsim_offline(int argc, char **argv)
         }
     }
     const double t_proc = now_s() - t_start;
+    if (saturated)
+        fprintf(stderr, "plumb-hostsim offline: warning: %zu samples saturated the 24-bit ADC "
+                        "range at --lsb-rad %g\n", saturated, lsb);
     const double t_w0 = now_s();
     const int wrc = write_output(output, &rec, out);
     const double t_write = now_s() - t_w0;

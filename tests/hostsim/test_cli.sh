@@ -35,6 +35,9 @@ check train-needs-adaline 2 "adaline only" -- "$bin" "${run[@]}" --estimator lsq
 check bad-mu 2 "mu outside" -- "$bin" "${run[@]}" --estimator adaline --mu 2
 check window-too-big 2 "window K" -- "$bin" "${run[@]}" --estimator lsq --window 100000
 check bad-form 2 "kf-form" -- "$bin" "${run[@]}" --estimator kf --kf-form 3
+check ok-lsb 0 "" -- "$bin" "${run[@]}" --estimator lsq --window 100 --lsb-rad 1e-6
+check bad-lsb 2 "lsb-rad must be > 0" -- "$bin" "${run[@]}" --estimator lsq --lsb-rad 0
+check saturating-lsb 0 "600 samples saturated" -- "$bin" "${run[@]}" --estimator lsq --window 100 --lsb-rad 1e-12
 check hint 2 "Try 'plumb-hostsim offline --help'" -- "$bin" "${run[@]}" --estimator pid
 
 # Bad input files: exit 3 with FILE:LINE, and no output file left behind.

@@ -19,6 +19,7 @@ static plumb_app_config cfg(plumb_estimator_id id)
     plumb_adaline_config_default(&c.adaline, &m, 500, 1e-5);
     c.scale_mps2_per_rad = 9.80665;
     c.null_rad = 1e-4;
+    c.lsb_rad = 1e-8;
     return c;
 }
 
@@ -47,7 +48,7 @@ static void isr_counts_and_records(void **st)
     assert_int_equal(app.cnt.missed, 1);
     assert_int_equal(plumb_app_pop(&app, &r), -1);
     for (uint32_t i = 0; i < 600; i++) {
-        const hal_sample s = {2e-3f, 100 + i};
+        const hal_sample s = {.angle_rad = 2e-3f, .seq = 100 + i};
         hal_linux_sensor_inject(&s);
         plumb_app_sample_isr(&app);
         assert_int_equal(plumb_app_pop(&app, &r), 0);
@@ -68,7 +69,7 @@ static void queue_overflow_is_counted(void **st)
     plumb_app_config c = cfg(PLUMB_ESTIMATOR_KF);
     assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
     for (uint32_t i = 0; i < PLUMB_SPSC_CAPACITY + 5; i++) {
-        const hal_sample s = {0.0f, i};
+        const hal_sample s = {.angle_rad = 0.0f, .seq = i};
         hal_linux_sensor_inject(&s);
         plumb_app_sample_isr(&app);
     }
@@ -88,14 +89,51 @@ static void select_and_train_target(void **st)
     plumb_record r;
     const float tg[3] = {0.0f, 0.0f, 0.0f};
     for (uint32_t i = 0; i < 501; i++) {
-        const hal_sample s = {1e-3f, i};
+        const hal_sample s = {.angle_rad = 1e-3f, .seq = i};
         hal_linux_sensor_inject(&s);
-        plumb_app_set_target(&app, tg);
+        plumb_app_set_target(&app, tg, i);
         plumb_app_sample_isr(&app);
         assert_int_equal(plumb_app_pop(&app, &r), 0);
     }
     assert_int_equal(r.estimator, PLUMB_ESTIMATOR_ADALINE);
     assert_true(app.adaline.updates >= 1);
+}
+
+static void adc_codes_are_scaled_by_lsb(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg(PLUMB_ESTIMATOR_LSQ);
+    c.lsb_rad = 2.5e-7;
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+    const hal_sample s = {.code = -8388608, .is_code = 1, .seq = 7};
+    hal_linux_sensor_inject(&s);
+    plumb_app_sample_isr(&app);
+    plumb_record r;
+    assert_int_equal(plumb_app_pop(&app, &r), 0);
+    assert_true(r.angle == (float)-8388608 * 2.5e-7f);
+    c.lsb_rad = 0.0;
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_LSB);
+    c.lsb_rad = NAN;
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_LSB);
+}
+
+static void target_for_another_sample_is_discarded(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg(PLUMB_ESTIMATOR_ADALINE);
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+    plumb_adaline_f32_train_start(&app.adaline);
+    plumb_record r;
+    const float tg[3] = {0.0f, 0.0f, 0.0f};
+    for (uint32_t i = 0; i < 600; i++) {
+        const hal_sample s = {.angle_rad = 1e-3f, .seq = i};
+        hal_linux_sensor_inject(&s);
+        plumb_app_set_target(&app, tg, i + 1); /* the wrong sample */
+        plumb_app_sample_isr(&app);
+        assert_int_equal(plumb_app_pop(&app, &r), 0);
+    }
+    assert_int_equal(app.adaline.updates, 0);
+    assert_true(r.est.flags & PLUMB_EST_NOTARGET);
 }
 
 int main(void)
@@ -105,6 +143,8 @@ int main(void)
         cmocka_unit_test(isr_counts_and_records),
         cmocka_unit_test(queue_overflow_is_counted),
         cmocka_unit_test(select_and_train_target),
+        cmocka_unit_test(adc_codes_are_scaled_by_lsb),
+        cmocka_unit_test(target_for_another_sample_is_discarded),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

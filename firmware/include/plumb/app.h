@@ -4,7 +4,8 @@
  * plumb_app_sample_isr() is the one function that runs once per sample: the
  * board's timer IRQ handler calls it, and so does the host simulator (its
  * timer thread, or the offline runner once per recorded sample). It reads
- * the newest sample from the HAL, runs the selected estimator, computes the
+ * the newest sample from the HAL (an ADC code is converted with lsb_rad:
+ * angle = (float)code * (float)lsb_rad), runs the selected estimator, computes the
  * acceleration a = S*(alpha_r - alpha_0) and queues one plumb_record for
  * the main loop. All three estimators are initialised (so the estimator can
  * be switched at run time); only the selected one runs per sample.
@@ -33,6 +34,7 @@ typedef struct {
     plumb_adaline_config adaline;
     double scale_mps2_per_rad; /**< S */
     double null_rad;           /**< alpha_0 */
+    double lsb_rad;            /**< angle of one ADC code, rad (> 0) */
 } plumb_app_config;
 
 /** Counters, all since init. received = processed + missed. */
@@ -48,8 +50,9 @@ typedef struct {
     plumb_kf_f32 kf;
     plumb_lsq_f32 lsq;
     plumb_adaline_f32 adaline;
-    float scale, null_rad;
+    float scale, null_rad, lsb_rad;
     float target[3];
+    uint32_t target_seq;
     _Atomic int target_full;   /**< a training target waits for the ISR */
     plumb_spsc queue;
     plumb_app_counters cnt;
@@ -59,8 +62,10 @@ typedef struct {
 plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg);
 /** Select the estimator that runs per sample (it is reset). */
 plumb_status plumb_app_select(plumb_app *app, plumb_estimator_id id);
-/** Hand a training target (alpha_r, alpha_c, alpha_s) to the next ISR. */
-void plumb_app_set_target(plumb_app *app, const float target[3]);
+/** Hand a training target (alpha_r, alpha_c, alpha_s) for the sample with
+ *  sequence number `seq` (compared on 16 bits) to the next ISR; a target for
+ *  another sample is discarded there. */
+void plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq);
 /** The sample ISR body. */
 void plumb_app_sample_isr(plumb_app *app);
 /** Main loop: next record, 0 on success, -1 when none. */

@@ -60,7 +60,8 @@ typedef enum {
     PLUMB_ERR_ESTIMATOR = -20,  /**< unknown estimator id */
     PLUMB_ERR_SIZE = -21,       /**< buffer size does not match the window */
     PLUMB_ERR_VALUE = -22,      /**< a value (e.g. loaded weight) not finite */
-    PLUMB_ERR_VALID = -23       /**< validity threshold not finite or <= 0 */
+    PLUMB_ERR_VALID = -23,      /**< validity threshold not finite or <= 0 */
+    PLUMB_ERR_LSB = -24         /**< ADC lsb not finite or <= 0 */
 } plumb_status;
 
 /** Human-readable name of a status ("ok", "dt not finite or <= 0", ...). */
