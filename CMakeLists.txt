@@ -41,15 +41,19 @@ add_library(plumb_can STATIC firmware/src/gen/plumb_can.c)
 target_include_directories(plumb_can PUBLIC firmware/include PRIVATE firmware/include/plumb/gen)
 plumb_strict(plumb_can)
 
-add_library(plumb_app STATIC firmware/src/app.c)
+add_library(plumb_app STATIC firmware/src/app.c firmware/src/params.c firmware/src/proto.c
+  firmware/src/node.c)
 target_include_directories(plumb_app PUBLIC hal/include)
-target_link_libraries(plumb_app PUBLIC plumb_estimators)
+target_link_libraries(plumb_app PUBLIC plumb_estimators plumb_can)
 plumb_strict(plumb_app)
 
 if(PLUMB_TARGET STREQUAL "host")
   # --- HAL, Linux target ----------------------------------------------------
-  add_library(plumb_hal_linux STATIC hal/linux/hal_sensor_linux.c)
+  add_library(plumb_hal_linux STATIC hal/linux/hal_sensor_linux.c hal/linux/hal_misc_linux.c)
   target_include_directories(plumb_hal_linux PUBLIC hal/include hal/linux)
+  target_compile_definitions(plumb_hal_linux PRIVATE _POSIX_C_SOURCE=200809L)
+  find_package(Threads REQUIRED)
+  target_link_libraries(plumb_hal_linux PUBLIC Threads::Threads)
   plumb_strict(plumb_hal_linux)
 
   # --- host simulator -------------------------------------------------------

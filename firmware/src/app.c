@@ -15,14 +15,25 @@ const char *plumb_estimator_name(plumb_estimator_id id)
     return NULL;
 }
 
-plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
+static plumb_status check_config(const plumb_app_config *cfg)
 {
-    if (app == NULL || cfg == NULL) return PLUMB_ERR_NULL;
+    if (cfg == NULL) return PLUMB_ERR_NULL;
     if (plumb_estimator_name(cfg->estimator) == NULL) return PLUMB_ERR_ESTIMATOR;
     if (!isfinite(cfg->scale_mps2_per_rad) || !isfinite(cfg->null_rad))
         return PLUMB_ERR_SCALE;
     if (!isfinite(cfg->lsb_rad) || cfg->lsb_rad <= 0.0) return PLUMB_ERR_LSB;
-    plumb_status st = plumb_kf_f32_init(&app->kf, &cfg->kf);
+    plumb_status st = plumb_kf_config_validate(&cfg->kf);
+    if (st == PLUMB_OK) st = plumb_adaline_config_validate(&cfg->adaline);
+    if (st == PLUMB_OK) st = plumb_lsq_design_check(&cfg->lsq, NULL);
+    return st;
+}
+
+plumb_status plumb_app_reconfigure(plumb_app *app, const plumb_app_config *cfg)
+{
+    if (app == NULL) return PLUMB_ERR_NULL;
+    plumb_status st = check_config(cfg); /* first: a refusal changes nothing */
+    if (st != PLUMB_OK) return st;
+    st = plumb_kf_f32_init(&app->kf, &cfg->kf);
     if (st == PLUMB_OK) st = plumb_lsq_f32_init(&app->lsq, &cfg->lsq);
     if (st == PLUMB_OK) st = plumb_adaline_f32_init(&app->adaline, &cfg->adaline);
     if (st != PLUMB_OK) return st;
@@ -31,10 +42,20 @@ plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
     app->null_rad = (float)cfg->null_rad;
     app->lsb_rad = (float)cfg->lsb_rad;
     atomic_store(&app->target_full, 0);
+    return PLUMB_OK;
+}
+
+plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
+{
+    if (app == NULL) return PLUMB_ERR_NULL;
+    plumb_status st = plumb_app_reconfigure(app, cfg);
+    if (st != PLUMB_OK) return st;
     plumb_spsc_init(&app->queue);
     app->cnt = (plumb_app_counters){0};
     return PLUMB_OK;
 }
+
+void plumb_app_reset(plumb_app *app) { (void)plumb_app_select(app, app->cfg.estimator); }
 
 plumb_status plumb_app_select(plumb_app *app, plumb_estimator_id id)
 {

@@ -138,6 +138,12 @@ plumb_status plumb_lsq_design_f64(const plumb_lsq_config *cfg, double *coef,
     return PLUMB_OK;
 }
 
+plumb_status plumb_lsq_design_check(const plumb_lsq_config *cfg, plumb_lsq_design_info *info)
+{
+    double M[3][3];
+    return design_matrix(cfg, M, info);
+}
+
 plumb_status plumb_lsq_design_f32(const plumb_lsq_config *cfg, float *coef,
                                   plumb_lsq_design_info *info)
 {

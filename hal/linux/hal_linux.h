@@ -9,4 +9,11 @@ void hal_linux_sensor_inject(const hal_sample *s);
 /** How many times the ISR-busy line went high. */
 unsigned long hal_linux_isr_busy_count(void);
 
+/** File for SAVE_CONFIG / LOAD_CONFIG ("" or NULL: none, commands fail). */
+void hal_linux_config_path(const char *path);
+/** Where hal_can_send goes (the SocketCAN writer); NULL: the test outbox. */
+void hal_linux_can_set_sender(int (*send)(const hal_can_frame *));
+/** Next frame from the test outbox: 1, or 0 when empty. */
+int hal_linux_can_take(hal_can_frame *f);
+
 #endif

@@ -60,6 +60,11 @@ typedef struct {
 
 /** Validate and build everything; the app is usable only on PLUMB_OK. */
 plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg);
+/** Rebuild the estimators from a new configuration, keeping the counters and
+ *  the queue (call with the sample ISR masked). On an error nothing changed. */
+plumb_status plumb_app_reconfigure(plumb_app *app, const plumb_app_config *cfg);
+/** Reset the selected estimator (window emptied, filter back to x0, P0). */
+void plumb_app_reset(plumb_app *app);
 /** Select the estimator that runs per sample (it is reset). */
 plumb_status plumb_app_select(plumb_app *app, plumb_estimator_id id);
 /** Hand a training target (alpha_r, alpha_c, alpha_s) for the sample with

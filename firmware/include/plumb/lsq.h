@@ -44,6 +44,9 @@ plumb_status plumb_lsq_config_validate(const plumb_lsq_config *cfg);
  */
 plumb_status plumb_lsq_design_f64(const plumb_lsq_config *cfg, double *coef,
                                   plumb_lsq_design_info *info);
+/** Run the design's checks (and fill info) without writing coefficients. */
+plumb_status plumb_lsq_design_check(const plumb_lsq_config *cfg, plumb_lsq_design_info *info);
+
 /** The same, rounded to float32 (no double array needed). */
 plumb_status plumb_lsq_design_f32(const plumb_lsq_config *cfg, float *coef,
                                   plumb_lsq_design_info *info);

@@ -40,4 +40,14 @@ int hal_can_send(const hal_can_frame *f);
 /** Monotonic milliseconds since start (wraps after 49 days). */
 uint32_t hal_millis(void);
 
+/** Mask / unmask the sample ISR (main loop only; not nested). While masked,
+ *  the ISR does not run; samples that arrive meanwhile are counted missed. */
+void hal_isr_lock(void);
+void hal_isr_unlock(void);
+
+/** Persistent configuration storage (flash page, file): 0, or -1 when the
+ *  target has none or the write/read failed. */
+int hal_config_save(const void *data, uint32_t len);
+int hal_config_load(void *data, uint32_t len);
+
 #endif /* PLUMB_HAL_H */

@@ -1,0 +1,247 @@
+#include "test_common.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "hal_linux.h"
+#include "plumb/gen/plumb_can.h"
+#include "plumb/node.h"
+
+static plumb_app app;
+static plumb_node node;
+
+static void drain(void)
+{
+    hal_can_frame f;
+    while (hal_linux_can_take(&f)) {}
+}
+
+static int setup(void **st)
+{
+    (void)st;
+    plumb_params p;
+    plumb_params_default(&p);
+    p.v[PLUMB_P_OMEGA_HZ] = 2.0;
+    hal_linux_config_path(NULL);
+    drain();
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    return 0;
+}
+
+static struct plumb_can_response_t cmd(uint8_t seq, uint8_t op, uint8_t index, float value)
+{
+    const struct plumb_can_command_t c = {.cmd_seq = seq, .opcode = op, .index = index, .value = value};
+    plumb_can_frame in = {.id = plumb_proto_id(PLUMB_ID_COMMAND, 3)}, out;
+    in.dlc = (uint8_t)plumb_can_command_pack(in.data, &c, 8);
+    assert_int_equal(plumb_node_on_frame(&node, &in, &out), 1);
+    assert_int_equal(out.id, PLUMB_ID_RESPONSE + 3);
+    assert_int_equal(out.dlc, 8);
+    struct plumb_can_response_t r;
+    assert_int_equal(plumb_can_response_unpack(&r, out.data, out.dlc), 0);
+    assert_int_equal(r.cmd_seq, seq);
+    assert_int_equal(r.opcode, op);
+    return r;
+}
+
+static void init_sends_version_and_refuses_bad_node(void **st)
+{
+    (void)st;
+    hal_can_frame f;
+    /* setup() drained before init: the FW_VERSION frame is there */
+    assert_int_equal(hal_linux_can_take(&f), 1);
+    assert_int_equal(f.id, PLUMB_ID_FW_VERSION + 3);
+    plumb_params p;
+    plumb_params_default(&p);
+    static plumb_node other;
+    assert_int_equal(plumb_node_init(&other, &app, &p, 1e-3, 16), PLUMB_ERR_VALUE);
+    p.v[PLUMB_P_MU] = 3.0;
+    assert_int_equal(plumb_node_init(&other, &app, &p, 1e-3, 0), PLUMB_ERR_VALUE);
+}
+
+static void select_estimator(void **st)
+{
+    (void)st;
+    struct plumb_can_response_t r = cmd(1, PLUMB_OP_SELECT_ESTIMATOR, 0, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 0.0f);
+    assert_int_equal(app.cfg.estimator, PLUMB_ESTIMATOR_KF);
+    r = cmd(2, PLUMB_OP_SELECT_ESTIMATOR, 0, 7.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_int_equal(app.cfg.estimator, PLUMB_ESTIMATOR_KF); /* intact */
+}
+
+static void get_and_set_params(void **st)
+{
+    (void)st;
+    struct plumb_can_response_t r = cmd(3, PLUMB_OP_GET_PARAM, PLUMB_P_OMEGA_HZ, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 2.0f);
+    r = cmd(4, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 250.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 250.0f);
+    assert_int_equal(app.lsq.cfg.window, 250);
+    /* bad index */
+    r = cmd(5, PLUMB_OP_GET_PARAM, 200, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_BAD_INDEX);
+    r = cmd(6, PLUMB_OP_SET_PARAM, PLUMB_P_COUNT, 1.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_BAD_INDEX);
+    /* out of range: the value in force comes back, nothing changes */
+    r = cmd(7, PLUMB_OP_SET_PARAM, PLUMB_P_MU, 2.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_true(r.value == 0.02f);
+    r = cmd(8, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 3.5f);
+    assert_int_equal(r.result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_int_equal(app.lsq.cfg.window, 250);
+    r = cmd(9, PLUMB_OP_SET_PARAM, PLUMB_P_SIGMA, NAN);
+    assert_int_equal(r.result, PLUMB_RESULT_OUT_OF_RANGE);
+    /* in range alone, refused by the whole configuration: a 4-sample window
+     * cannot separate a 0.01 Hz oscillation from alpha_r */
+    r = cmd(10, PLUMB_OP_SET_PARAM, PLUMB_P_OMEGA_HZ, 0.01f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    r = cmd(11, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 4.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_REJECTED);
+    assert_true(r.value == 250.0f);
+    assert_int_equal(app.lsq.cfg.window, 250);
+    /* a non-redesign parameter applies at once */
+    r = cmd(12, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 9.5f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(app.scale == 9.5f);
+}
+
+static void wrong_dlc_unknown_opcode_train_reset_ping_version(void **st)
+{
+    (void)st;
+    plumb_can_frame in = {.id = PLUMB_ID_COMMAND + 3, .dlc = 3, .data = {42, PLUMB_OP_PING, 0}}, out;
+    assert_int_equal(plumb_node_on_frame(&node, &in, &out), 1);
+    struct plumb_can_response_t r;
+    assert_int_equal(plumb_can_response_unpack(&r, out.data, out.dlc), 0);
+    assert_int_equal(r.result, PLUMB_RESULT_BAD_DLC);
+    assert_int_equal(r.cmd_seq, 42);
+    assert_int_equal(cmd(13, 99, 0, 0.0f).result, PLUMB_RESULT_UNKNOWN_OPCODE);
+    assert_int_equal(cmd(14, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(15, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(16, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(app.adaline.mode, PLUMB_ADALINE_TRAINING);
+    assert_int_equal(cmd(17, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(app.adaline.mode, PLUMB_ADALINE_FROZEN);
+    assert_int_equal(cmd(18, PLUMB_OP_RESET, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_true(cmd(19, PLUMB_OP_PING, 0, 1.25f).value == 1.25f);
+    drain();
+    assert_true(cmd(20, PLUMB_OP_GET_VERSION, 0, 0.0f).value == 256.0f);
+    hal_can_frame f;
+    assert_int_equal(hal_linux_can_take(&f), 1);
+    assert_int_equal(f.id, PLUMB_ID_FW_VERSION + 3);
+    /* frames for another node or function are counted, not taken */
+    plumb_can_frame odd = {.id = PLUMB_ID_ESTIMATE + 3, .dlc = 8};
+    const uint32_t before = node.cnt.rx_ignored;
+    assert_int_equal(plumb_node_on_frame(&node, &odd, &out), 0);
+    assert_int_equal(node.cnt.rx_ignored, before + 1);
+}
+
+static void save_and_load_config(void **st)
+{
+    (void)st;
+    assert_int_equal(cmd(21, PLUMB_OP_SAVE_CONFIG, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    char path[] = "/tmp/plumb-test-config-XXXXXX";
+    const int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    hal_linux_config_path(path);
+    assert_int_equal(cmd(22, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 300.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(23, PLUMB_OP_SAVE_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(24, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 200.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(25, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(app.lsq.cfg.window, 300);
+    FILE *f = fopen(path, "r+b"); /* corrupt it: refused, nothing changes */
+    assert_non_null(f);
+    fputc('X', f);
+    fclose(f);
+    assert_int_equal(cmd(26, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    assert_int_equal(app.lsq.cfg.window, 300);
+    unlink(path);
+    hal_linux_config_path(NULL);
+}
+
+static void telemetry_divider_and_status_pages(void **st)
+{
+    (void)st;
+    assert_int_equal(cmd(30, PLUMB_OP_SET_PARAM, PLUMB_P_TELEMETRY_DIVIDER, 4.0f).result,
+                     PLUMB_RESULT_OK);
+    drain();
+    for (uint32_t i = 0; i < 12; i++) {
+        const hal_sample s = {.angle_rad = 1e-3f, .seq = i};
+        hal_linux_sensor_inject(&s);
+        plumb_app_sample_isr(&app);
+    }
+    node.next_status_ms = node.next_heartbeat_ms = 1000000u; /* not due */
+    plumb_node_poll(&node, 0);
+    hal_can_frame f;
+    unsigned n = 0, infos = 0;
+    while (hal_linux_can_take(&f)) {
+        n++;
+        if (f.id == PLUMB_ID_ESTIMATE_INFO + 3) {
+            struct plumb_can_estimate_info_t info;
+            assert_int_equal(plumb_can_estimate_info_unpack(&info, f.data, f.dlc), 0);
+            assert_int_equal(info.seq, 4 * infos + 3); /* every 4th: seq 3, 7, 11 */
+            infos++;
+        }
+    }
+    assert_int_equal(n, 9);
+    assert_int_equal(infos, 3);
+    /* status pages 0..8 in turn, then again 0 */
+    for (unsigned page = 0; page < 10; page++) {
+        node.next_status_ms = 0;
+        plumb_node_poll(&node, 5000u + page);
+        assert_int_equal(hal_linux_can_take(&f), 1);
+        assert_int_equal(f.id, PLUMB_ID_STATUS + 3);
+        struct plumb_can_status_t s;
+        assert_int_equal(plumb_can_status_unpack(&s, f.data, f.dlc), 0);
+        assert_int_equal(s.page, page % 9);
+        if (page == 2) assert_int_equal(s.samples_processed, app.cnt.processed);
+        if (page == 0) assert_int_equal(s.telemetry_divider, 4);
+        while (hal_linux_can_take(&f)) {} /* heartbeat */
+    }
+}
+
+static void training_targets_assemble_per_sample(void **st)
+{
+    (void)st;
+    assert_int_equal(cmd(40, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(41, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 0; i < 600; i++) {
+        for (uint8_t comp = 0; comp < 3; comp++) {
+            const struct plumb_can_training_target_t t = {.component = comp, .seq = (uint16_t)i,
+                                                          .value = comp == 0 ? 1e-3f : 0.0f};
+            plumb_can_frame in = {.id = PLUMB_ID_TRAINING_TARGET + 3}, out;
+            in.dlc = (uint8_t)plumb_can_training_target_pack(in.data, &t, 8);
+            assert_int_equal(plumb_node_on_frame(&node, &in, &out), 0);
+        }
+        const hal_sample s = {.angle_rad = 1e-3f, .seq = i};
+        hal_linux_sensor_inject(&s);
+        plumb_app_sample_isr(&app);
+        plumb_node_poll(&node, 0);
+        drain();
+    }
+    /* window 1 period = 500: updates from sample 499 on, until the rule */
+    assert_true(app.adaline.updates >= 1 || app.adaline.trained);
+    plumb_can_frame bad = {.id = PLUMB_ID_TRAINING_TARGET + 3, .dlc = 8, .data = {9}}, out;
+    const uint32_t before = node.cnt.rx_ignored;
+    plumb_node_on_frame(&node, &bad, &out);
+    assert_int_equal(node.cnt.rx_ignored, before + 1);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test_setup(init_sends_version_and_refuses_bad_node, setup),
+        cmocka_unit_test_setup(select_estimator, setup),
+        cmocka_unit_test_setup(get_and_set_params, setup),
+        cmocka_unit_test_setup(wrong_dlc_unknown_opcode_train_reset_ping_version, setup),
+        cmocka_unit_test_setup(save_and_load_config, setup),
+        cmocka_unit_test_setup(telemetry_divider_and_status_pages, setup),
+        cmocka_unit_test_setup(training_targets_assemble_per_sample, setup),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
