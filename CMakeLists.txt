@@ -61,6 +61,7 @@ if(PLUMB_TARGET STREQUAL "host")
     host_sim/src/main.c
     host_sim/src/offline.c
     host_sim/src/adc.c
+    host_sim/src/options.c
     host_sim/src/csv.c)
   target_compile_definitions(plumb-hostsim PRIVATE _POSIX_C_SOURCE=200809L)
   target_link_libraries(plumb-hostsim PRIVATE plumb_app plumb_hal_linux)

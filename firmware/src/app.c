@@ -84,7 +84,7 @@ void plumb_app_sample_isr(plumb_app *app)
     app->cnt.isr_calls++;
     hal_sample in;
     if (!hal_sensor_read(&in)) {
-        app->cnt.missed++;
+        app->cnt.stale++;
         hal_isr_busy(0);
         return;
     }

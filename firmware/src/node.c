@@ -253,8 +253,8 @@ static void send_status(plumb_node *n)
         break;
     case 1: s.samples_received = n->cnt.samples_received; break;
     case 2: s.samples_processed = a->processed; break;
-    case 3: s.samples_missed = a->missed; break;
-    case 4: s.samples_late = n->cnt.samples_late; break;
+    case 3: s.samples_missed = n->cnt.samples_missed; break;
+    case 4: s.samples_late = a->stale; break;
     case 5: s.tx_dropped = n->cnt.tx_dropped; break;
     case 6: s.rx_ignored = n->cnt.rx_ignored; break;
     case 7: s.bus_errors = n->cnt.bus_errors; break;

@@ -8,6 +8,10 @@
 void hal_linux_sensor_inject(const hal_sample *s);
 /** How many times the ISR-busy line went high. */
 unsigned long hal_linux_isr_busy_count(void);
+/** Samples overwritten in the mailbox before the ISR took them. */
+unsigned long hal_linux_sensor_overwritten(void);
+/** Called with 1/0 around each ISR (the GPIO busy line), or NULL. */
+void hal_linux_isr_busy_hook(void (*hook)(int on));
 
 /** File for SAVE_CONFIG / LOAD_CONFIG ("" or NULL: none, commands fail). */
 void hal_linux_config_path(const char *path);

@@ -16,6 +16,7 @@
 #include "csv.h"
 #include "hal_linux.h"
 #include "hostsim.h"
+#include "options.h"
 #include "plumb/app.h"
 
 #define EXIT_USAGE 2
@@ -39,35 +40,11 @@ static const char offline_usage[] =
     "Output: t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2 (written to a temporary\n"
     "        file, renamed into place only when complete).\n"
     "\n"
-    "Model:\n"
-    "  --omega-hz F        natural frequency w/(2 pi), Hz (required)\n"
-    "  --sigma S           angle-sensor noise RMS sigma_0, rad (required)\n"
-    "  --xi X              damping rate, 1/s (default 0)\n"
-    "  --equilibrium E     stable (default) or unstable\n"
-    "Least squares and ADALINE:\n"
-    "  --window K          window, samples (default: one period, 4..PLUMB_MAX_WINDOW)\n"
-    "Kalman filter:\n"
-    "  --kf-form 1|2       1 quadrature (default), 2 second-order ODE\n"
-    "  --q-r QR            process noise of alpha_r, rad^2 per sample\n"
-    "  --q-v QV            process noise of the oscillation, rad^2 per sample\n"
-    "                      (default both: sigma^2 (2/K)^2, a memory of ~K samples;\n"
-    "                      0 is the source method's Q = 0)\n"
-    "  --x0 R,X2,X3        initial state (default 0,0,0)\n"
-    "  --p0 PR,P2,P3       initial covariance diagonal, rad^2 (default and largest:\n"
-    "                      (100 sigma)^2 each; form 2: P3 in (rad/s)^2, times w^2)\n"
-    "ADALINE:\n"
-    "  --mu M              NLMS step, 0 < M < 2 (default 0.02)\n"
-    "  --eps E             NLMS regulariser, rad^2 (default K sigma^2 1e-3)\n"
-    "  --tol T             stopping tolerance, rad (default sigma/sqrt(3))\n"
-    "  --hold N            samples within tolerance to stop (default K)\n"
-    "  --train             train on the truth columns until the stopping rule\n"
-    "Output:\n"
-    "  --lsb-rad L         quantise angle_rad to signed 24-bit ADC codes,\n"
+    "%s"
+    "  --lsb-rad L         (offline) quantise angle_rad to signed 24-bit ADC codes,\n"
     "                      code = floor(angle/L + 0.5) saturated to +-2^23, and feed\n"
     "                      the codes (as the CAN simulator does); default: feed\n"
     "                      angle_rad as it is\n"
-    "  --scale S           scale factor, m/s^2 per rad (default 1)\n"
-    "  --null A0           null alpha_0, rad (default 0)\n"
     "  --stats             print throughput (samples/s) to stderr\n"
     "\n"
     "Exit: 0 done, 2 usage error, 3 bad input file, 4 cannot write output.\n"
@@ -77,41 +54,11 @@ static const char offline_usage[] =
 
 static void print_offline_usage(FILE *f)
 {
-    fputs(offline_usage, f);
+    fprintf(f, offline_usage, est_opts_help);
     fprintf(f, "(This build: PLUMB_MAX_WINDOW = %u.)\n", PLUMB_MAX_WINDOW);
 }
 
-__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fprintf(stderr, "plumb-hostsim offline: ");
-    vfprintf(stderr, fmt, ap);
-    fprintf(stderr, "\nTry 'plumb-hostsim offline --help'.\n");
-    va_end(ap);
-    return EXIT_USAGE;
-}
-
-static int parse_double(const char *s, double *v)
-{
-    char *end;
-    errno = 0;
-    *v = strtod(s, &end);
-    return end != s && *end == '\0' && errno == 0 && isfinite(*v);
-}
-
-static int parse_triple(const char *s, double v[3])
-{
-    char buf[256];
-    if (strlen(s) >= sizeof buf) return 0;
-    strcpy(buf, s);
-    char *save = NULL, *tok = strtok_r(buf, ",", &save);
-    for (int i = 0; i < 3; i++) {
-        if (tok == NULL || !parse_double(tok, &v[i])) return 0;
-        tok = strtok_r(NULL, ",", &save);
-    }
-    return tok == NULL;
-}
+#define usage_error(...) hostsim_usage_error("offline", __VA_ARGS__)
 
 static double now_s(void)
 {
@@ -154,97 +101,41 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
 
 int hostsim_offline(int argc, char **argv)
 {
-    enum { O_INPUT = 256, O_OUTPUT, O_EST, O_OMEGA, O_SIGMA, O_WINDOW, O_XI, O_FORM, O_EQ,
-           O_QR, O_QV, O_X0, O_P0, O_MU, O_EPS, O_TOL, O_HOLD, O_TRAIN, O_SCALE, O_NULL,
-           O_STATS, O_HELP, O_LSB };
+    enum { O_INPUT = 256, O_OUTPUT, O_STATS, O_HELP };
     static const struct option opts[] = {
-        {"input", required_argument, 0, O_INPUT},   {"output", required_argument, 0, O_OUTPUT},
-        {"estimator", required_argument, 0, O_EST}, {"omega-hz", required_argument, 0, O_OMEGA},
-        {"sigma", required_argument, 0, O_SIGMA},   {"window", required_argument, 0, O_WINDOW},
-        {"xi", required_argument, 0, O_XI},         {"kf-form", required_argument, 0, O_FORM},
-        {"equilibrium", required_argument, 0, O_EQ}, {"q-r", required_argument, 0, O_QR},
-        {"q-v", required_argument, 0, O_QV},        {"x0", required_argument, 0, O_X0},
-        {"p0", required_argument, 0, O_P0},         {"mu", required_argument, 0, O_MU},
-        {"eps", required_argument, 0, O_EPS},       {"tol", required_argument, 0, O_TOL},
-        {"hold", required_argument, 0, O_HOLD},     {"train", no_argument, 0, O_TRAIN},
-        {"scale", required_argument, 0, O_SCALE},   {"null", required_argument, 0, O_NULL},
-        {"stats", no_argument, 0, O_STATS},         {"help", no_argument, 0, O_HELP},
-        {"lsb-rad", required_argument, 0, O_LSB},
-        {0, 0, 0, 0}};
-    const char *input = NULL, *output = NULL, *est = NULL;
-    double omega_hz = NAN, sigma = NAN, xi = 0.0, qr = NAN, qv = NAN, mu = NAN, eps = NAN,
-           tol = NAN, scale = 1.0, null_rad = 0.0, hold_d = NAN, window_d = NAN, lsb = NAN;
-    double x0[3] = {0, 0, 0}, p0[3] = {NAN, NAN, NAN};
-    int form = 1, train = 0, stats = 0, have_p0 = 0;
-    plumb_equilibrium eq = PLUMB_EQ_STABLE;
+        {"input", required_argument, 0, O_INPUT}, {"output", required_argument, 0, O_OUTPUT},
+        {"stats", no_argument, 0, O_STATS},       {"help", no_argument, 0, O_HELP},
+        EST_LONG_OPTIONS};
+    const char *input = NULL, *output = NULL;
+    int stats = 0;
+    est_opts eo;
+    est_opts_init(&eo);
 
     optind = 1;
     int c;
     while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
-        double *dst = NULL;
         switch (c) {
         case O_INPUT: input = optarg; break;
         case O_OUTPUT: output = optarg; break;
-        case O_EST: est = optarg; break;
-        case O_OMEGA: dst = &omega_hz; break;
-        case O_SIGMA: dst = &sigma; break;
-        case O_WINDOW: dst = &window_d; break;
-        case O_XI: dst = &xi; break;
-        case O_QR: dst = &qr; break;
-        case O_QV: dst = &qv; break;
-        case O_MU: dst = &mu; break;
-        case O_EPS: dst = &eps; break;
-        case O_TOL: dst = &tol; break;
-        case O_HOLD: dst = &hold_d; break;
-        case O_SCALE: dst = &scale; break;
-        case O_NULL: dst = &null_rad; break;
-        case O_LSB: dst = &lsb; break;
-        case O_FORM:
-            if (!strcmp(optarg, "1")) form = 1;
-            else if (!strcmp(optarg, "2")) form = 2;
-            else return usage_error("--kf-form must be 1 or 2, not '%s'", optarg);
-            break;
-        case O_EQ:
-            if (!strcmp(optarg, "stable")) eq = PLUMB_EQ_STABLE;
-            else if (!strcmp(optarg, "unstable")) eq = PLUMB_EQ_UNSTABLE;
-            else return usage_error("--equilibrium must be stable or unstable, not '%s'", optarg);
-            break;
-        case O_X0:
-            if (!parse_triple(optarg, x0)) return usage_error("--x0 needs three numbers R,X2,X3, not '%s'", optarg);
-            break;
-        case O_P0:
-            if (!parse_triple(optarg, p0)) return usage_error("--p0 needs three numbers, not '%s'", optarg);
-            have_p0 = 1;
-            break;
-        case O_TRAIN: train = 1; break;
         case O_STATS: stats = 1; break;
         case 'h':
         case O_HELP: print_offline_usage(stdout); return 0;
         case ':': return usage_error("option %s needs a value", argv[optind - 1]);
-        default: return usage_error("unknown option '%s'", argv[optind - 1]);
+        case '?': return usage_error("unknown option '%s'", argv[optind - 1]);
+        default: {
+            const int r = est_opts_parse(&eo, c, optarg, "offline");
+            if (r == 2) return EXIT_USAGE;
+            if (r == 0) return usage_error("unknown option '%s'", argv[optind - 1]);
         }
-        if (dst != NULL && !parse_double(optarg, dst))
-            return usage_error("not a finite number: '%s'", optarg);
+        }
     }
     if (optind < argc) return usage_error("unexpected argument '%s'", argv[optind]);
     if (input == NULL) return usage_error("%s", "--input is required");
     if (output == NULL) return usage_error("%s", "--output is required");
-    if (est == NULL) return usage_error("%s", "--estimator is required");
     plumb_estimator_id id;
-    if (!strcmp(est, "kf")) id = PLUMB_ESTIMATOR_KF;
-    else if (!strcmp(est, "lsq")) id = PLUMB_ESTIMATOR_LSQ;
-    else if (!strcmp(est, "adaline")) id = PLUMB_ESTIMATOR_ADALINE;
-    else return usage_error("--estimator must be kf, lsq or adaline, not '%s'", est);
-    if (isnan(omega_hz)) return usage_error("%s", "--omega-hz is required");
-    if (isnan(sigma)) return usage_error("%s", "--sigma is required");
-    if (isnan(qr) != isnan(qv)) return usage_error("%s", "--q-r and --q-v go together");
-    if (!isnan(lsb) && !(lsb > 0.0)) return usage_error("%s", "--lsb-rad must be > 0");
-    if (train && id != PLUMB_ESTIMATOR_ADALINE)
-        return usage_error("%s", "--train applies to --estimator adaline only");
-    if (!isnan(window_d) && (window_d != floor(window_d) || window_d < 1 || window_d > 1e9))
-        return usage_error("%s", "--window must be a whole number of samples");
-    if (!isnan(hold_d) && (hold_d != floor(hold_d) || hold_d < 0 || hold_d > 4e9))
-        return usage_error("%s", "--hold must be a whole number of samples");
+    if (est_opts_check(&eo, "offline", &id) != 0) return EXIT_USAGE;
+    const int train = eo.train;
+    const double lsb = eo.lsb;
 
     recording rec;
     char err[512];
@@ -259,42 +150,12 @@ int hostsim_offline(int argc, char **argv)
         return EXIT_INPUT;
     }
 
-    const double two_pi = 6.283185307179586;
-    plumb_model_config m = {.dt_s = rec.dt, .omega_rad_s = two_pi * omega_hz, .xi_per_s = xi,
-                            .equilibrium = eq, .t0_s = rec.t[0]};
-    uint32_t k;
-    if (!isnan(window_d)) {
-        k = window_d > (double)UINT32_MAX ? UINT32_MAX : (uint32_t)window_d;
-    } else {
-        double per = omega_hz > 0 ? 1.0 / (omega_hz * rec.dt) : 4.0;
-        if (!(per >= 4.0)) per = 4.0;
-        if (per > PLUMB_MAX_WINDOW) per = PLUMB_MAX_WINDOW;
-        k = (uint32_t)lround(per);
-    }
+    plumb_params params;
+    est_opts_params(&eo, id, &params);
     plumb_app_config cfg;
-    memset(&cfg, 0, sizeof cfg);
-    cfg.estimator = id;
-    cfg.scale_mps2_per_rad = scale;
-    cfg.null_rad = null_rad;
-    cfg.lsb_rad = isnan(lsb) ? 1e-8 : lsb;
-    plumb_kf_config_default(&cfg.kf, &m, form == 2 ? PLUMB_KF_FORM_ODE : PLUMB_KF_FORM_QUADRATURE,
-                            sigma, k);
-    const double w1 = (plumb_model_validate(&m) == PLUMB_OK) ? plumb_model_w1(&m) : 1.0;
-    if (!isnan(qr)) {
-        cfg.kf.q[0] = qr;
-        cfg.kf.q[1] = qv;
-        cfg.kf.q[2] = form == 2 ? qv * w1 * w1 : qv;
-    }
-    for (int i = 0; i < 3; i++) cfg.kf.x0[i] = x0[i];
-    if (have_p0)
-        for (int i = 0; i < 3; i++) cfg.kf.p0[i] = p0[i];
-    cfg.lsq.model = m;
-    cfg.lsq.window = k;
-    plumb_adaline_config_default(&cfg.adaline, &m, k, sigma);
-    if (!isnan(mu)) cfg.adaline.mu = mu;
-    if (!isnan(eps)) cfg.adaline.eps = eps;
-    if (!isnan(tol)) cfg.adaline.tol = tol;
-    if (!isnan(hold_d)) cfg.adaline.hold = (uint32_t)hold_d;
+    plumb_params_to_config(&params, rec.dt, rec.t[0], &cfg);
+    est_opts_extras(&eo, &cfg);
+    const uint32_t k = cfg.lsq.window;
 
     static plumb_app app; /* large (delay lines, weights): not on the stack */
     plumb_status st = plumb_app_init(&app, &cfg);

@@ -45,7 +45,7 @@ static void isr_counts_and_records(void **st)
     assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
     plumb_record r;
     plumb_app_sample_isr(&app); /* nothing arrived: counted, nothing invented */
-    assert_int_equal(app.cnt.missed, 1);
+    assert_int_equal(app.cnt.stale, 1);
     assert_int_equal(plumb_app_pop(&app, &r), -1);
     for (uint32_t i = 0; i < 600; i++) {
         const hal_sample s = {.angle_rad = 2e-3f, .seq = 100 + i};
@@ -59,7 +59,7 @@ static void isr_counts_and_records(void **st)
     assert_near(r.accel_mps2, 9.80665 * (2e-3 - 1e-4), 1e-6);
     assert_int_equal(app.cnt.processed, 600);
     assert_int_equal(app.cnt.isr_calls, 601);
-    assert_int_equal(app.cnt.processed + app.cnt.missed, app.cnt.isr_calls);
+    assert_int_equal(app.cnt.processed + app.cnt.stale, app.cnt.isr_calls);
     assert_int_equal(hal_linux_isr_busy_count(), 601);
 }
 

@@ -37,11 +37,11 @@ typedef struct {
     double lsb_rad;            /**< angle of one ADC code, rad (> 0) */
 } plumb_app_config;
 
-/** Counters, all since init. received = processed + missed. */
+/** Counters, all since init. isr_calls = processed + stale. */
 typedef struct {
     uint32_t isr_calls;   /**< plumb_app_sample_isr() calls */
     uint32_t processed;   /**< samples run through the estimator */
-    uint32_t missed;      /**< ISR calls that found no new sample */
+    uint32_t stale;       /**< ISR calls that found no new sample (late or none) */
     uint32_t queue_full;  /**< records dropped because the queue was full */
 } plumb_app_counters;
 

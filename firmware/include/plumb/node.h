@@ -46,7 +46,7 @@ enum {
 /** Counters the node keeps (the ISR's are in plumb_app_counters). */
 typedef struct {
     uint32_t samples_received; /**< SENSOR_SAMPLE frames (simulator) / ADC reads */
-    uint32_t samples_late;     /**< samples that arrived after their slot */
+    uint32_t samples_missed;   /**< received, overwritten before the ISR took them */
     uint32_t tx_dropped;       /**< frames hal_can_send refused */
     uint32_t rx_ignored;       /**< frames for this node that could not be taken */
     uint32_t bus_errors;       /**< error frames / bus errors */

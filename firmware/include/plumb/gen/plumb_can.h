@@ -548,7 +548,7 @@ struct plumb_can_status_t {
     uint32_t samples_processed;
 
     /**
-     * ISR calls that found no new sample.
+     * Samples received but never processed: overwritten by a newer one before the ISR took them. samples_received = samples_processed + samples_missed (+ at most one waiting).
      *
      * Range: 0..4294967295 (0..4294967295 -)
      * Scale: 1
@@ -557,7 +557,7 @@ struct plumb_can_status_t {
     uint32_t samples_missed;
 
     /**
-     * Samples that arrived after their ISR slot.
+     * ISR calls that found no new sample (its sample came late, or not at all); the estimator skips them, nothing is invented.
      *
      * Range: 0..4294967295 (0..4294967295 -)
      * Scale: 1
