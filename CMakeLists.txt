@@ -49,9 +49,10 @@ plumb_strict(plumb_app)
 
 if(PLUMB_TARGET STREQUAL "host")
   # --- HAL, Linux target ----------------------------------------------------
-  add_library(plumb_hal_linux STATIC hal/linux/hal_sensor_linux.c hal/linux/hal_misc_linux.c)
+  add_library(plumb_hal_linux STATIC hal/linux/hal_sensor_linux.c hal/linux/hal_misc_linux.c
+    hal/linux/hal_can_linux.c)
   target_include_directories(plumb_hal_linux PUBLIC hal/include hal/linux)
-  target_compile_definitions(plumb_hal_linux PRIVATE _POSIX_C_SOURCE=200809L)
+  target_compile_definitions(plumb_hal_linux PRIVATE _DEFAULT_SOURCE)
   find_package(Threads REQUIRED)
   target_link_libraries(plumb_hal_linux PUBLIC Threads::Threads)
   plumb_strict(plumb_hal_linux)
@@ -62,6 +63,7 @@ if(PLUMB_TARGET STREQUAL "host")
     host_sim/src/offline.c
     host_sim/src/adc.c
     host_sim/src/options.c
+    host_sim/src/run.c
     host_sim/src/csv.c)
   target_compile_definitions(plumb-hostsim PRIVATE _POSIX_C_SOURCE=200809L)
   target_link_libraries(plumb-hostsim PRIVATE plumb_app plumb_hal_linux)

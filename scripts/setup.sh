@@ -2,12 +2,27 @@
 # Install everything plumb needs on Debian 12, idempotently:
 # apt packages (compiler, CMake, Ninja, cmocka, Eigen, Python venv) and a
 # project venv (.venv) with the tools package and its test dependencies.
+# With --vm, also what the bus integration tests need: QEMU, Debian's kernel
+# (it has vcan), busybox, can-utils, libgpiod, and virtme-ng in the venv.
 # Run as root or as a user with sudo. Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+VM=0
+for arg in "$@"; do
+  case "$arg" in
+    --vm) VM=1 ;;
+    -h|--help) sed -n '2,8p' "$0"; exit 0 ;;
+    *) echo "setup: unknown option $arg (try --help)" >&2; exit 2 ;;
+  esac
+done
+
 APT_PKGS=(build-essential cmake ninja-build pkg-config libcmocka-dev libeigen3-dev
           python3 python3-venv python3-pip)
+if [ "$VM" = 1 ]; then
+  APT_PKGS+=(qemu-system-x86 linux-image-amd64 busybox-static can-utils gpiod libgpiod-dev
+             iproute2 kmod)
+fi
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then
@@ -36,5 +51,8 @@ if [ ! -f "$stamp" ] || [ tools/pyproject.toml -nt "$stamp" ]; then
   .venv/bin/pip install -q --upgrade pip
   .venv/bin/pip install -q -e "tools[test]"
   touch "$stamp"
+fi
+if [ "$VM" = 1 ] && [ ! -x .venv/bin/vng ]; then
+  .venv/bin/pip install -q virtme-ng
 fi
 echo "setup: ok"

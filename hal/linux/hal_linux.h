@@ -20,4 +20,25 @@ void hal_linux_can_set_sender(int (*send)(const hal_can_frame *));
 /** Next frame from the test outbox: 1, or 0 when empty. */
 int hal_linux_can_take(hal_can_frame *f);
 
+#include <stddef.h>
+
+/* Error classes reported by hal_linux_can_recv (linux/can/error.h bits, plus
+ * this one for error-passive controller states). */
+#define HAL_CAN_ERR_PASSIVE 0x80000000u
+
+/**
+ * Open SocketCAN interface `ifname`: raw socket, kernel filters for the
+ * `ids` (exact 11-bit matches, at most 8), error frames on, non-blocking;
+ * hal_can_send then writes to it. Returns the file descriptor (for poll),
+ * or -1 with a message in err (interface missing, down, no CAN support).
+ */
+int hal_linux_can_open(const char *ifname, const uint32_t *ids, unsigned nids, char *err,
+                       size_t errlen);
+/** Next received frame: 1 (error frames: *error_class != 0), 0 when the
+ *  socket is empty, -1 on a socket error. */
+int hal_linux_can_recv(hal_can_frame *f, uint32_t *error_class);
+/** Transmit failures other than a full queue (the interface went away...). */
+unsigned long hal_linux_can_tx_errors(void);
+void hal_linux_can_close(void);
+
 #endif

@@ -4,6 +4,7 @@
 #include <stdint.h>
 
 int hostsim_offline(int argc, char **argv);
+int hostsim_run(int argc, char **argv);
 
 /** The simulator's ADC: code = floor(angle/lsb + 0.5), saturated to the
  *  signed 24-bit range (each saturation counted in *saturated). plumb-replay

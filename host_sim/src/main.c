@@ -12,6 +12,8 @@ static const char usage[] =
     "Commands:\n"
     "  offline    run every sample of a recording (CSV) through the per-sample\n"
     "             ISR function and write the estimates (no bus, no timer)\n"
+    "  run        the simulated board on a SocketCAN bus: SENSOR_SAMPLE frames\n"
+    "             in, telemetry out, commands answered (timer or lock-step)\n"
     "\n"
     "'plumb-hostsim COMMAND --help' describes a command's options.\n";
 
@@ -26,6 +28,7 @@ int main(int argc, char **argv)
         return 0;
     }
     if (!strcmp(argv[1], "offline")) return hostsim_offline(argc - 1, argv + 1);
+    if (!strcmp(argv[1], "run")) return hostsim_run(argc - 1, argv + 1);
     fprintf(stderr, "plumb-hostsim: unknown command '%s'\n%s", argv[1], usage);
     return 2;
 }

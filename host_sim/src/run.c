@@ -1,0 +1,395 @@
+/*
+ * plumb-hostsim run: the simulated board on a SocketCAN bus.
+ *
+ * Threads: the main loop (this function) receives frames, feeds
+ * SENSOR_SAMPLEs to the sensor mailbox, answers commands and sends
+ * telemetry (plumb_node); in real-time mode a timer thread calls the
+ * per-sample ISR function at absolute deadlines. In lock-step mode there
+ * is no timer: every SENSOR_SAMPLE received runs the ISR exactly once,
+ * in the main loop, so a replay is deterministic and as fast as the bus.
+ */
+#define _GNU_SOURCE 1
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <poll.h>
+#include <pthread.h>
+#include <sched.h>
+#include <signal.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/timerfd.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <linux/can/error.h>
+
+#include "hal_linux.h"
+#include "hostsim.h"
+#include "options.h"
+#include "plumb/node.h"
+
+#define usage_error(...) hostsim_usage_error("run", __VA_ARGS__)
+
+static const char run_usage[] =
+    "usage: plumb-hostsim run --can IFACE --estimator kf|lsq|adaline --omega-hz F --sigma S\n"
+    "           [--node N] [--lockstep | --rate-hz R] [--duration-s T]\n"
+    "           [--config-file FILE] [--no-rt] [estimator options]\n"
+    "\n"
+    "The simulated plumb board on a CAN bus (SocketCAN): it takes SENSOR_SAMPLE\n"
+    "frames as its angle sensor, runs the per-sample ISR function, and sends\n"
+    "telemetry, STATUS and HEARTBEAT; it answers COMMAND frames (docs/protocol.md).\n"
+    "\n"
+    "  --can IFACE         SocketCAN interface (vcan0, can0, ...), required\n"
+    "  --node N            node number 0..15 (identifiers + N; default 0)\n"
+    "  --lockstep          run the ISR once per SENSOR_SAMPLE received (no timer):\n"
+    "                      deterministic, for replays and tests\n"
+    "  --rate-hz R         sample rate of the ISR timer (default 1000); the\n"
+    "                      model's dt is 1/R in both modes\n"
+    "  --duration-s T      stop after T seconds (default: until SIGINT/SIGTERM)\n"
+    "  --config-file FILE  where SAVE_CONFIG / LOAD_CONFIG keep the parameters\n"
+    "                      (default: none, those commands answer STORAGE_ERROR)\n"
+    "  --no-rt             do not try SCHED_FIFO and mlockall for the timer\n"
+    "  --train             start ADALINE training at once (targets: TRAINING_TARGET)\n"
+    "\n"
+    "%s"
+    "  (--x0, --p0, --eps, --tol and --hold are offline-only.)\n"
+    "\n"
+    "On exit (SIGINT, SIGTERM, --duration-s) it prints the counters and, in\n"
+    "real-time mode, the timer's lateness (min, max, p99) and overruns.\n"
+    "Exit: 0 done, 1 bus or system error, 2 usage error.\n"
+    "Example:\n"
+    "  ip link add dev vcan0 type vcan && ip link set up vcan0\n"
+    "  plumb-hostsim run --can vcan0 --lockstep --estimator lsq --omega-hz 2 --sigma 1e-5\n";
+
+static volatile sig_atomic_t stop_flag;
+static void on_signal(int sig)
+{
+    (void)sig;
+    stop_flag = 1;
+}
+
+static plumb_app app;
+static plumb_node node;
+
+/* ---- timer thread (real-time mode) --------------------------------------- */
+
+#define LATE_BUCKETS 100001u /* 1 us each, the last one is ">= 100 ms" */
+
+typedef struct {
+    double period_s;
+    atomic_int stop;
+    int rt;
+    uint64_t ticks, overruns;
+    double late_min_us, late_max_us, isr_max_ns, isr_sum_ns;
+    uint32_t *late_hist;
+    char warn[256];
+    int failed;
+} timer_ctx;
+
+static double ts_s(const struct timespec *t) { return (double)t->tv_sec + 1e-9 * (double)t->tv_nsec; }
+
+static void *timer_main(void *arg)
+{
+    timer_ctx *t = arg;
+    if (t->rt) {
+        struct sched_param sp = {.sched_priority = 80};
+        const int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
+        if (e != 0)
+            snprintf(t->warn, sizeof t->warn, "SCHED_FIFO not permitted (%s): timer runs "
+                                              "with normal priority", strerror(e));
+    }
+    const int fd = timerfd_create(CLOCK_MONOTONIC, 0);
+    if (fd < 0) {
+        t->failed = 1;
+        return NULL;
+    }
+    struct timespec start;
+    clock_gettime(CLOCK_MONOTONIC, &start);
+    const long period_ns = (long)floor(t->period_s * 1e9 + 0.5);
+    struct itimerspec its;
+    memset(&its, 0, sizeof its);
+    its.it_interval.tv_sec = period_ns / 1000000000L;
+    its.it_interval.tv_nsec = period_ns % 1000000000L;
+    its.it_value = start;
+    its.it_value.tv_nsec += period_ns;
+    while (its.it_value.tv_nsec >= 1000000000L) {
+        its.it_value.tv_nsec -= 1000000000L;
+        its.it_value.tv_sec++;
+    }
+    if (timerfd_settime(fd, TFD_TIMER_ABSTIME, &its, NULL) < 0) {
+        t->failed = 1;
+        close(fd);
+        return NULL;
+    }
+    const double t0 = ts_s(&its.it_value);
+    uint64_t k = 0;
+    t->late_min_us = INFINITY;
+    while (!atomic_load(&t->stop)) {
+        uint64_t exp;
+        if (read(fd, &exp, sizeof exp) != (ssize_t)sizeof exp) {
+            if (errno == EINTR) continue;
+            t->failed = 1;
+            break;
+        }
+        struct timespec now;
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        k += exp;
+        if (exp > 1) t->overruns += exp - 1;
+        /* lateness of this wake-up against its (latest) deadline */
+        const double late_us = (ts_s(&now) - (t0 + (double)(k - 1) * t->period_s)) * 1e6;
+        if (late_us < t->late_min_us) t->late_min_us = late_us;
+        if (late_us > t->late_max_us) t->late_max_us = late_us;
+        unsigned b = late_us <= 0 ? 0u : (unsigned)late_us;
+        if (b >= LATE_BUCKETS) b = LATE_BUCKETS - 1u;
+        t->late_hist[b]++;
+        hal_isr_lock();
+        struct timespec a, z;
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        plumb_app_sample_isr(&app);
+        clock_gettime(CLOCK_MONOTONIC, &z);
+        hal_isr_unlock();
+        const double ns = (ts_s(&z) - ts_s(&a)) * 1e9;
+        if (ns > t->isr_max_ns) t->isr_max_ns = ns;
+        t->isr_sum_ns += ns;
+        t->ticks++;
+    }
+    close(fd);
+    return NULL;
+}
+
+static double late_p99(const timer_ctx *t)
+{
+    const uint64_t want = (uint64_t)ceil(0.99 * (double)t->ticks);
+    uint64_t seen = 0;
+    for (unsigned b = 0; b < LATE_BUCKETS; b++) {
+        seen += t->late_hist[b];
+        if (seen >= want && want > 0) return (double)b + 1.0;
+    }
+    return NAN;
+}
+
+/* ---- main loop ---------------------------------------------------------- */
+
+static void print_stats(const char *mode, const timer_ctx *t, double secs)
+{
+    const plumb_app_counters *a = &app.cnt;
+    fprintf(stderr,
+            "plumb-hostsim run: %s, %.3f s\n"
+            "  samples received   %u\n"
+            "  samples processed  %u\n"
+            "  samples missed     %u  (overwritten before an ISR took them)\n"
+            "  ISR calls          %u  (late, no new sample: %u)\n"
+            "  telemetry dropped  %u\n"
+            "  frames ignored     %u\n"
+            "  bus errors         %u\n",
+            mode, secs, node.cnt.samples_received, a->processed, node.cnt.samples_missed,
+            a->isr_calls, a->stale, node.cnt.tx_dropped, node.cnt.rx_ignored, node.cnt.bus_errors);
+    if (t != NULL && t->ticks > 0)
+        fprintf(stderr,
+                "  timer: %llu ticks, %llu overruns; lateness min %.1f us, max %.1f us, "
+                "p99 <= %.0f us; ISR max %.1f us, mean %.2f us\n",
+                (unsigned long long)t->ticks, (unsigned long long)t->overruns, t->late_min_us,
+                t->late_max_us, late_p99(t), t->isr_max_ns / 1e3,
+                t->isr_sum_ns / (double)t->ticks / 1e3);
+}
+
+int hostsim_run(int argc, char **argv)
+{
+    enum { O_CAN = 256, O_NODE, O_LOCK, O_RATE, O_DUR, O_CFG, O_NORT, O_HELP };
+    static const struct option opts[] = {
+        {"can", required_argument, 0, O_CAN},        {"node", required_argument, 0, O_NODE},
+        {"lockstep", no_argument, 0, O_LOCK},        {"rate-hz", required_argument, 0, O_RATE},
+        {"duration-s", required_argument, 0, O_DUR}, {"config-file", required_argument, 0, O_CFG},
+        {"no-rt", no_argument, 0, O_NORT},           {"help", no_argument, 0, O_HELP},
+        EST_LONG_OPTIONS};
+    const char *iface = NULL, *cfgfile = NULL;
+    double node_d = 0, rate = 1000.0, duration = INFINITY;
+    int lockstep = 0, rt = 1;
+    est_opts eo;
+    est_opts_init(&eo);
+    optind = 1;
+    int c;
+    while ((c = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
+        switch (c) {
+        case O_CAN: iface = optarg; break;
+        case O_NODE:
+            if (!hostsim_parse_double(optarg, &node_d) || node_d != floor(node_d) || node_d < 0 ||
+                node_d > PLUMB_NODE_MAX)
+                return usage_error("--node must be 0..15, not '%s'", optarg);
+            break;
+        case O_LOCK: lockstep = 1; break;
+        case O_RATE:
+            if (!hostsim_parse_double(optarg, &rate) || rate <= 0 || rate > 100000)
+                return usage_error("--rate-hz must be in (0, 100000], not '%s'", optarg);
+            break;
+        case O_DUR:
+            if (!hostsim_parse_double(optarg, &duration) || duration <= 0)
+                return usage_error("--duration-s must be > 0, not '%s'", optarg);
+            break;
+        case O_CFG: cfgfile = optarg; break;
+        case O_NORT: rt = 0; break;
+        case 'h':
+        case O_HELP: printf(run_usage, est_opts_help); return 0;
+        case ':': return usage_error("option %s needs a value", argv[optind - 1]);
+        case '?': return usage_error("unknown option '%s'", argv[optind - 1]);
+        default: {
+            const int r = est_opts_parse(&eo, c, optarg, "run");
+            if (r == 2) return 2;
+            if (r == 0) return usage_error("unknown option '%s'", argv[optind - 1]);
+        }
+        }
+    }
+    if (optind < argc) return usage_error("unexpected argument '%s'", argv[optind]);
+    if (iface == NULL) return usage_error("%s", "--can IFACE is required");
+    plumb_estimator_id id;
+    if (est_opts_check(&eo, "run", &id) != 0) return 2;
+    if (est_opts_has_extras(&eo))
+        return usage_error("%s", "--x0, --p0, --eps, --tol and --hold are offline-only");
+
+    plumb_params params;
+    est_opts_params(&eo, id, &params);
+    const uint32_t nd = (uint32_t)node_d;
+    const double dt = 1.0 / rate;
+    hal_linux_config_path(cfgfile);
+    /* open the bus first: a missing interface is the likeliest error */
+    const uint32_t ids[] = {plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, nd),
+                            plumb_proto_id(PLUMB_ID_COMMAND, nd),
+                            plumb_proto_id(PLUMB_ID_TRAINING_TARGET, nd)};
+    char err[512];
+    const int fd = hal_linux_can_open(iface, ids, 3, err, sizeof err);
+    if (fd < 0) {
+        fprintf(stderr, "plumb-hostsim run: %s\n", err);
+        return 1;
+    }
+    const plumb_status st = plumb_node_init(&node, &app, &params, dt, nd);
+    if (st != PLUMB_OK) {
+        hal_linux_can_close();
+        fprintf(stderr, "plumb-hostsim run: configuration refused: %s\n"
+                        "Try 'plumb-hostsim run --help'.\n", plumb_status_str(st));
+        return 2;
+    }
+    if (eo.train) {
+        if (id != PLUMB_ESTIMATOR_ADALINE) return usage_error("%s", "--train needs adaline");
+        plumb_adaline_f32_train_start(&app.adaline);
+    }
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+
+    timer_ctx tc;
+    memset(&tc, 0, sizeof tc);
+    pthread_t timer;
+    if (!lockstep) {
+        if (rt && mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+            fprintf(stderr, "plumb-hostsim run: warning: mlockall not permitted (%s)\n",
+                    strerror(errno));
+        tc.period_s = dt;
+        tc.rt = rt;
+        tc.late_hist = calloc(LATE_BUCKETS, sizeof *tc.late_hist);
+        if (tc.late_hist == NULL || pthread_create(&timer, NULL, timer_main, &tc) != 0) {
+            fprintf(stderr, "plumb-hostsim run: cannot start the timer thread\n");
+            hal_linux_can_close();
+            return 1;
+        }
+    }
+    fprintf(stderr, "plumb-hostsim run: node %u on %s, %s, estimator %s, %g Hz\n", nd, iface,
+            lockstep ? "lock-step" : "real time", plumb_estimator_name(id), rate);
+
+    struct timespec t_start, t_now;
+    clock_gettime(CLOCK_MONOTONIC, &t_start);
+    int rc = 0, warned = 0;
+    while (!stop_flag) {
+        clock_gettime(CLOCK_MONOTONIC, &t_now);
+        if (ts_s(&t_now) - ts_s(&t_start) >= duration) break;
+        if (!warned && tc.warn[0]) {
+            fprintf(stderr, "plumb-hostsim run: warning: %s\n", tc.warn);
+            warned = 1;
+        }
+        if (tc.failed) {
+            fprintf(stderr, "plumb-hostsim run: the timer thread failed: %s\n", strerror(errno));
+            rc = 1;
+            break;
+        }
+        struct pollfd pfd = {.fd = fd, .events = POLLIN};
+        const int pr = poll(&pfd, 1, 10);
+        if (pr < 0 && errno != EINTR) {
+            fprintf(stderr, "plumb-hostsim run: poll: %s\n", strerror(errno));
+            rc = 1;
+            break;
+        }
+        if (pr > 0 && (pfd.revents & (POLLERR | POLLHUP | POLLNVAL))) {
+            fprintf(stderr, "plumb-hostsim run: CAN interface %s failed (down or removed)\n", iface);
+            rc = 1;
+            break;
+        }
+        for (;;) { /* drain the socket */
+            hal_can_frame f;
+            uint32_t ecls;
+            const int r = hal_linux_can_recv(&f, &ecls);
+            if (r == 0) break;
+            if (r < 0) {
+                fprintf(stderr, "plumb-hostsim run: CAN receive on %s: %s\n", iface, strerror(errno));
+                rc = 1;
+                stop_flag = 1;
+                break;
+            }
+            if (ecls != 0) {
+                node.cnt.bus_errors++;
+                node.cnt.bus_error = 1;
+                if (ecls & CAN_ERR_BUSOFF) node.cnt.bus_off = 1;
+                if (ecls & HAL_CAN_ERR_PASSIVE) node.cnt.error_passive = 1;
+                continue;
+            }
+            if (f.id == ids[0]) {
+                uint16_t seq;
+                int32_t code;
+                if (plumb_proto_decode_sample(&f, &seq, &code) != 0) {
+                    node.cnt.rx_ignored++;
+                    continue;
+                }
+                node.cnt.samples_received++;
+                const hal_sample s = {.code = code, .is_code = 1, .seq = seq};
+                hal_linux_sensor_inject(&s);
+                if (lockstep) {
+                    hal_isr_lock();
+                    plumb_app_sample_isr(&app);
+                    hal_isr_unlock();
+                    plumb_node_poll(&node, hal_millis());
+                }
+                continue;
+            }
+            hal_can_frame resp;
+            if (plumb_node_on_frame(&node, &f, &resp)) plumb_node_send(&node, &resp);
+        }
+        node.cnt.samples_missed = (uint32_t)hal_linux_sensor_overwritten();
+        if (!lockstep) {
+            node.cnt.isr_max = (uint32_t)tc.isr_max_ns;
+            node.cnt.isr_load_x100 =
+                tc.ticks ? (uint32_t)(tc.isr_sum_ns / (double)tc.ticks / (dt * 1e9) * 1e4) : 0u;
+        }
+        plumb_node_poll(&node, hal_millis());
+    }
+    if (!lockstep) {
+        atomic_store(&tc.stop, 1);
+        pthread_join(timer, NULL);
+    }
+    node.cnt.samples_missed = (uint32_t)hal_linux_sensor_overwritten();
+    /* the last status: counters as they end */
+    for (int p = 0; p < 9; p++) {
+        node.next_status_ms = 0;
+        plumb_node_poll(&node, hal_millis());
+    }
+    clock_gettime(CLOCK_MONOTONIC, &t_now);
+    print_stats(lockstep ? "lock-step" : "real time", lockstep ? NULL : &tc,
+                ts_s(&t_now) - ts_s(&t_start));
+    free(tc.late_hist);
+    hal_linux_can_close();
+    return rc;
+}

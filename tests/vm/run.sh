@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# The integration tests that need a real kernel CAN stack (vcan): natively
+# when this kernel has vcan and we may create interfaces (root), otherwise in
+# one QEMU VM started by virtme-ng, booting the installed Debian kernel with
+# this tree shared in. Needs the Release build and the venv (scripts/test.sh
+# builds both; scripts/setup.sh --vm installs qemu, the kernel, virtme-ng).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+ROOT=$PWD
+HOSTSIM=$ROOT/build/host-release/plumb-hostsim
+[ -x "$HOSTSIM" ] || { echo "vm tests: build first (cmake --preset host-release && cmake --build --preset host-release)" >&2; exit 2; }
+
+inside() {
+  modprobe vcan 2>/dev/null || true
+  ip link add dev vcan0 type vcan 2>/dev/null || true
+  ip link set up vcan0
+  export PLUMB_CAN_IFACE=vcan0 PLUMB_HOSTSIM=$HOSTSIM PATH=$ROOT/.venv/bin:$PATH
+  cd "$ROOT"
+  python -m pytest -q -p no:cacheprovider -o addopts="" tools/tests/vm "$@"
+}
+
+if [ "${PLUMB_IN_VM:-0}" = 1 ]; then
+  inside "$@"
+  exit $?
+fi
+
+# Native: root, and the kernel makes a vcan interface.
+if [ "$(id -u)" -eq 0 ] && modprobe vcan 2>/dev/null && ip link add dev plumbprobe0 type vcan 2>/dev/null; then
+  ip link del dev plumbprobe0
+  echo "vm tests: this kernel has vcan, running natively"
+  inside "$@"
+  exit $?
+fi
+
+kernel=$(ls /boot/vmlinuz-* 2>/dev/null | sort -V | tail -n 1 || true)
+[ -n "$kernel" ] || { echo "vm tests: no kernel in /boot (apt-get install linux-image-amd64)" >&2; exit 2; }
+command -v "$ROOT/.venv/bin/vng" >/dev/null || { echo "vm tests: virtme-ng missing (scripts/setup.sh --vm)" >&2; exit 2; }
+echo "vm tests: booting $kernel in QEMU (no KVM: about 30 s)"
+status=$ROOT/build/vm-status
+mkdir -p "$ROOT/build"
+rm -f "$status"
+# --rwdir: the only place the guest can leave its exit status for us.
+PATH=$ROOT/.venv/bin:$PATH vng --run "$kernel" --disable-kvm --cpus 2 --memory 2G \
+  --rwdir "$ROOT/build" \
+  --exec "PLUMB_IN_VM=1 $ROOT/tests/vm/run.sh $*; echo \$? > $status" </dev/null
+rc=$(cat "$status" 2>/dev/null || echo 1)
+echo "vm tests: exit $rc"
+exit "$rc"

@@ -1,0 +1,194 @@
+"""Integration tests on a real kernel CAN stack (vcan): run by tests/vm/run.sh
+inside a virtme-ng VM, or natively where the kernel has vcan. Skipped unless
+PLUMB_CAN_IFACE names an interface that is up."""
+from __future__ import annotations
+
+import os
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from plumb_tools import gen
+from plumb_tools.hostsim import find_hostsim, run_offline
+from plumb_tools.recording import read_estimates
+
+IFACE = os.environ.get("PLUMB_CAN_IFACE")
+pytestmark = pytest.mark.skipif(
+    not IFACE or not os.path.exists(f"/sys/class/net/{IFACE}"),
+    reason="needs PLUMB_CAN_IFACE (a vcan interface that is up); see tests/vm/run.sh")
+
+LSB = 1e-8
+HOSTSIM = None if not IFACE else find_hostsim()
+BIN = os.path.dirname(sys.executable)
+
+
+def can_bus(filters=None):
+    import can
+    return can.Bus(interface="socketcan", channel=IFACE, can_filters=filters)
+
+
+class Capture:
+    """Collect every frame on the bus in a thread."""
+
+    def __init__(self, filters=None):
+        self.bus = can_bus(filters)
+        self.frames = []
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            m = self.bus.recv(timeout=0.05)
+            if m is not None:
+                self.frames.append(m)
+
+    def stop(self):
+        self._stop.set()
+        self._t.join()
+        self.bus.shutdown()
+        return self.frames
+
+
+def start_sim(*args):
+    p = subprocess.Popen([HOSTSIM, "run", "--can", IFACE, *args], stderr=subprocess.PIPE,
+                         text=True)
+    time.sleep(0.3)
+    assert p.poll() is None, p.stderr.read()
+    return p
+
+
+def stop_sim(p):
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=20)
+    assert p.returncode == 0, err
+    return err
+
+
+def f32(b):
+    return struct.unpack("<f", bytes(b))[0]
+
+
+@pytest.mark.parametrize("estimator", ["lsq", "kf", "adaline"])
+def test_lockstep_replay_is_bit_identical_to_offline(tmp_path, estimator):
+    rec = tmp_path / "rec.csv"
+    assert gen.main(["ideal", "-o", str(rec), "--duration-s", "2", "--seed", "4"]) == 0
+    est = tmp_path / "est.csv"
+    run_offline(HOSTSIM, str(rec), str(est), estimator, 2.0, 1e-5, window=250, lsb_rad=LSB)
+    ref = read_estimates(str(est))
+    cap = Capture([{"can_id": 0x200, "can_mask": 0x7C0}])  # 0x200..0x23F: telemetry
+    sim = start_sim("--lockstep", "--estimator", estimator, "--omega-hz", "2", "--sigma", "1e-5",
+                    "--window", "250", "--lsb-rad", str(LSB), "--rate-hz", "1000")
+    r = subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--can", IFACE,
+                        "--lsb-rad", str(LSB), "--wait-ack", "--no-progress"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    time.sleep(0.3)
+    stop_sim(sim)
+    frames = cap.stop()
+    est_f = [m for m in frames if m.arbitration_id == 0x200]
+    osc_f = [m for m in frames if m.arbitration_id == 0x210]
+    info_f = [m for m in frames if m.arbitration_id == 0x220]
+    n = len(ref["t_s"])
+    assert len(est_f) == len(osc_f) == len(info_f) == n
+    for i in range(n):
+        assert int.from_bytes(info_f[i].data[0:2], "little") == i & 0xFFFF
+        assert ((info_f[i].data[2] >> 4) & 1) == int(ref["valid"][i])
+        got = (f32(est_f[i].data[0:4]), f32(osc_f[i].data[0:4]), f32(osc_f[i].data[4:8]),
+               f32(est_f[i].data[4:8]))
+        want = tuple(np.float32(ref[k][i]) for k in ("alpha_r", "alpha_c", "alpha_s", "accel_mps2"))
+        assert got == want, (i, got, want)  # bit for bit (CSV %.9g round-trips float32)
+
+
+def status_pages(frames):
+    """Latest value of each STATUS page (page byte first)."""
+    out = {}
+    for m in frames:
+        if m.arbitration_id == 0x300:
+            out[m.data[0]] = bytes(m.data)
+    return out
+
+
+def u32(b, off=1):
+    return int.from_bytes(b[off:off + 4], "little")
+
+
+def test_realtime_1khz_accounts_for_every_sample(tmp_path):
+    rec = tmp_path / "rt.csv"
+    assert gen.main(["ideal", "-o", str(rec), "--duration-s", "10", "--seed", "5"]) == 0
+    cap = Capture([{"can_id": 0x300, "can_mask": 0x7FF}])
+    sim = start_sim("--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5", "--rate-hz", "1000",
+                    "--lsb-rad", str(LSB))
+    r = subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--can", IFACE,
+                        "--lsb-rad", str(LSB), "--no-progress"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    time.sleep(0.2)
+    err = stop_sim(sim)
+    time.sleep(0.2)
+    pages = status_pages(cap.stop())
+    print(err)
+    received, processed, missed = u32(pages[1]), u32(pages[2]), u32(pages[3])
+    assert received == 10000  # what the test sent, every one seen
+    assert received - 1 <= processed + missed <= received
+    assert "lateness min" in err and "p99" in err
+    assert f"samples received   {received}" in err
+
+
+def command(bus, seq, opcode, index=0, value=0.0, dlc=8, timeout=2.0):
+    import can
+    data = bytes([seq, opcode, index, 0]) + struct.pack("<f", value)
+    bus.send(can.Message(arbitration_id=0x080, data=data[:dlc], is_extended_id=False))
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        m = bus.recv(timeout=0.1)
+        if m is not None and m.arbitration_id == 0x090 and m.data[0] == seq:
+            return m.data[2], m.data[3], f32(m.data[4:8])
+    return None
+
+
+def test_commands_and_refusals():
+    sim = start_sim("--lockstep", "--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5")
+    bus = can_bus([{"can_id": 0x090, "can_mask": 0x7FF}])
+    try:
+        assert command(bus, 1, 1, value=0.0)[0] == 0                 # select kf
+        assert command(bus, 2, 5, index=0)[2] == 0.0                 # it is kf
+        assert command(bus, 3, 6, index=3, value=200.0)[0:3:2] == (0, 200.0)  # window
+        assert command(bus, 4, 2)[0] == 0                            # reset
+        assert command(bus, 5, 5, index=99)[0] == 2                  # BAD_INDEX
+        res = command(bus, 6, 6, index=9, value=2.5)                 # mu out of range
+        assert res[0] == 3 and res[2] == pytest.approx(0.02)
+        assert command(bus, 7, 5, index=9)[2] == pytest.approx(0.02)  # intact
+        assert command(bus, 8, 6, index=3, value=200.0, dlc=5)[0] == 4  # BAD_DLC
+        assert command(bus, 9, 5, index=3)[2] == 200.0               # intact
+        assert command(bus, 10, 42)[0] == 1                          # UNKNOWN_OPCODE
+        import can                                                   # unknown ID: no answer
+        bus.send(can.Message(arbitration_id=0x085, data=bytes(8), is_extended_id=False))
+        assert command(bus, 11, 10, value=3.0)[2] == 3.0             # still answers
+        assert command(bus, 12, 7)[0] == 6                           # no config file
+    finally:
+        bus.shutdown()
+        stop_sim(sim)
+
+
+def test_missing_and_down_interface():
+    r = subprocess.run([HOSTSIM, "run", "--can", "nosuch0", "--estimator", "lsq", "--omega-hz", "2",
+                        "--sigma", "1e-5"], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 1 and "not found" in r.stderr
+    subprocess.run(["ip", "link", "add", "dev", "plumbdown0", "type", "vcan"], check=True)
+    try:
+        r = subprocess.run([HOSTSIM, "run", "--can", "plumbdown0", "--estimator", "lsq",
+                            "--omega-hz", "2", "--sigma", "1e-5"],
+                           capture_output=True, text=True, timeout=30)
+        assert r.returncode == 1 and "is down" in r.stderr
+    finally:
+        subprocess.run(["ip", "link", "del", "dev", "plumbdown0"], check=False)
+    r = subprocess.run([os.path.join(BIN, "plumb-replay"), os.devnull, "--can", "nosuch0"],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode in (1, 2)
