@@ -238,6 +238,13 @@ static void send_status(plumb_node *n)
     struct plumb_can_status_t s = {.page = n->status_page};
     switch (n->status_page) {
     case 0:
+        /* flags over the last cycle of pages (about 1 s) */
+        n->cnt.stale = a->stale != n->last_stale;
+        n->cnt.sensor_missing = a->isr_calls != n->last_isr_calls &&
+                                a->processed == n->last_processed;
+        n->last_stale = a->stale;
+        n->last_isr_calls = a->isr_calls;
+        n->last_processed = a->processed;
         s.mode = mode_of(n);
         s.estimator = (uint8_t)n->app->cfg.estimator;
         s.stale_sample = n->cnt.stale;

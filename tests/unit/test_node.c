@@ -190,6 +190,8 @@ static void telemetry_divider_and_status_pages(void **st)
     }
     assert_int_equal(n, 9);
     assert_int_equal(infos, 3);
+    /* an ISR without a sample raises stale_sample on the next page 0 */
+    plumb_app_sample_isr(&app);
     /* status pages 0..8 in turn, then again 0 */
     for (unsigned page = 0; page < 10; page++) {
         node.next_status_ms = 0;
@@ -201,6 +203,8 @@ static void telemetry_divider_and_status_pages(void **st)
         assert_int_equal(s.page, page % 9);
         if (page == 2) assert_int_equal(s.samples_processed, app.cnt.processed);
         if (page == 0) assert_int_equal(s.telemetry_divider, 4);
+        if (page == 0) assert_int_equal(s.stale_sample, page == 0 ? 1 : 0);
+        if (page == 0) assert_int_equal(s.sensor_missing, 0);
         while (hal_linux_can_take(&f)) {} /* heartbeat */
     }
 }

@@ -66,6 +66,7 @@ typedef struct {
     float tgt[3];
     uint8_t status_page, hb_counter, config_error;
     uint32_t next_status_ms, next_heartbeat_ms;
+    uint32_t last_stale, last_isr_calls, last_processed; /* for the STATUS flags */
     plumb_node_counters cnt;
 } plumb_node;
 

@@ -75,8 +75,9 @@ def f32(b):
     return struct.unpack("<f", bytes(b))[0]
 
 
-@pytest.mark.parametrize("estimator", ["lsq", "kf", "adaline"])
-def test_lockstep_replay_is_bit_identical_to_offline(tmp_path, estimator):
+@pytest.mark.parametrize("estimator,feeder", [("lsq", "replay"), ("kf", "replay"),
+                                               ("adaline", "replay"), ("lsq", "canplayer")])
+def test_lockstep_replay_is_bit_identical_to_offline(tmp_path, estimator, feeder):
     rec = tmp_path / "rec.csv"
     assert gen.main(["ideal", "-o", str(rec), "--duration-s", "2", "--seed", "4"]) == 0
     est = tmp_path / "est.csv"
@@ -85,11 +86,17 @@ def test_lockstep_replay_is_bit_identical_to_offline(tmp_path, estimator):
     cap = Capture([{"can_id": 0x200, "can_mask": 0x7C0}])  # 0x200..0x23F: telemetry
     sim = start_sim("--lockstep", "--estimator", estimator, "--omega-hz", "2", "--sigma", "1e-5",
                     "--window", "250", "--lsb-rad", str(LSB), "--rate-hz", "1000")
-    r = subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--can", IFACE,
-                        "--lsb-rad", str(LSB), "--wait-ack", "--no-progress"],
-                       capture_output=True, text=True, timeout=600)
+    if feeder == "replay":
+        cmd = [os.path.join(BIN, "plumb-replay"), str(rec), "--can", IFACE, "--lsb-rad", str(LSB),
+               "--wait-ack", "--no-progress"]
+    else:  # the same traffic as a candump log, played by can-utils
+        log = tmp_path / "rec.log"
+        subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--to-candump", str(log),
+                        "--channel", IFACE, "--lsb-rad", str(LSB)], check=True)
+        cmd = ["canplayer", "-I", str(log)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    time.sleep(0.3)
+    time.sleep(0.5)
     stop_sim(sim)
     frames = cap.stop()
     est_f = [m for m in frames if m.arbitration_id == 0x200]

@@ -609,6 +609,8 @@ struct plumb_can_status_t {
     uint8_t estimator;
 
     /**
+     * An ISR found no new sample since the previous page 0 (about 1 s).
+     *
      * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
@@ -616,6 +618,8 @@ struct plumb_can_status_t {
     uint8_t stale_sample;
 
     /**
+     * The ISR ran but processed no sample at all since the previous page 0.
+     *
      * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
@@ -672,7 +676,7 @@ struct plumb_can_status_t {
     uint16_t telemetry_divider;
 
     /**
-     * Share of the sample period spent in the ISR, last second.
+     * Share of the sample period spent in the ISR, mean since start.
      *
      * Range: 0..65535 (0..655.35 %)
      * Scale: 0.01
