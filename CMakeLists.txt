@@ -48,13 +48,15 @@ target_link_libraries(plumb_app PUBLIC plumb_estimators plumb_can)
 plumb_strict(plumb_app)
 
 if(PLUMB_TARGET STREQUAL "host")
+  find_package(PkgConfig REQUIRED)
   # --- HAL, Linux target ----------------------------------------------------
+  pkg_check_modules(GPIOD REQUIRED IMPORTED_TARGET libgpiod)
   add_library(plumb_hal_linux STATIC hal/linux/hal_sensor_linux.c hal/linux/hal_misc_linux.c
-    hal/linux/hal_can_linux.c)
+    hal/linux/hal_can_linux.c hal/linux/hal_gpio_linux.c)
   target_include_directories(plumb_hal_linux PUBLIC hal/include hal/linux)
   target_compile_definitions(plumb_hal_linux PRIVATE _DEFAULT_SOURCE)
   find_package(Threads REQUIRED)
-  target_link_libraries(plumb_hal_linux PUBLIC Threads::Threads)
+  target_link_libraries(plumb_hal_linux PUBLIC Threads::Threads PkgConfig::GPIOD)
   plumb_strict(plumb_hal_linux)
 
   # --- host simulator -------------------------------------------------------

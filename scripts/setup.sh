@@ -18,10 +18,10 @@ for arg in "$@"; do
 done
 
 APT_PKGS=(build-essential cmake ninja-build pkg-config libcmocka-dev libeigen3-dev
-          python3 python3-venv python3-pip)
+          libgpiod-dev python3 python3-venv python3-pip)
 if [ "$VM" = 1 ]; then
-  APT_PKGS+=(qemu-system-x86 linux-image-amd64 busybox-static can-utils gpiod libgpiod-dev
-             iproute2 kmod)
+  APT_PKGS+=(qemu-system-x86 linux-image-amd64 busybox-static can-utils gpiod
+             iproute2 kmod xz-utils)
 fi
 
 SUDO=""
@@ -38,6 +38,15 @@ if [ ${#missing[@]} -gt 0 ]; then
   echo "setup: installing ${missing[*]}"
   $SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -qq
   $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# The VM tests build gpio-sim against the headers of the kernel they boot.
+if [ "$VM" = 1 ]; then
+  kver=$(ls /boot/vmlinuz-* 2>/dev/null | sort -V | tail -n 1 | sed 's|.*/vmlinuz-||')
+  if [ -n "$kver" ] && ! dpkg-query -W -f='${Status}' "linux-headers-$kver" 2>/dev/null | grep -q "install ok installed"; then
+    echo "setup: installing linux-headers-$kver"
+    $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "linux-headers-$kver"
+  fi
 fi
 
 # Debian's python3, not whatever python3 comes first on PATH.

@@ -41,4 +41,20 @@ int hal_linux_can_recv(hal_can_frame *f, uint32_t *error_class);
 unsigned long hal_linux_can_tx_errors(void);
 void hal_linux_can_close(void);
 
+/**
+ * GPIO through libgpiod: chip by name, path, label or number; each line by
+ * offset or name, NULL when not used. The busy line then goes high and low
+ * around every ISR; the data-ready line is requested for rising edges.
+ * 0, or -1 with a message.
+ */
+int hal_linux_gpio_open(const char *chip, const char *busy, const char *led, const char *drdy,
+                        char *err, size_t errlen);
+void hal_linux_gpio_led(int on);
+int hal_linux_gpio_has_drdy(void);
+/** Rising edges on the data-ready line: count read (>= 1), 0 on timeout, -1 on error. */
+int hal_linux_gpio_drdy_wait(int timeout_ms);
+/** Busy-line edges driven, and read-backs that did not match. */
+void hal_linux_gpio_stats(unsigned long *rise, unsigned long *fall, unsigned long *readback_errors);
+void hal_linux_gpio_close(void);
+
 #endif

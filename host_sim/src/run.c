@@ -37,7 +37,9 @@
 static const char run_usage[] =
     "usage: plumb-hostsim run --can IFACE --estimator kf|lsq|adaline --omega-hz F --sigma S\n"
     "           [--node N] [--lockstep | --rate-hz R] [--duration-s T]\n"
-    "           [--config-file FILE] [--no-rt] [estimator options]\n"
+    "           [--config-file FILE] [--no-rt]\n"
+    "           [--gpio-chip C [--gpio-isr-line L] [--gpio-led-line L] [--gpio-drdy-line D]]\n"
+    "           [estimator options]\n"
     "\n"
     "The simulated plumb board on a CAN bus (SocketCAN): it takes SENSOR_SAMPLE\n"
     "frames as its angle sensor, runs the per-sample ISR function, and sends\n"
@@ -54,6 +56,11 @@ static const char run_usage[] =
     "                      (default: none, those commands answer STORAGE_ERROR)\n"
     "  --no-rt             do not try SCHED_FIFO and mlockall for the timer\n"
     "  --train             start ADALINE training at once (targets: TRAINING_TARGET)\n"
+    "  --gpio-chip C       GPIO chip (name, path, label or number) for the lines below\n"
+    "  --gpio-isr-line L   output held high while the ISR runs (offset or name)\n"
+    "  --gpio-led-line L   status LED output, toggled once a second\n"
+    "  --gpio-drdy-line D  data-ready input: each rising edge runs the ISR once,\n"
+    "                      instead of the timer\n"
     "\n"
     "%s"
     "  (--x0, --p0, --eps, --tol and --hold are offline-only.)\n"
@@ -161,6 +168,32 @@ static void *timer_main(void *arg)
     return NULL;
 }
 
+/* Data-ready mode: one ISR call per rising edge of the input line. */
+static void *drdy_main(void *arg)
+{
+    timer_ctx *t = arg;
+    while (!atomic_load(&t->stop)) {
+        const int n = hal_linux_gpio_drdy_wait(50);
+        if (n < 0) {
+            t->failed = 1;
+            break;
+        }
+        for (int i = 0; i < n; i++) {
+            hal_isr_lock();
+            struct timespec a, z;
+            clock_gettime(CLOCK_MONOTONIC, &a);
+            plumb_app_sample_isr(&app);
+            clock_gettime(CLOCK_MONOTONIC, &z);
+            hal_isr_unlock();
+            const double ns = (ts_s(&z) - ts_s(&a)) * 1e9;
+            if (ns > t->isr_max_ns) t->isr_max_ns = ns;
+            t->isr_sum_ns += ns;
+            t->ticks++;
+        }
+    }
+    return NULL;
+}
+
 static double late_p99(const timer_ctx *t)
 {
     const uint64_t want = (uint64_t)ceil(0.99 * (double)t->ticks);
@@ -188,7 +221,15 @@ static void print_stats(const char *mode, const timer_ctx *t, double secs)
             "  bus errors         %u\n",
             mode, secs, node.cnt.samples_received, a->processed, node.cnt.samples_missed,
             a->isr_calls, a->stale, node.cnt.tx_dropped, node.cnt.rx_ignored, node.cnt.bus_errors);
-    if (t != NULL && t->ticks > 0)
+    unsigned long rise, fall, bad;
+    hal_linux_gpio_stats(&rise, &fall, &bad);
+    if (rise || fall)
+        fprintf(stderr, "  ISR busy line      %lu rising, %lu falling edges (read-back mismatches %lu)\n",
+                rise, fall, bad);
+    if (t != NULL && t->ticks > 0 && t->late_hist == NULL)
+        fprintf(stderr, "  data ready: %llu edges ran the ISR; ISR max %.1f us\n",
+                (unsigned long long)t->ticks, t->isr_max_ns / 1e3);
+    else if (t != NULL && t->ticks > 0)
         fprintf(stderr,
                 "  timer: %llu ticks, %llu overruns; lateness min %.1f us, max %.1f us, "
                 "p99 <= %.0f us; ISR max %.1f us, mean %.2f us\n",
@@ -199,13 +240,17 @@ static void print_stats(const char *mode, const timer_ctx *t, double secs)
 
 int hostsim_run(int argc, char **argv)
 {
-    enum { O_CAN = 256, O_NODE, O_LOCK, O_RATE, O_DUR, O_CFG, O_NORT, O_HELP };
+    enum { O_CAN = 256, O_NODE, O_LOCK, O_RATE, O_DUR, O_CFG, O_NORT, O_HELP, O_GCHIP, O_GBUSY,
+           O_GLED, O_GDRDY };
     static const struct option opts[] = {
         {"can", required_argument, 0, O_CAN},        {"node", required_argument, 0, O_NODE},
         {"lockstep", no_argument, 0, O_LOCK},        {"rate-hz", required_argument, 0, O_RATE},
         {"duration-s", required_argument, 0, O_DUR}, {"config-file", required_argument, 0, O_CFG},
         {"no-rt", no_argument, 0, O_NORT},           {"help", no_argument, 0, O_HELP},
+        {"gpio-chip", required_argument, 0, O_GCHIP}, {"gpio-isr-line", required_argument, 0, O_GBUSY},
+        {"gpio-led-line", required_argument, 0, O_GLED}, {"gpio-drdy-line", required_argument, 0, O_GDRDY},
         EST_LONG_OPTIONS};
+    const char *gchip = NULL, *gbusy = NULL, *gled = NULL, *gdrdy = NULL;
     const char *iface = NULL, *cfgfile = NULL;
     double node_d = 0, rate = 1000.0, duration = INFINITY;
     int lockstep = 0, rt = 1;
@@ -232,6 +277,10 @@ int hostsim_run(int argc, char **argv)
             break;
         case O_CFG: cfgfile = optarg; break;
         case O_NORT: rt = 0; break;
+        case O_GCHIP: gchip = optarg; break;
+        case O_GBUSY: gbusy = optarg; break;
+        case O_GLED: gled = optarg; break;
+        case O_GDRDY: gdrdy = optarg; break;
         case 'h':
         case O_HELP: printf(run_usage, est_opts_help); return 0;
         case ':': return usage_error("option %s needs a value", argv[optind - 1]);
@@ -249,6 +298,12 @@ int hostsim_run(int argc, char **argv)
     if (est_opts_check(&eo, "run", &id) != 0) return 2;
     if (est_opts_has_extras(&eo))
         return usage_error("%s", "--x0, --p0, --eps, --tol and --hold are offline-only");
+    if ((gbusy || gled || gdrdy) && gchip == NULL)
+        return usage_error("%s", "the --gpio-*-line options need --gpio-chip");
+    if (gchip && !(gbusy || gled || gdrdy))
+        return usage_error("%s", "--gpio-chip needs at least one --gpio-*-line");
+    if (gdrdy && lockstep)
+        return usage_error("%s", "--gpio-drdy-line and --lockstep both choose when the ISR runs");
 
     plumb_params params;
     est_opts_params(&eo, id, &params);
@@ -265,8 +320,14 @@ int hostsim_run(int argc, char **argv)
         fprintf(stderr, "plumb-hostsim run: %s\n", err);
         return 1;
     }
+    if (gchip && hal_linux_gpio_open(gchip, gbusy, gled, gdrdy, err, sizeof err) < 0) {
+        fprintf(stderr, "plumb-hostsim run: %s\n", err);
+        hal_linux_can_close();
+        return 1;
+    }
     const plumb_status st = plumb_node_init(&node, &app, &params, dt, nd);
     if (st != PLUMB_OK) {
+        hal_linux_gpio_close();
         hal_linux_can_close();
         fprintf(stderr, "plumb-hostsim run: configuration refused: %s\n"
                         "Try 'plumb-hostsim run --help'.\n", plumb_status_str(st));
@@ -292,15 +353,17 @@ int hostsim_run(int argc, char **argv)
                     strerror(errno));
         tc.period_s = dt;
         tc.rt = rt;
-        tc.late_hist = calloc(LATE_BUCKETS, sizeof *tc.late_hist);
-        if (tc.late_hist == NULL || pthread_create(&timer, NULL, timer_main, &tc) != 0) {
+        tc.late_hist = gdrdy ? NULL : calloc(LATE_BUCKETS, sizeof *tc.late_hist);
+        if ((!gdrdy && tc.late_hist == NULL) ||
+            pthread_create(&timer, NULL, gdrdy ? drdy_main : timer_main, &tc) != 0) {
             fprintf(stderr, "plumb-hostsim run: cannot start the timer thread\n");
             hal_linux_can_close();
             return 1;
         }
     }
     fprintf(stderr, "plumb-hostsim run: node %u on %s, %s, estimator %s, %g Hz\n", nd, iface,
-            lockstep ? "lock-step" : "real time", plumb_estimator_name(id), rate);
+            lockstep ? "lock-step" : gdrdy ? "data ready" : "real time",
+            plumb_estimator_name(id), rate);
 
     struct timespec t_start, t_now;
     clock_gettime(CLOCK_MONOTONIC, &t_start);
@@ -374,7 +437,9 @@ int hostsim_run(int argc, char **argv)
             node.cnt.isr_load_x100 =
                 tc.ticks ? (uint32_t)(tc.isr_sum_ns / (double)tc.ticks / (dt * 1e9) * 1e4) : 0u;
         }
-        plumb_node_poll(&node, hal_millis());
+        const uint32_t now = hal_millis();
+        hal_linux_gpio_led((now / 1000u) & 1u);
+        plumb_node_poll(&node, now);
     }
     if (!lockstep) {
         atomic_store(&tc.stop, 1);
@@ -387,9 +452,10 @@ int hostsim_run(int argc, char **argv)
         plumb_node_poll(&node, hal_millis());
     }
     clock_gettime(CLOCK_MONOTONIC, &t_now);
-    print_stats(lockstep ? "lock-step" : "real time", lockstep ? NULL : &tc,
-                ts_s(&t_now) - ts_s(&t_start));
+    print_stats(lockstep ? "lock-step" : gdrdy ? "data ready" : "real time",
+                lockstep ? NULL : &tc, ts_s(&t_now) - ts_s(&t_start));
     free(tc.late_hist);
+    hal_linux_gpio_close();
     hal_linux_can_close();
     return rc;
 }

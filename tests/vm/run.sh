@@ -10,7 +10,19 @@ ROOT=$PWD
 HOSTSIM=$ROOT/build/host-release/plumb-hostsim
 [ -x "$HOSTSIM" ] || { echo "vm tests: build first (cmake --preset host-release && cmake --build --preset host-release)" >&2; exit 2; }
 
+load_gpio_sim() {
+  # gpio-sim built by build_gpio_sim.sh for this kernel; optional natively
+  local dir=$ROOT/build/gpio-sim
+  [ -f "$dir/gpio-sim.ko" ] && [ "$(cat "$dir/kver")" = "$(uname -r)" ] || return 0
+  modprobe configfs 2>/dev/null || true
+  mountpoint -q /sys/kernel/config || mount -t configfs none /sys/kernel/config
+  lsmod | grep -q '^irq_sim' || insmod "$dir/irq-sim.ko"
+  lsmod | grep -q '^gpio_sim' || insmod "$dir/gpio-sim.ko"
+  export PLUMB_GPIO_SIM=1
+}
+
 inside() {
+  load_gpio_sim
   modprobe vcan 2>/dev/null || true
   ip link add dev vcan0 type vcan 2>/dev/null || true
   ip link set up vcan0
@@ -35,6 +47,8 @@ fi
 kernel=$(ls /boot/vmlinuz-* 2>/dev/null | sort -V | tail -n 1 || true)
 [ -n "$kernel" ] || { echo "vm tests: no kernel in /boot (apt-get install linux-image-amd64)" >&2; exit 2; }
 command -v "$ROOT/.venv/bin/vng" >/dev/null || { echo "vm tests: virtme-ng missing (scripts/setup.sh --vm)" >&2; exit 2; }
+kver=${kernel#/boot/vmlinuz-}
+"$ROOT/tests/vm/build_gpio_sim.sh" "$kver" "$ROOT/build/gpio-sim"
 echo "vm tests: booting $kernel in QEMU (no KVM: about 30 s)"
 status=$ROOT/build/vm-status
 mkdir -p "$ROOT/build"
@@ -42,7 +56,7 @@ rm -f "$status"
 # --rwdir: the only place the guest can leave its exit status for us.
 PATH=$ROOT/.venv/bin:$PATH vng --run "$kernel" --disable-kvm --cpus 2 --memory 2G \
   --rwdir "$ROOT/build" \
-  --exec "PLUMB_IN_VM=1 $ROOT/tests/vm/run.sh $*; echo \$? > $status" </dev/null
+  --exec "PLUMB_IN_VM=1 $ROOT/tests/vm/run.sh$(printf ' %q' "$@"); echo \$? > $status" </dev/null
 rc=$(cat "$status" 2>/dev/null || echo 1)
 echo "vm tests: exit $rc"
 exit "$rc"

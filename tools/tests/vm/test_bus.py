@@ -33,27 +33,36 @@ def can_bus(filters=None):
     return can.Bus(interface="socketcan", channel=IFACE, can_filters=filters)
 
 
+class Frame:
+    def __init__(self, arbitration_id, data):
+        self.arbitration_id = arbitration_id
+        self.data = data
+
+
 class Capture:
-    """Collect every frame on the bus in a thread."""
+    """Record the bus with candump (C, with a large socket buffer: a Python
+    reader loses frames in a slow VM), filtered by (id, mask)."""
 
-    def __init__(self, filters=None):
-        self.bus = can_bus(filters)
-        self.frames = []
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _run(self):
-        while not self._stop.is_set():
-            m = self.bus.recv(timeout=0.05)
-            if m is not None:
-                self.frames.append(m)
+    def __init__(self, filters, path="/tmp/plumb-capture.log"):
+        flt = ",".join(f"{f['can_id']:03X}:{f['can_mask']:03X}" for f in filters)
+        self.path = path
+        self.out = open(path, "w")
+        self.p = subprocess.Popen(["candump", "-L", "-r", "16777216", f"{IFACE},{flt}"],
+                                  stdout=self.out, stderr=subprocess.PIPE, text=True)
+        time.sleep(0.3)
+        assert self.p.poll() is None, self.p.stderr.read()
 
     def stop(self):
-        self._stop.set()
-        self._t.join()
-        self.bus.shutdown()
-        return self.frames
+        time.sleep(0.3)
+        self.p.send_signal(signal.SIGINT)
+        self.p.wait(timeout=10)
+        self.out.close()
+        frames = []
+        for line in open(self.path):
+            _, _, frame = line.split()
+            fid, data = frame.split("#")
+            frames.append(Frame(int(fid, 16), bytes.fromhex(data)))
+        return frames
 
 
 def start_sim(*args):
