@@ -99,6 +99,21 @@ typedef struct {
 
 static double ts_s(const struct timespec *t) { return (double)t->tv_sec + 1e-9 * (double)t->tv_nsec; }
 
+/* One ISR call with the "interrupt" masked for the main loop, timed. */
+static void timed_isr(timer_ctx *t)
+{
+    hal_isr_lock();
+    struct timespec a, z;
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    plumb_app_sample_isr(&app);
+    clock_gettime(CLOCK_MONOTONIC, &z);
+    hal_isr_unlock();
+    const double ns = (ts_s(&z) - ts_s(&a)) * 1e9;
+    if (ns > t->isr_max_ns) t->isr_max_ns = ns;
+    t->isr_sum_ns += ns;
+    t->ticks++;
+}
+
 static void *timer_main(void *arg)
 {
     timer_ctx *t = arg;
@@ -153,16 +168,7 @@ static void *timer_main(void *arg)
         unsigned b = late_us <= 0 ? 0u : (unsigned)late_us;
         if (b >= LATE_BUCKETS) b = LATE_BUCKETS - 1u;
         t->late_hist[b]++;
-        hal_isr_lock();
-        struct timespec a, z;
-        clock_gettime(CLOCK_MONOTONIC, &a);
-        plumb_app_sample_isr(&app);
-        clock_gettime(CLOCK_MONOTONIC, &z);
-        hal_isr_unlock();
-        const double ns = (ts_s(&z) - ts_s(&a)) * 1e9;
-        if (ns > t->isr_max_ns) t->isr_max_ns = ns;
-        t->isr_sum_ns += ns;
-        t->ticks++;
+        timed_isr(t);
     }
     close(fd);
     return NULL;
@@ -178,18 +184,7 @@ static void *drdy_main(void *arg)
             t->failed = 1;
             break;
         }
-        for (int i = 0; i < n; i++) {
-            hal_isr_lock();
-            struct timespec a, z;
-            clock_gettime(CLOCK_MONOTONIC, &a);
-            plumb_app_sample_isr(&app);
-            clock_gettime(CLOCK_MONOTONIC, &z);
-            hal_isr_unlock();
-            const double ns = (ts_s(&z) - ts_s(&a)) * 1e9;
-            if (ns > t->isr_max_ns) t->isr_max_ns = ns;
-            t->isr_sum_ns += ns;
-            t->ticks++;
-        }
+        for (int i = 0; i < n; i++) timed_isr(t);
     }
     return NULL;
 }
