@@ -138,7 +138,7 @@ def u32(b, off=1):
 def test_realtime_1khz_accounts_for_every_sample(tmp_path):
     rec = tmp_path / "rt.csv"
     assert gen.main(["ideal", "-o", str(rec), "--duration-s", "10", "--seed", "5"]) == 0
-    cap = Capture([{"can_id": 0x300, "can_mask": 0x7FF}])
+    cap = Capture([{"can_id": 0x300, "can_mask": 0x7FF}, {"can_id": 0x220, "can_mask": 0x7FF}])
     sim = start_sim("--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5", "--rate-hz", "1000",
                     "--lsb-rad", str(LSB))
     r = subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--can", IFACE,
@@ -148,11 +148,15 @@ def test_realtime_1khz_accounts_for_every_sample(tmp_path):
     time.sleep(0.2)
     err = stop_sim(sim)
     time.sleep(0.2)
-    pages = status_pages(cap.stop())
+    frames = cap.stop()
+    pages = status_pages(frames)
     print(err)
     received, processed, missed = u32(pages[1]), u32(pages[2]), u32(pages[3])
     assert received == 10000  # what the test sent, every one seen
     assert received - 1 <= processed + missed <= received
+    # every processed sample's telemetry seen on the bus, none twice
+    seqs = [int.from_bytes(m.data[0:2], "little") for m in frames if m.arbitration_id == 0x220]
+    assert len(seqs) == processed and len(set(seqs)) == len(seqs)
     assert "lateness min" in err and "p99" in err
     assert f"samples received   {received}" in err
 
