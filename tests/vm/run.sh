@@ -27,6 +27,7 @@ inside() {
   ip link add dev vcan0 type vcan 2>/dev/null || true
   ip link set up vcan0
   export PLUMB_CAN_IFACE=vcan0 PLUMB_HOSTSIM=$HOSTSIM PATH=$ROOT/.venv/bin:$PATH
+  export PLUMB_VM_REPORT=$ROOT/build/vm-report.txt
   cd "$ROOT"
   python -m pytest -q -p no:cacheprovider -o addopts="" tools/tests/vm "$@"
 }
@@ -35,13 +36,18 @@ if [ "${PLUMB_IN_VM:-0}" = 1 ]; then
   inside "$@"
   exit $?
 fi
+mkdir -p "$ROOT/build"
+rm -f "$ROOT/build/vm-report.txt"
+report() { [ -f "$ROOT/build/vm-report.txt" ] && cat "$ROOT/build/vm-report.txt" || true; }
 
 # Native: root, and the kernel makes a vcan interface.
 if [ "$(id -u)" -eq 0 ] && modprobe vcan 2>/dev/null && ip link add dev plumbprobe0 type vcan 2>/dev/null; then
   ip link del dev plumbprobe0
   echo "vm tests: this kernel has vcan, running natively"
-  inside "$@"
-  exit $?
+  rc=0
+  inside "$@" || rc=$?
+  report
+  exit $rc
 fi
 
 kernel=$(ls /boot/vmlinuz-* 2>/dev/null | sort -V | tail -n 1 || true)
@@ -54,9 +60,12 @@ status=$ROOT/build/vm-status
 mkdir -p "$ROOT/build"
 rm -f "$status"
 # --rwdir: the only place the guest can leave its exit status for us.
+args=""
+[ $# -eq 0 ] || args=$(printf ' %q' "$@")
 PATH=$ROOT/.venv/bin:$PATH vng --run "$kernel" --disable-kvm --cpus 2 --memory 2G \
   --rwdir "$ROOT/build" \
-  --exec "PLUMB_IN_VM=1 $ROOT/tests/vm/run.sh$(printf ' %q' "$@"); echo \$? > $status" </dev/null
+  --exec "PLUMB_IN_VM=1 $ROOT/tests/vm/run.sh$args; echo \$? > $status" </dev/null
 rc=$(cat "$status" 2>/dev/null || echo 1)
+report
 echo "vm tests: exit $rc"
 exit "$rc"

@@ -150,7 +150,10 @@ def test_realtime_1khz_accounts_for_every_sample(tmp_path):
     time.sleep(0.2)
     frames = cap.stop()
     pages = status_pages(frames)
-    print(err)
+    out = os.environ.get("PLUMB_VM_REPORT")
+    if out:  # tests/vm/run.sh prints it after the run
+        with open(out, "a") as f:
+            f.write("1 kHz real-time run, 10 s (plumb-hostsim run summary):\n" + err)
     received, processed, missed = u32(pages[1]), u32(pages[2]), u32(pages[3])
     assert received == 10000  # what the test sent, every one seen
     assert received - 1 <= processed + missed <= received
