@@ -2,46 +2,50 @@
  * Linux target: the sensor is a one-slot mailbox filled by whoever feeds
  * the simulator (the offline runner, or the SocketCAN receive path) and
  * emptied by the sample ISR (the timer thread, or the receive path itself
- * in lock-step mode). One writer, one reader: a sequence lock keeps the
- * reader from seeing a half-written sample; a sample overwritten before the
- * ISR took it is counted (hal_linux_sensor_overwritten), never lost silently.
+ * in lock-step mode). A mutex held for the copy of one sample makes each
+ * sample either taken once by one ISR or counted as overwritten
+ * (hal_linux_sensor_overwritten), exactly: received = taken + overwritten
+ * (+ the one waiting).
  */
+#include <pthread.h>
 #include <stdatomic.h>
 #include <stddef.h>
 
 #include "hal/hal.h"
 #include "hal_linux.h"
 
+static pthread_mutex_t mailbox_lock = PTHREAD_MUTEX_INITIALIZER;
 static hal_sample mailbox;
-static atomic_uint mailbox_seq;   /* odd while the writer is inside */
-static atomic_int mailbox_full;
-static atomic_ulong overwritten;
+static int mailbox_full;
+static unsigned long overwritten;
 
 void hal_linux_sensor_inject(const hal_sample *s)
 {
-    atomic_fetch_add_explicit(&mailbox_seq, 1u, memory_order_acq_rel);
+    pthread_mutex_lock(&mailbox_lock);
+    if (mailbox_full) overwritten++;
     mailbox = *s;
-    atomic_fetch_add_explicit(&mailbox_seq, 1u, memory_order_acq_rel);
-    if (atomic_exchange_explicit(&mailbox_full, 1, memory_order_acq_rel))
-        atomic_fetch_add_explicit(&overwritten, 1ul, memory_order_relaxed);
+    mailbox_full = 1;
+    pthread_mutex_unlock(&mailbox_lock);
 }
 
 int hal_sensor_read(hal_sample *out)
 {
-    if (!atomic_exchange_explicit(&mailbox_full, 0, memory_order_acq_rel)) return 0;
-    unsigned before, after;
-    do {
-        before = atomic_load_explicit(&mailbox_seq, memory_order_acquire);
+    pthread_mutex_lock(&mailbox_lock);
+    const int full = mailbox_full;
+    if (full) {
         *out = mailbox;
-        atomic_thread_fence(memory_order_acquire);
-        after = atomic_load_explicit(&mailbox_seq, memory_order_acquire);
-    } while ((before & 1u) || before != after);
-    return 1;
+        mailbox_full = 0;
+    }
+    pthread_mutex_unlock(&mailbox_lock);
+    return full;
 }
 
 unsigned long hal_linux_sensor_overwritten(void)
 {
-    return atomic_load_explicit(&overwritten, memory_order_relaxed);
+    pthread_mutex_lock(&mailbox_lock);
+    const unsigned long n = overwritten;
+    pthread_mutex_unlock(&mailbox_lock);
+    return n;
 }
 
 static atomic_ulong busy_edges;
