@@ -328,10 +328,7 @@ int hostsim_run(int argc, char **argv)
                         "Try 'plumb-hostsim run --help'.\n", plumb_status_str(st));
         return 2;
     }
-    if (eo.train) {
-        if (id != PLUMB_ESTIMATOR_ADALINE) return usage_error("%s", "--train needs adaline");
-        plumb_adaline_f32_train_start(&app.adaline);
-    }
+    if (eo.train) plumb_adaline_f32_train_start(&app.adaline);
 
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
