@@ -119,46 +119,41 @@ static void coef_at(const plumb_lsq_config *cfg, double w1, const double M[3][3]
     for (int r = 0; r < 3; r++) out[r] = M[r][0] * b[0] + M[r][1] * b[1] + M[r][2] * b[2];
 }
 
-plumb_status plumb_lsq_design_f64(const plumb_lsq_config *cfg, double *coef,
-                                  plumb_lsq_design_info *info)
+/* Design into c64 (double) or c32 (float), whichever is not NULL. */
+static plumb_status design(const plumb_lsq_config *cfg, plumb_lsq_design_info *info,
+                           double *c64, float *c32)
 {
-    if (coef == NULL) return PLUMB_ERR_NULL;
     double M[3][3];
     plumb_status st = design_matrix(cfg, M, info);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK || (c64 == NULL && c32 == NULL)) return st;
     const double w1 = plumb_model_w1(&cfg->model);
     const uint32_t k = cfg->window;
     for (uint32_t j = 0; j < k; j++) {
         double c[3];
         coef_at(cfg, w1, M, j, c);
-        coef[j] = c[0];
-        coef[k + j] = c[1];
-        coef[2u * k + j] = c[2];
+        for (uint32_t r = 0; r < 3u; r++) {
+            if (c64 != NULL) c64[r * k + j] = c[r];
+            else c32[r * k + j] = (float)c[r];
+        }
     }
     return PLUMB_OK;
 }
 
+plumb_status plumb_lsq_design_f64(const plumb_lsq_config *cfg, double *coef,
+                                  plumb_lsq_design_info *info)
+{
+    if (coef == NULL) return PLUMB_ERR_NULL;
+    return design(cfg, info, coef, NULL);
+}
+
 plumb_status plumb_lsq_design_check(const plumb_lsq_config *cfg, plumb_lsq_design_info *info)
 {
-    double M[3][3];
-    return design_matrix(cfg, M, info);
+    return design(cfg, info, NULL, NULL);
 }
 
 plumb_status plumb_lsq_design_f32(const plumb_lsq_config *cfg, float *coef,
                                   plumb_lsq_design_info *info)
 {
     if (coef == NULL) return PLUMB_ERR_NULL;
-    double M[3][3];
-    plumb_status st = design_matrix(cfg, M, info);
-    if (st != PLUMB_OK) return st;
-    const double w1 = plumb_model_w1(&cfg->model);
-    const uint32_t k = cfg->window;
-    for (uint32_t j = 0; j < k; j++) {
-        double c[3];
-        coef_at(cfg, w1, M, j, c);
-        coef[j] = (float)c[0];
-        coef[k + j] = (float)c[1];
-        coef[2u * k + j] = (float)c[2];
-    }
-    return PLUMB_OK;
+    return design(cfg, info, NULL, coef);
 }
