@@ -120,13 +120,8 @@ int hostsim_offline(int argc, char **argv)
         case O_STATS: stats = 1; break;
         case 'h':
         case O_HELP: print_offline_usage(stdout); return 0;
-        case ':': return usage_error("option %s needs a value", argv[optind - 1]);
-        case '?': return usage_error("unknown option '%s'", argv[optind - 1]);
-        default: {
-            const int r = est_opts_parse(&eo, c, optarg, "offline");
-            if (r == 2) return EXIT_USAGE;
-            if (r == 0) return usage_error("unknown option '%s'", argv[optind - 1]);
-        }
+        default:
+            if (est_opts_parse(&eo, c, optarg, argv[optind - 1], "offline") != 1) return EXIT_USAGE;
         }
     }
     if (optind < argc) return usage_error("unexpected argument '%s'", argv[optind]);

@@ -78,8 +78,9 @@ void est_opts_init(est_opts *o)
     o->eq = PLUMB_EQ_STABLE;
 }
 
-int est_opts_parse(est_opts *o, int c, const char *arg, const char *cmd)
+int est_opts_parse(est_opts *o, int c, const char *arg, const char *optname, const char *cmd)
 {
+    if (c == ':') return hostsim_usage_error(cmd, "option %s needs a value", optname);
     double *dst = NULL;
     switch (c - EST_OPT_FIRST) {
     case 0: o->estimator = arg; return 1;
@@ -117,7 +118,7 @@ int est_opts_parse(est_opts *o, int c, const char *arg, const char *cmd)
     case 16: dst = &o->scale; break;
     case 17: dst = &o->null_rad; break;
     case 18: dst = &o->lsb; break;
-    default: return 0;
+    default: return hostsim_usage_error(cmd, "unknown option '%s'", optname);
     }
     if (!hostsim_parse_double(arg, dst))
         return hostsim_usage_error(cmd, "not a finite number: '%s'", arg);

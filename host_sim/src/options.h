@@ -44,9 +44,11 @@ enum { EST_OPT_FIRST = 300 };
 extern const char est_opts_help[];
 
 void est_opts_init(est_opts *o);
-/* An option from getopt_long: 1 taken, 0 not an estimator option, 2 after
- * printing a usage error (exit code 2). */
-int est_opts_parse(est_opts *o, int c, const char *arg, const char *cmd);
+/* Any option from getopt_long ("...:h" optstring) that the command did not
+ * take itself: an estimator option (1), or a usage error for an unknown
+ * option, a missing value or a bad value, printed (2, the exit code).
+ * `optname` is the option as written (argv[optind - 1]). */
+int est_opts_parse(est_opts *o, int c, const char *arg, const char *optname, const char *cmd);
 /* Required and paired options; 0 ok, 2 after a usage error. */
 int est_opts_check(const est_opts *o, const char *cmd, plumb_estimator_id *id);
 /* The parameters these options give (window 0 = one period). */

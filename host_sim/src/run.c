@@ -278,13 +278,8 @@ int hostsim_run(int argc, char **argv)
         case O_GDRDY: gdrdy = optarg; break;
         case 'h':
         case O_HELP: printf(run_usage, est_opts_help); return 0;
-        case ':': return usage_error("option %s needs a value", argv[optind - 1]);
-        case '?': return usage_error("unknown option '%s'", argv[optind - 1]);
-        default: {
-            const int r = est_opts_parse(&eo, c, optarg, "run");
-            if (r == 2) return 2;
-            if (r == 0) return usage_error("unknown option '%s'", argv[optind - 1]);
-        }
+        default:
+            if (est_opts_parse(&eo, c, optarg, argv[optind - 1], "run") != 1) return 2;
         }
     }
     if (optind < argc) return usage_error("unexpected argument '%s'", argv[optind]);
