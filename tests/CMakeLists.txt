@@ -5,7 +5,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 set(PLUMB_VECTORS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/vectors)
 
 # One cmocka suite per firmware module.
-foreach(mod types osc dline lsq kf adaline spsc app node)
+foreach(mod types fixed osc dline lsq kf adaline spsc app node)
   add_executable(test_${mod} unit/test_${mod}.c)
   target_link_libraries(test_${mod} PRIVATE plumb_app plumb_hal_linux PkgConfig::CMOCKA)
   target_compile_definitions(test_${mod} PRIVATE

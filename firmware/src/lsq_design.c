@@ -157,3 +157,73 @@ plumb_status plumb_lsq_design_f32(const plumb_lsq_config *cfg, float *coef,
     if (coef == NULL) return PLUMB_ERR_NULL;
     return design(cfg, info, NULL, coef);
 }
+
+/* Largest exponent e <= 62 with max|c| 2^e <= max_abs and sum|c| 2^e <= sum_abs. */
+static int q31_exponent(double maxabs, double sumabs, double max_abs, double sum_abs)
+{
+    int e = 62;
+    while (e >= 0 && (ldexp(maxabs, e) > max_abs || ldexp(sumabs, e) > sum_abs)) e--;
+    return e;
+}
+
+plumb_status plumb_lsq_design_q31(const plumb_lsq_config *cfg, int32_t max_abs, int32_t *coef,
+                                  uint8_t shift[3], plumb_lsq_design_info *info)
+{
+    if (coef == NULL || shift == NULL) return PLUMB_ERR_NULL;
+    double M[3][3];
+    plumb_status st = design_matrix(cfg, M, info);
+    if (st != PLUMB_OK) return st;
+    if (max_abs < 1024) return PLUMB_ERR_FIXED;
+    const double w1 = plumb_model_w1(&cfg->model);
+    const uint32_t k = cfg->window;
+    double maxabs[3] = {0}, sumabs[3] = {0};
+    for (uint32_t j = 0; j < k; j++) {
+        double c[3];
+        coef_at(cfg, w1, M, j, c);
+        for (int r = 0; r < 3; r++) {
+            if (fabs(c[r]) > maxabs[r]) maxabs[r] = fabs(c[r]);
+            sumabs[r] += fabs(c[r]);
+        }
+    }
+    int e[3];
+    for (int r = 0; r < 3; r++) {
+        /* margin 2 per coefficient and K in the sum for the DC correction */
+        e[r] = q31_exponent(maxabs[r], sumabs[r], (double)max_abs - 2.0,
+                            ldexp(1.0, PLUMB_Q31_SUM_BITS) - (double)k);
+        if (e[r] < PLUMB_Q_FRAC + 1) return PLUMB_ERR_FIXED;
+    }
+    int64_t sum[3] = {0};
+    for (uint32_t j = 0; j < k; j++) {
+        double c[3];
+        coef_at(cfg, w1, M, j, c);
+        for (int r = 0; r < 3; r++) {
+            const int32_t m = (int32_t)floor(ldexp(c[r], e[r]) + 0.5);
+            coef[(uint32_t)r * k + j] = m;
+            sum[r] += m;
+        }
+    }
+    /* DC gain exact: sum(l_r) = 1 and sum(l_u) = sum(l_v) = 0 in exact
+     * arithmetic (the constant vector is H's first column). Move the
+     * rounding residual onto the coefficients rounded furthest in its
+     * direction, one unit each, so that a constant input gives exactly
+     * itself in alpha_r and exactly 0 in (u, v). */
+    for (int r = 0; r < 3; r++) {
+        const int64_t want = r == 0 ? ((int64_t)1 << e[r]) : 0;
+        int64_t d = sum[r] - want;
+        while (d != 0) {
+            const int dir = d > 0 ? 1 : -1;
+            double best = -INFINITY;
+            uint32_t bj = 0;
+            for (uint32_t j = 0; j < k; j++) {
+                double c[3];
+                coef_at(cfg, w1, M, j, c);
+                const double over = ((double)coef[(uint32_t)r * k + j] - ldexp(c[r], e[r])) * dir;
+                if (over > best) { best = over; bj = j; }
+            }
+            coef[(uint32_t)r * k + bj] -= dir;
+            d -= dir;
+        }
+        shift[r] = (uint8_t)e[r];
+    }
+    return PLUMB_OK;
+}

@@ -31,6 +31,7 @@ const char *plumb_status_str(plumb_status s)
     case PLUMB_ERR_VALUE: return "value not finite";
     case PLUMB_ERR_VALID: return "validity threshold not finite or <= 0";
     case PLUMB_ERR_LSB: return "ADC lsb_rad not finite or <= 0";
+    case PLUMB_ERR_FIXED: return "a constant does not fit its fixed-point format";
     }
     return "unknown status";
 }

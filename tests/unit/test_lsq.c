@@ -139,6 +139,113 @@ static void damped_and_unstable_known_answer(void **st)
     }
 }
 
+/* ---- lsq-q31 ---------------------------------------------------------- */
+static plumb_lsq_q31 lq;
+static double c64[3u * 4096u];
+
+static void q31_design_dc_exact_and_bounded(void **st)
+{
+    (void)st;
+    const uint32_t ks[] = {4, 16, 64, 256, 1000, 4096};
+    for (size_t i = 0; i < sizeof ks / sizeof ks[0]; i++) {
+        plumb_lsq_config c = cfg_k(ks[i]);
+        assert_int_equal(plumb_lsq_q31_init(&lq, &c), PLUMB_OK);
+        assert_int_equal(plumb_lsq_design_f64(&c, c64, NULL), PLUMB_OK);
+        for (uint32_t r = 0; r < 3; r++) {
+            int64_t sum = 0, sumabs = 0;
+            double worst = 0.0;
+            for (uint32_t j = 0; j < c.window; j++) {
+                const int32_t m = lq.coef[r * c.window + j];
+                sum += m;
+                sumabs += m < 0 ? -(int64_t)m : m;
+                const double err = fabs(m - ldexp(c64[r * c.window + j], lq.shift[r]));
+                if (err > worst) worst = err;
+            }
+            assert_true(lq.shift[r] >= 9 && lq.shift[r] <= 62);
+            assert_int_equal(sum, r == 0 ? (int64_t)1 << lq.shift[r] : 0);
+            assert_true(sumabs <= ((int64_t)1 << 39)); /* exact int64 dot product */
+            assert_true(worst <= 1.5);                  /* rounding + DC correction */
+        }
+    }
+}
+
+static void q31_full_scale_constant_is_exact(void **st)
+{
+    (void)st;
+    plumb_lsq_config c = cfg_k(64);
+    assert_int_equal(plumb_lsq_q31_init(&lq, &c), PLUMB_OK);
+    const int32_t codes[] = {PLUMB_CODE_MAX, PLUMB_CODE_MIN, 0, 1, -1, 4321987};
+    for (size_t i = 0; i < sizeof codes / sizeof codes[0]; i++) {
+        plumb_lsq_q31_reset(&lq);
+        plumb_estimate_q31 e;
+        for (int n = 0; n < 200; n++) plumb_lsq_q31_step(&lq, codes[i], &e);
+        assert_true(e.flags & PLUMB_EST_VALID);
+        assert_false(e.flags & PLUMB_EST_SATURATED);
+        assert_int_equal(e.alpha_r, codes[i] * 256);
+        assert_int_equal(e.alpha_c, 0);
+        assert_int_equal(e.alpha_s, 0);
+    }
+}
+
+static void q31_int32_extremes_saturate(void **st)
+{
+    (void)st;
+    plumb_lsq_config c = cfg_k(64);
+    assert_int_equal(plumb_lsq_q31_init(&lq, &c), PLUMB_OK);
+    plumb_estimate_q31 e;
+    for (int n = 0; n < 100; n++) plumb_lsq_q31_step(&lq, INT32_MAX, &e);
+    assert_true(e.flags & PLUMB_EST_SATURATED);
+    assert_int_equal(e.alpha_r, PLUMB_CODE_MAX * 256);
+    plumb_lsq_q31_step(&lq, INT32_MIN, &e);
+    assert_true(e.flags & PLUMB_EST_SATURATED);
+    /* a full-scale square wave: estimates beyond full scale clip, flagged */
+    plumb_lsq_q31_reset(&lq);
+    uint32_t any = 0;
+    for (int n = 0; n < 400; n++) {
+        plumb_lsq_q31_step(&lq, (n / 16) % 2 ? PLUMB_CODE_MAX : PLUMB_CODE_MIN, &e);
+        any |= e.flags;
+    }
+    assert_true(any & PLUMB_EST_SATURATED);
+    plumb_lsq_q31_step(&lq, 0, &e); /* and it goes on */
+}
+
+/* Against the float64 estimator (double coefficients, double codes). */
+static void q31_matches_float64_on_large_oscillation(void **st)
+{
+    (void)st;
+    const uint32_t ks[] = {64, 256};
+    for (size_t i = 0; i < 2; i++) {
+        plumb_lsq_config c = cfg_k(ks[i]);
+        c.model.t0_s = 0.125;
+        assert_int_equal(plumb_lsq_q31_init(&lq, &c), PLUMB_OK);
+        assert_int_equal(plumb_lsq_design_f64(&c, c64, NULL), PLUMB_OK);
+        static double win[4096];
+        const double w = c.model.omega_rad_s;
+        double worst_r = 0.0, worst_o = 0.0;
+        test_rng rng = {42};
+        for (int n = 0; n < 3000; n++) {
+            const double t = c.model.t0_s + n * c.model.dt_s;
+            const double x = 1e5 + 7.5e6 * cos(w * t + 0.3) + 3.0 * test_gauss(&rng);
+            const int32_t code = (int32_t)floor(x + 0.5);
+            memmove(win, win + 1, (c.window - 1) * sizeof win[0]);
+            win[c.window - 1] = code;
+            plumb_estimate_q31 e;
+            plumb_lsq_q31_step(&lq, code, &e);
+            if (n + 1 < (int)c.window) continue;
+            double y[3] = {0, 0, 0};
+            for (uint32_t r = 0; r < 3; r++)
+                for (uint32_t j = 0; j < c.window; j++) y[r] += c64[r * c.window + j] * win[j];
+            const double th = plumb_model_w1(&c.model) * t;
+            const double ac = y[1] * cos(th) - y[2] * sin(th), as = y[1] * sin(th) + y[2] * cos(th);
+            worst_r = fmax(worst_r, fabs(e.alpha_r / 256.0 - y[0]));
+            worst_o = fmax(worst_o, fmax(fabs(e.alpha_c / 256.0 - ac), fabs(e.alpha_s / 256.0 - as)));
+        }
+        /* LSB: output rounding 1/512, coefficient rounding well below */
+        if (worst_r > 0.01) fail_msg("K=%u alpha_r worst %.4f LSB", c.window, worst_r);
+        if (worst_o > 0.05) fail_msg("K=%u alpha_c/s worst %.4f LSB", c.window, worst_o);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -147,6 +254,10 @@ int main(void)
         cmocka_unit_test(pure_constant),
         cmocka_unit_test(pure_sinusoid_no_noise),
         cmocka_unit_test(damped_and_unstable_known_answer),
+        cmocka_unit_test(q31_design_dc_exact_and_bounded),
+        cmocka_unit_test(q31_full_scale_constant_is_exact),
+        cmocka_unit_test(q31_int32_extremes_saturate),
+        cmocka_unit_test(q31_matches_float64_on_large_oscillation),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

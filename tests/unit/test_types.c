@@ -41,7 +41,7 @@ static void model_each_bad_field(void **st)
 static void every_status_has_a_name(void **st)
 {
     (void)st;
-    for (int s = 0; s >= PLUMB_ERR_LSB; s--) {
+    for (int s = 0; s >= PLUMB_ERR_FIXED; s--) {
         const char *name = plumb_status_str((plumb_status)s);
         assert_non_null(name);
         assert_string_not_equal(name, "unknown status");

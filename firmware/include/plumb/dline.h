@@ -47,6 +47,31 @@ static inline int plumb_dline_f32_full(const plumb_dline_f32 *d)
  */
 void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3]);
 
+/*
+ * The fixed-point delay line: ADC codes (int32, already within the 24-bit
+ * range), stored twice like the float one. The window energy sum(a^2) is
+ * an exact uint64 running sum (each square < 2^46, K <= 2^16 keeps the sum
+ * below 2^62): no drift, no recomputation.
+ */
+typedef struct {
+    PLUMB_ALIGN64 int32_t buf[2u * PLUMB_MAX_WINDOW];
+    uint32_t k, pos, count;
+    uint64_t energy;  /**< sum of code^2 over the last K samples, exact */
+} plumb_dline_q31;
+
+void plumb_dline_q31_init(plumb_dline_q31 *d, uint32_t k);
+void plumb_dline_q31_reset(plumb_dline_q31 *d);
+/** Push one code (|x| <= 2^23); returns the window (K codes, oldest first). */
+const int32_t *plumb_dline_q31_push(plumb_dline_q31 *d, int32_t x);
+static inline int plumb_dline_q31_full(const plumb_dline_q31 *d) { return d->count >= d->k; }
+
+/**
+ * y[m] = sum_j w[m*K + j] * a[j], m = 0..2, exact in int64. The caller
+ * guarantees sum_j |w[m*K+j]| * max|a| < 2^63 (the q31 estimators prove it
+ * at `_init`: sum|w| <= 2^39, |a| <= 2^23).
+ */
+void plumb_dot3_q31(const int32_t *w, const int32_t *a, uint32_t k, int64_t y[3]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -17,6 +17,7 @@
 #define PLUMB_LSQ_H
 
 #include "plumb/dline.h"
+#include "plumb/fixed.h"
 #include "plumb/osc.h"
 
 #ifdef __cplusplus
@@ -51,6 +52,22 @@ plumb_status plumb_lsq_design_check(const plumb_lsq_config *cfg, plumb_lsq_desig
 plumb_status plumb_lsq_design_f32(const plumb_lsq_config *cfg, float *coef,
                                   plumb_lsq_design_info *info);
 
+/** Bound on sum_j |coef_j| (2^39): times |code| <= 2^23 stays below 2^62. */
+#define PLUMB_Q31_SUM_BITS 39
+
+/**
+ * The fixed-point design: coef[m*K + j] = l_m[j] * 2^shift[m], rounded,
+ * with per-row exponents as large as |coef| <= max_abs - 2 and
+ * sum_j |coef| <= 2^39 - K allow (so a K-tap dot product with 24-bit
+ * codes is exact in int64). The rounding residual of each row's sum is
+ * moved onto the coefficients rounded furthest, so that the DC gains are
+ * exact: sum(coef_r) = 2^shift[0], sum(coef_u) = sum(coef_v) = 0.
+ * PLUMB_ERR_FIXED when a row's exponent would be below 9 (coefficients
+ * too large for the format) or max_abs < 1024.
+ */
+plumb_status plumb_lsq_design_q31(const plumb_lsq_config *cfg, int32_t max_abs, int32_t *coef,
+                                  uint8_t shift[3], plumb_lsq_design_info *info);
+
 typedef struct {
     plumb_lsq_config cfg;
     plumb_lsq_design_info info;
@@ -64,6 +81,28 @@ plumb_status plumb_lsq_f32_init(plumb_lsq_f32 *s, const plumb_lsq_config *cfg);
 void plumb_lsq_f32_reset(plumb_lsq_f32 *s);
 /** One sample (rad) in, one estimate out. */
 void plumb_lsq_f32_step(plumb_lsq_f32 *s, float angle, plumb_estimate *out);
+
+/*
+ * lsq-q31: the same estimator in integers (fixed.h formats). Input: an ADC
+ * code (saturated to 24 bits); the K-tap dot products are exact int64 sums
+ * of code * coef (no rounding, no overflow by the design's bound); each
+ * output is rounded once, y / 2^(shift - 8), to codes * 2^-8, and (u, v)
+ * are rotated to t = 0 with the integer sincos. Error against the float64
+ * estimator: coefficient rounding (<= 2^-shift-1 each, DC exact) plus one
+ * output rounding (2^-9 LSB); measured in docs/fixed-point.md.
+ */
+typedef struct {
+    plumb_lsq_config cfg;
+    plumb_lsq_design_info info;
+    plumb_dline_q31 dl;
+    plumb_osc_ref ref;
+    uint8_t shift[3];
+    PLUMB_ALIGN64 int32_t coef[3u * PLUMB_MAX_WINDOW]; /**< l_r | l_u | l_v * 2^shift */
+} plumb_lsq_q31;
+
+plumb_status plumb_lsq_q31_init(plumb_lsq_q31 *s, const plumb_lsq_config *cfg);
+void plumb_lsq_q31_reset(plumb_lsq_q31 *s);
+void plumb_lsq_q31_step(plumb_lsq_q31 *s, int32_t code, plumb_estimate_q31 *out);
 
 #ifdef __cplusplus
 }

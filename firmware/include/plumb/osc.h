@@ -18,10 +18,15 @@
  * initial ones. The generator's truth columns use the same definition.
  *
  * Stable phase: a 64-bit phase accumulator (one turn = 2^64), so the phase
- * error after 2^32 samples is below 1e-9 rad; float32 angle resolution
- * (2^-24 turn) limits the rotation, not the accumulator.
- * Unstable: t_n is formed in float from the sample count (exact to 2^24
- * samples); the hyperbolic case is meant for short intervals.
+ * error after 2^32 samples is below 1e-9 rad. cos/sin come from the integer
+ * plumb_sincos_q31() (fixed.h, error <= 3 * 2^-31) for both the float and
+ * the fixed-point rotation: cheaper than sinf/cosf on a Cortex-M4 and
+ * bit-identical on every target.
+ * Unstable, float32: t_n is formed in float from the sample count (exact to
+ * 2^24 samples) and ch/sh from expf; the hyperbolic case is meant for short
+ * intervals. Unstable, fixed point: e^{+-w1 t_n} are two double recurrences
+ * (one multiplication each per sample; IEEE double is exact-rounded on
+ * every target, so the result is bit-identical; relative error n * 2^-53).
  */
 #ifndef PLUMB_OSC_H
 #define PLUMB_OSC_H
@@ -40,6 +45,9 @@ typedef struct {
     float w1t0;          /**< unstable: w1*t0 */
     uint32_t n;          /**< samples since reset */
     plumb_equilibrium eq;
+    double ep, em;       /**< unstable: e^{w1 t_n}, e^{-w1 t_n} */
+    double ep0, em0;     /**< unstable: the same at sample 0 */
+    double gp, gm;       /**< unstable: e^{w1 dt}, e^{-w1 dt} */
 } plumb_osc_ref;
 
 /** w1 of the model (damped natural frequency), rad/s. */
@@ -57,6 +65,18 @@ void plumb_osc_ref_to_abs(const plumb_osc_ref *r, float u, float v,
 /** Amplitudes referenced to t = 0 -> local (u, v) at the current sample. */
 void plumb_osc_ref_to_local(const plumb_osc_ref *r, float alpha_c,
                             float alpha_s, float *u, float *v);
+
+/**
+ * Fixed point, any common Q format (the *_q31 estimators use codes * 2^-8):
+ * the same two rotations, rounded to nearest and saturated to int32
+ * (*sat |= 1 when a result clipped). Stable: cos/sin in Q31, 64-bit
+ * products, |result| <= |u| + |v| so only inputs beyond full scale can
+ * clip. Unstable: in double (ch/sh grow without bound), then saturated.
+ */
+void plumb_osc_ref_to_abs_q31(const plumb_osc_ref *r, int32_t u, int32_t v,
+                              int32_t *alpha_c, int32_t *alpha_s, uint32_t *sat);
+void plumb_osc_ref_to_local_q31(const plumb_osc_ref *r, int32_t alpha_c,
+                                int32_t alpha_s, int32_t *u, int32_t *v, uint32_t *sat);
 
 #ifdef __cplusplus
 }

@@ -61,7 +61,8 @@ typedef enum {
     PLUMB_ERR_SIZE = -21,       /**< buffer size does not match the window */
     PLUMB_ERR_VALUE = -22,      /**< a value (e.g. loaded weight) not finite */
     PLUMB_ERR_VALID = -23,      /**< validity threshold not finite or <= 0 */
-    PLUMB_ERR_LSB = -24         /**< ADC lsb not finite or <= 0 */
+    PLUMB_ERR_LSB = -24,        /**< ADC lsb not finite or <= 0 */
+    PLUMB_ERR_FIXED = -25       /**< a constant does not fit its fixed-point format */
 } plumb_status;
 
 /** Human-readable name of a status ("ok", "dt not finite or <= 0", ...). */
@@ -95,7 +96,8 @@ enum {
     PLUMB_EST_VALID = 1u << 0,     /**< window full / filter converged */
     PLUMB_EST_TRAINING = 1u << 1,  /**< ADALINE is adapting its weights */
     PLUMB_EST_TRAINED = 1u << 2,   /**< ADALINE stopping rule was met */
-    PLUMB_EST_NOTARGET = 1u << 3   /**< training wanted a target, had none */
+    PLUMB_EST_NOTARGET = 1u << 3,  /**< training wanted a target, had none */
+    PLUMB_EST_SATURATED = 1u << 4  /**< fixed point: an input or output clipped */
 };
 
 /** One estimate: what every estimator's `_step` produces per sample. */

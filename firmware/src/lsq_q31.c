@@ -1,0 +1,46 @@
+#include <stddef.h>
+
+#include "plumb/lsq.h"
+
+plumb_status plumb_lsq_q31_init(plumb_lsq_q31 *s, const plumb_lsq_config *cfg)
+{
+    if (s == NULL || cfg == NULL) return PLUMB_ERR_NULL;
+    plumb_status st = plumb_lsq_design_q31(cfg, INT32_MAX, s->coef, s->shift, &s->info);
+    if (st != PLUMB_OK) return st;
+    s->cfg = *cfg;
+    plumb_dline_q31_init(&s->dl, cfg->window);
+    plumb_osc_ref_init(&s->ref, &cfg->model);
+    return PLUMB_OK;
+}
+
+void plumb_lsq_q31_reset(plumb_lsq_q31 *s)
+{
+    plumb_dline_q31_reset(&s->dl);
+    plumb_osc_ref_reset(&s->ref);
+}
+
+static int32_t out_round(int64_t y, uint8_t shift, uint32_t *sat)
+{
+    const int64_t q = plumb_round_shift64(y, (unsigned)shift - PLUMB_Q_FRAC);
+    const int32_t r = plumb_sat32(q);
+    if (r != q) *sat = 1u;
+    return r;
+}
+
+void plumb_lsq_q31_step(plumb_lsq_q31 *s, int32_t code, plumb_estimate_q31 *out)
+{
+    uint32_t sat = 0;
+    const int32_t x = plumb_code_clamp(code, &sat);
+    const int32_t *a = plumb_dline_q31_push(&s->dl, x);
+    int64_t y[3];
+    plumb_dot3_q31(s->coef, a, s->dl.k, y);
+    out->alpha_r = out_round(y[0], s->shift[0], &sat);
+    const int32_t u = out_round(y[1], s->shift[1], &sat);
+    const int32_t v = out_round(y[2], s->shift[2], &sat);
+    plumb_osc_ref_to_abs_q31(&s->ref, u, v, &out->alpha_c, &out->alpha_s, &sat);
+    out->innovation = 0;
+    out->innov_var = 0.0f;
+    out->flags = (plumb_dline_q31_full(&s->dl) ? PLUMB_EST_VALID : 0u) |
+                 (sat ? PLUMB_EST_SATURATED : 0u);
+    plumb_osc_ref_advance(&s->ref);
+}
