@@ -1,5 +1,7 @@
 #include "plumb/kf.h"
 
+#include "kf_cov.h"
+
 #include <math.h>
 #include <stddef.h>
 
@@ -115,29 +117,12 @@ void plumb_kf_f32_reset(plumb_kf_f32 *s)
 void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
 {
     const float *F = s->phi;
-    float *P = s->P;
-
-    /* Predict: x(k|k-1) = Phi x, P(k|k-1) = Phi P Phi^T + Q. */
+    /* Predict the state: x(k|k-1) = Phi x. */
     const float x2 = F[0] * s->x2 + F[1] * s->x3;
     const float x3 = F[2] * s->x2 + F[3] * s->x3;
-    {
-        const float b = P[1], c = P[2], d = P[3], e = P[4], f = P[5];
-        const float t00 = F[0] * d + F[1] * e, t01 = F[0] * e + F[1] * f;
-        const float t10 = F[2] * d + F[3] * e, t11 = F[2] * e + F[3] * f;
-        P[0] = P[0] + s->q[0];
-        P[1] = b * F[0] + c * F[1];
-        P[2] = b * F[2] + c * F[3];
-        P[3] = t00 * F[0] + t01 * F[1] + s->q[1];
-        P[4] = t00 * F[2] + t01 * F[3];
-        P[5] = t10 * F[2] + t11 * F[3] + s->q[2];
-    }
-
-    /* Scalar innovation: no matrix inverse. */
-    const float h[3] = {P[0] + P[1], P[1] + P[3], P[2] + P[4]};
-    const float S = (h[0] + h[1]) + s->L;
-    const float Kg[3] = {h[0] / S, h[1] / S, h[2] / S};
+    float Kg[3], S;
+    plumb_kf_cov_step(F, s->q, s->L, s->P, Kg, &S);
     const float nu = ((z - s->xr_hi) - s->xr_lo) - x2;
-
     /* alpha_r += K0 nu, compensated (TwoSum, then renormalise). */
     {
         const float d = Kg[0] * nu;
@@ -152,26 +137,11 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
     s->x2 = x2 + Kg[1] * nu;
     s->x3 = x3 + Kg[2] * nu;
 
-    /* Joseph form: A = (I - K C) P = P - K h^T;
-     * P = A (I - K C)^T + L K K^T, i.e. P_ij = A_ij - K_j (A_i0 + A_i1) + L K_i K_j. */
-    {
-        const float full[3][3] = {{P[0], P[1], P[2]}, {P[1], P[3], P[4]}, {P[2], P[4], P[5]}};
-        float A[3][3];
-        for (int i = 0; i < 3; i++)
-            for (int j = 0; j < 3; j++) A[i][j] = full[i][j] - Kg[i] * h[j];
-        int n = 0;
-        for (int i = 0; i < 3; i++) {
-            const float ai = A[i][0] + A[i][1];
-            for (int j = i; j < 3; j++)
-                P[n++] = (A[i][j] - Kg[j] * ai) + s->L * Kg[i] * Kg[j];
-        }
-    }
-
     out->alpha_r = s->xr_hi + s->xr_lo;
     const float v = s->x3 * s->v_scale + s->v_mix * s->x2;
     plumb_osc_ref_to_abs(&s->ref, s->x2, v, &out->alpha_c, &out->alpha_s);
     out->innovation = nu;
     out->innov_var = S;
-    out->flags = P[0] <= s->valid_var ? PLUMB_EST_VALID : 0u;
+    out->flags = s->P[0] <= s->valid_var ? PLUMB_EST_VALID : 0u;
     plumb_osc_ref_advance(&s->ref);
 }

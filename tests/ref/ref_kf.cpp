@@ -133,12 +133,77 @@ void f32_filter_within_a_tenth_of_its_uncertainty(void **) {
     }
 }
 
+// kf-q31 near full scale (stable: 4e6 codes + 1e6 oscillation; unstable:
+// growing to 8e6 codes), held to the float32
+// filter's tolerance (plus the gain's Q30 floor). Printed beside the float32 filter's worst ratio
+// on the same codes.
+void q31_filter_within_a_tenth_of_its_uncertainty(void **) {
+    for (const Model &m : kModels) {
+        for (uint32_t memory : {0u, 500u}) {
+            // stable: 2 mrad = 4e6 codes (peak 5e6); unstable: the run ends near 8e6 codes
+            const double lsb = m.eq == PLUMB_EQ_STABLE ? 5e-10 : 2.9e-9;
+            const plumb_kf_config c = cfg_of(m, memory);
+            static plumb_kf_q31 f;
+            static plumb_kf_f32 f32;
+            assert_int_equal(plumb_kf_q31_init(&f, &c, lsb), PLUMB_OK);
+            assert_int_equal(plumb_kf_f32_init(&f32, &c), PLUMB_OK);
+            RefKf r(c);
+            const bool st = m.eq == PLUMB_EQ_STABLE;
+            const double w1 = plumb_model_w1(&c.model);
+            const double x3u = c.form == PLUMB_KF_FORM_ODE ? w1 : 1.0;
+            const int n = st ? 20000 : 1200;
+            Rng rng{99};
+            double worst[3] = {0, 0, 0}, worst32 = 0.0, e_gain[3] = {0, 0, 0}, e_rot = 0.0;
+            for (int i = 0; i < n; i++) {
+                const double t = i * 1e-3, d = std::exp(-m.xi * t);
+                const double osc = st ? 5e-4 * d * std::sin(w1 * t + 0.4)
+                                      : 1e-8 * d * std::cosh(w1 * t + 0.2);
+                const double zr = 2e-3 + osc + 1e-5 * rng.gauss();
+                const int32_t code = static_cast<int32_t>(std::floor(zr / lsb + 0.5));
+                plumb_estimate_q31 e;
+                plumb_kf_q31_step(&f, code, &e);
+                assert_false(e.flags & PLUMB_EST_SATURATED);
+                plumb_estimate e32;
+                plumb_kf_f32_step(&f32, static_cast<float>(code) * static_cast<float>(lsb), &e32);
+                r.step(code * lsb);
+                const double got[3] = {std::ldexp(static_cast<double>(f.x[0]), -32) * lsb,
+                                       std::ldexp(static_cast<double>(f.x[1]), -32) * lsb,
+                                       std::ldexp(static_cast<double>(f.x[2]), -32) * lsb * x3u};
+                // The float32 filter's tolerance: the covariance is the same
+                // float32 code, and its rounding (fed back through the gains)
+                // dominates; the Q30 rotation (2^-31) and the state rounding
+                // (2^-32 codes) are far below the 4 u term.
+                e_rot += 4 * kU * (std::fabs(r.x(1)) + std::fabs(r.x(2)) / x3u) * x3u;
+                for (int s = 0; s < 3; s++) {
+                    e_gain[s] += 8 * kU * r.s_terms / r.s * std::fabs(r.k(s) * r.nu) +
+                                 0x1p-30 * std::fabs(r.nu) * (s == 2 ? x3u : 1.0);
+                    const double tol = 0.1 * std::sqrt(r.p(s, s)) + e_gain[s] + (s > 0 ? e_rot : 0.0);
+                    if (!(std::fabs(got[s] - r.x(s)) <= tol))
+                        print_error("form %d %s xi %.1f memory %u: sample %d state %d (f32 %g)\n", m.form,
+                                    st ? "stable" : "unstable", m.xi, memory, i, s,
+                                    (s == 0 ? f32.xr_hi : s == 1 ? f32.x2 : f32.x3) - r.x(s));
+                    REF_NEAR(got[s], r.x(s), tol);
+                    worst[s] = std::fmax(worst[s], std::fabs(got[s] - r.x(s)) / std::sqrt(r.p(s, s)));
+                }
+                worst32 = std::fmax(worst32, std::fabs(static_cast<double>(f32.xr_hi) + f32.xr_lo - r.x(0)) /
+                                                 std::sqrt(r.p(0, 0)));
+                REF_NEAR(e.alpha_r / 256.0 * lsb, r.x(0), std::sqrt(r.p(0, 0)) * 0.1 + e_gain[0] + lsb / 256);
+            }
+            print_message("q31 form %d %s xi %.1f memory %u: worst |xq - x64| / sqrt(P) = %.2e %.2e %.2e"
+                          " (float32 alpha_r: %.2e)\n",
+                          m.form, st ? "stable" : "unstable", m.xi, memory, worst[0], worst[1], worst[2],
+                          worst32);
+        }
+    }
+}
+
 } // namespace
 
 int main() {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(phi_equals_matrix_exponential),
         cmocka_unit_test(f32_filter_within_a_tenth_of_its_uncertainty),
+        cmocka_unit_test(q31_filter_within_a_tenth_of_its_uncertainty),
     };
     return cmocka_run_group_tests(tests, nullptr, nullptr);
 }

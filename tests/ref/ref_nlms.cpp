@@ -119,12 +119,88 @@ void stopping_rule_counts_hold_samples(void **) {
     assert_int_equal(stopped, static_cast<int>(kK) - 1 + 50 - 1);
 }
 
+// adaline-q31 against float64 NLMS on the same codes and the same Q.8
+// targets, starting from the q31 network's own weights (so dw_0 = 0). Each
+// q31 update differs from the exact one by the weight rounding (half a unit
+// of 2^-shift per weight), the gain's 16-bit reciprocal (relative 2^-15 of
+// the step) and the Q.8 rounding of the error (2^-9 LSB, times g |a|); the
+// map being non-expansive, these add up. Output error: |dw| |a| plus the
+// output rounding (2^-9) and the rotation's (3 2^-31 of the amplitude).
+void q31_training_within_stated_bound(void **) {
+    plumb_model_config m{1e-3, kTwoPi * 4.0, 0.0, PLUMB_EQ_STABLE, 0.0};
+    const double lsb = 2e-3 / 8388608.0; // full scale +-2 mrad
+    plumb_adaline_config c;
+    plumb_adaline_config_default(&c, &m, kK, 1e-6);
+    c.mu = 0.1;
+    c.hold = 0xffffffffu;
+    static plumb_adaline_q31 s;
+    assert_int_equal(plumb_adaline_q31_init(&s, &c, lsb), PLUMB_OK);
+    plumb_adaline_q31_train_start(&s);
+    Eigen::MatrixXd w(3, kK);
+    for (int r = 0; r < 3; r++)
+        for (uint32_t j = 0; j < kK; j++) w(r, j) = std::ldexp(s.w[r * kK + j], -s.shift[r]);
+    const Eigen::MatrixXd w0 = w;
+    const double eps = static_cast<double>(s.eps), mu = s.mu_q14 / 16384.0;
+    Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
+    double dw[3] = {0, 0, 0};
+    Rng rng{77};
+    const double wt = m.omega_rad_s * 1.04;
+    double worst = 0.0, moved = 0.0;
+    for (int i = 0; i < 4000; i++) {
+        const double t = i * 1e-3;
+        const double xr = 3e6 + 4e6 * std::sin(wt * t + 0.7) + 8.0 * rng.gauss(); // codes
+        const int32_t code = static_cast<int32_t>(std::floor(xr + 0.5));
+        const double th = m.omega_rad_s * t;
+        double tc, ts;
+        ref_to_abs(true, th, 4e6 * std::sin(wt * t + 0.7), 4e6 * std::cos(wt * t + 0.7), tc, ts);
+        const int32_t target[3] = {3 * 256 * 1000000, static_cast<int32_t>(std::lround(tc * 256)),
+                                   static_cast<int32_t>(std::lround(ts * 256))};
+        plumb_estimate_q31 e;
+        plumb_adaline_q31_step(&s, code, target, &e);
+        for (uint32_t j = 0; j + 1 < kK; j++) a(j) = a(j + 1);
+        a(kK - 1) = code;
+        if (i + 1 < static_cast<int>(kK)) continue;
+        const Eigen::Vector3d y = w * a;
+        double ac, as;
+        ref_to_abs(true, th, y(1), y(2), ac, as);
+        const double an = a.norm();
+        const double got[3] = {e.alpha_r / 256.0, e.alpha_c / 256.0, e.alpha_s / 256.0};
+        const double want[3] = {y(0), ac, as};
+        for (int r = 0; r < 3; r++) {
+            const double rot = r ? 4.0 / 256 + 6e-9 * (std::fabs(y(1)) + std::fabs(y(2))) : 0.0;
+            const double tol = dw[r] * an * (r ? 2.0 : 1.0) + 1.0 / 512 + rot;
+            REF_NEAR(got[r], want[r], tol);
+            worst = std::fmax(worst, std::fabs(got[r] - want[r]) / tol);
+        }
+        // exact update with the local targets the firmware used (Q.8 -> codes)
+        double tu, tv;
+        {
+            const double ct = std::cos(th), st = std::sin(th);
+            tu = (target[1] * ct + target[2] * st) / 256.0;
+            tv = (target[2] * ct - target[1] * st) / 256.0;
+        }
+        const double tl[3] = {target[0] / 256.0, tu, tv};
+        const double g = mu / (eps + a.squaredNorm());
+        for (int r = 0; r < 3; r++) {
+            const double ge = g * (tl[r] - y(r));
+            w.row(r) += ge * a.transpose();
+            dw[r] += std::sqrt(static_cast<double>(kK)) * std::ldexp(0.5, -s.shift[r]) +
+                     std::ldexp(std::fabs(ge) * an, -15) + g * an * (4.0 / 256);
+        }
+        moved = std::fmax(moved, (w.row(0) - w0.row(0)).norm());
+    }
+    print_message("NLMS q31 K %u: worst |yq31 - y64| / stated bound = %.3f; weights moved by %.3g\n",
+                  kK, worst, moved);
+    assert_true(moved > 1e-4);
+}
+
 } // namespace
 
 int main() {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(training_trajectory_within_stated_bound),
         cmocka_unit_test(stopping_rule_counts_hold_samples),
+        cmocka_unit_test(q31_training_within_stated_bound),
     };
     return cmocka_run_group_tests(tests, nullptr, nullptr);
 }

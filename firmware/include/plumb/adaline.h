@@ -27,6 +27,7 @@
 #define PLUMB_ADALINE_H
 
 #include "plumb/dline.h"
+#include "plumb/fixed.h"
 #include "plumb/lsq.h"
 #include "plumb/osc.h"
 
@@ -94,6 +95,55 @@ plumb_status plumb_adaline_f32_export(const plumb_adaline_f32 *s, float *dst,
 /** Load 3*K weights (e.g. stored after training); all must be finite. */
 plumb_status plumb_adaline_f32_load(plumb_adaline_f32 *s, const float *src,
                                     uint32_t n);
+
+/*
+ * adaline-q31: the network in integers (fixed.h formats).
+ *
+ * Weights: int32, one exponent per neuron (w = coef * 2^-shift[m]), chosen
+ * at `_init` from the least-squares design with 2 bits of headroom for
+ * training, and limited to +-wcap = min(2^31 - 1, 2^39 / K) so that the
+ * K-tap int64 dot products can never overflow (sum|w| |code| < 2^62).
+ * Outputs as lsq-q31 (exact sums, one rounding to codes * 2^-8).
+ *
+ * NLMS in integers, one reciprocal per sample and no division in a loop:
+ *   den = eps + ||a||^2 (codes^2, exact uint64: dline_q31's running sum)
+ *   normalised to 16 significant bits d, R = 2^31 / d (one 32-bit UDIV),
+ *   so 1/den = R 2^-(n+15), n = bit length of den (relative error < 2^-15,
+ *   a step-size error only: the update stays a contraction for mu < 2);
+ *   per neuron g = mu e R 2^(shift - 5 - n) (mu in Q14, e in codes * 2^-8)
+ *   saturated to int32, and per tap w += (g * code + 2^31) >> 32, the
+ *   Cortex-M4's SMMULR, then clamped to +-wcap.
+ * Stopping rule as the float network, on the Q.8 outputs against the Q.8
+ * targets with tol in the same unit.
+ *
+ * eps, tol and sigma0 of the config are in rad; `lsb_rad` (rad per code)
+ * converts them: eps_codes = ceil(eps / lsb^2) (>= 1),
+ * tol = round(tol / lsb * 256) (>= 1).
+ */
+typedef struct {
+    plumb_adaline_config cfg;
+    plumb_dline_q31 dl;
+    plumb_osc_ref ref;
+    uint8_t shift[3];
+    int32_t wcap;
+    int32_t mu_q14;
+    uint64_t eps;       /**< codes^2 */
+    int32_t tol;        /**< codes * 2^-8 */
+    plumb_adaline_mode mode;
+    uint32_t within, trained, updates;
+    PLUMB_ALIGN64 int32_t w[3u * PLUMB_MAX_WINDOW]; /**< l_r | l_u | l_v * 2^shift */
+} plumb_adaline_q31;
+
+plumb_status plumb_adaline_q31_init(plumb_adaline_q31 *s, const plumb_adaline_config *cfg,
+                                    double lsb_rad);
+void plumb_adaline_q31_reset(plumb_adaline_q31 *s);
+void plumb_adaline_q31_train_start(plumb_adaline_q31 *s);
+void plumb_adaline_q31_freeze(plumb_adaline_q31 *s);
+void plumb_adaline_q31_unfreeze(plumb_adaline_q31 *s);
+/** One code. `target` is NULL or 3 values (alpha_r, alpha_c, alpha_s) in
+ *  codes * 2^-8, referenced to t = 0; otherwise as the float network. */
+void plumb_adaline_q31_step(plumb_adaline_q31 *s, int32_t code, const int32_t *target,
+                            plumb_estimate_q31 *out);
 
 #ifdef __cplusplus
 }

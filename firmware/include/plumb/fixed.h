@@ -81,6 +81,27 @@ static inline int64_t plumb_mul_q30(int64_t x, int32_t p)
 }
 
 /**
+ * (x * p) / 2^sh for a 64-bit x, an int32 p and 1 <= sh <= 62, saturated
+ * to +-2^62. Rounded to nearest for sh <= 32; for sh > 32 the error is
+ * below one unit of the result. Requires |x| < 2^61.
+ */
+static inline int64_t plumb_mul_shift(int64_t x, int32_t p, unsigned sh)
+{
+    const int64_t lim62 = (int64_t)1 << 62;
+    const int64_t hi = x >> 32;
+    const uint32_t lo = (uint32_t)((uint64_t)x & 0xFFFFFFFFu);
+    const int64_t hp = hi * p;              /* |.| < 2^60 */
+    const int64_t lp = (int64_t)lo * p;     /* |.| < 2^63 */
+    if (sh <= 32u) {
+        const int64_t lim = (int64_t)1 << (30u + sh);
+        if (hp >= lim) return lim62;
+        if (hp <= -lim) return -lim62;
+        return hp * ((int64_t)1 << (32u - sh)) + plumb_round_shift64(lp, sh);
+    }
+    return plumb_round_shift64(hp + (lp >> 32), sh - 32u);
+}
+
+/**
  * Integer sine and cosine of a phase (one turn = 2^32), Q31, saturated to
  * +-(2^31 - 1). Quarter-wave table of 257 entries and a third-order Taylor
  * step from the nearest entry, all in integers: error at most 3 * 2^-31

@@ -39,6 +39,7 @@
 #ifndef PLUMB_KF_H
 #define PLUMB_KF_H
 
+#include "plumb/fixed.h"
 #include "plumb/osc.h"
 
 #ifdef __cplusplus
@@ -96,6 +97,47 @@ plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg);
 /** Back to x0, P0 and sample 0. */
 void plumb_kf_f32_reset(plumb_kf_f32 *s);
 void plumb_kf_f32_step(plumb_kf_f32 *s, float angle, plumb_estimate *out);
+
+/*
+ * kf-q31: float32 covariance, fixed-point state.
+ *
+ * What limits a float32 filter at full scale is the state, not the
+ * covariance: alpha_r and the oscillator states near 2^23 codes keep 24
+ * bits, so their rotation and their small gain-times-innovation updates
+ * round at ~0.5 LSB. The gains only need relative precision, which float32
+ * has. So:
+ *   - the covariance recursion is kf-f32's (Joseph form, float32, shared
+ *     code, IEEE basic operations only: bit-identical on board and host),
+ *     in codes^2 and, for form 2, in the scaled state x3' = x3 / w1;
+ *   - the state is int64 in codes with 32 fractional bits ("Q31.32"):
+ *     x2, x3 rotate by Phi in Q30 (error 2^-31 per element; the float32
+ *     filter's Phi has 2^-24), the update x += K nu uses K in Q30 and the
+ *     innovation nu at full precision, products via plumb_mul_q30 (64 x 32
+ *     bit, rounded). States are clamped to +-2^28 codes (16 times full
+ *     scale), which keeps every product within int64.
+ * Cost: the float covariance (about 60 flops) plus 8 64x32 products.
+ * Outputs in codes * 2^-8 (fixed.h); innov_var in codes^2.
+ * Constants: Phi (scaled) and xi/w1 must fit Q30 (|.| < 2), else
+ * PLUMB_ERR_FIXED. x0, P0, Q, sigma_0, valid_std are in the config's rad
+ * units and converted with `lsb_rad`.
+ */
+typedef struct {
+    plumb_kf_config cfg;
+    int32_t phi[4];     /**< oscillator block of Phi (scaled), Q30 */
+    int32_t v_mix;      /**< form 2: xi/w1 in Q30; form 1: 0 */
+    float fphi[4];      /**< the same in float, for the covariance */
+    float q[3];         /**< codes^2 */
+    float L, valid_var; /**< codes^2 */
+    int64_t x[3];       /**< alpha_r, x2, x3 (scaled): codes * 2^-32 */
+    int64_t x0[3];      /**< x0, same format */
+    float p0[3];        /**< P0 diagonal, codes^2 */
+    float P[6];
+    plumb_osc_ref ref;
+} plumb_kf_q31;
+
+plumb_status plumb_kf_q31_init(plumb_kf_q31 *s, const plumb_kf_config *cfg, double lsb_rad);
+void plumb_kf_q31_reset(plumb_kf_q31 *s);
+void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out);
 
 #ifdef __cplusplus
 }
