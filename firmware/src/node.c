@@ -54,9 +54,7 @@ plumb_status plumb_node_init(plumb_node *n, plumb_app *app, const plumb_params *
 static uint8_t mode_of(const plumb_node *n)
 {
     if (n->config_error) return PLUMB_MODE_FAULT;
-    if (n->app->cfg.estimator == PLUMB_ESTIMATOR_ADALINE &&
-        n->app->adaline.mode == PLUMB_ADALINE_TRAINING)
-        return PLUMB_MODE_TRAINING;
+    if (plumb_app_training(n->app)) return PLUMB_MODE_TRAINING;
     return PLUMB_MODE_RUN;
 }
 
@@ -143,14 +141,13 @@ static uint8_t command(plumb_node *n, const struct plumb_can_command_t *c, float
         return PLUMB_RESULT_OK;
     case PLUMB_OP_TRAIN_START:
     case PLUMB_OP_TRAIN_STOP:
-        if (n->app->cfg.estimator != PLUMB_ESTIMATOR_ADALINE) return PLUMB_RESULT_REJECTED;
+    {
+        if (!plumb_estimator_is_adaline(n->app->cfg.estimator)) return PLUMB_RESULT_REJECTED;
         hal_isr_lock();
-        if (c->opcode == PLUMB_OP_TRAIN_START)
-            plumb_adaline_f32_train_start(&n->app->adaline);
-        else
-            plumb_adaline_f32_freeze(&n->app->adaline);
+        (void)plumb_app_train(n->app, c->opcode == PLUMB_OP_TRAIN_START);
         hal_isr_unlock();
         return PLUMB_RESULT_OK;
+    }
     case PLUMB_OP_GET_PARAM:
         if (c->index >= PLUMB_P_COUNT) return PLUMB_RESULT_BAD_INDEX;
         *value = (float)n->params.v[c->index];

@@ -41,7 +41,7 @@ plumb_status plumb_param_check(unsigned index, double v)
     if (!isfinite(v)) return PLUMB_ERR_VALUE;
     int ok = 0;
     switch ((plumb_param_index)index) {
-    case PLUMB_P_ESTIMATOR: ok = whole(v, 0, 2); break;
+    case PLUMB_P_ESTIMATOR: ok = whole(v, 0, PLUMB_ESTIMATOR_COUNT - 1); break;
     case PLUMB_P_OMEGA_HZ: ok = v > 0.0; break;
     case PLUMB_P_SIGMA: ok = v > 0.0; break;
     case PLUMB_P_WINDOW: ok = v == 0.0 || whole(v, 4, PLUMB_MAX_WINDOW); break;

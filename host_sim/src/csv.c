@@ -53,7 +53,17 @@ static int parse_num(const char *s, double *v)
     return end != s && *end == '\0' && errno != ERANGE && isfinite(*v);
 }
 
-static int grow(recording *r, size_t *cap, int truth)
+static int parse_code(const char *s, int32_t *v)
+{
+    char *end;
+    errno = 0;
+    const long x = strtol(s, &end, 10);
+    if (end == s || *end != '\0' || errno == ERANGE || x < -8388608L || x > 8388607L) return 0;
+    *v = (int32_t)x;
+    return 1;
+}
+
+static int grow(recording *r, size_t *cap, int truth, int codes)
 {
     size_t nc = *cap ? *cap * 2 : 4096;
     double *t = realloc(r->t, nc * sizeof *t);
@@ -62,6 +72,11 @@ static int grow(recording *r, size_t *cap, int truth)
     double *a = realloc(r->angle, nc * sizeof *a);
     if (a == NULL) return -1;
     r->angle = a;
+    if (codes) {
+        int32_t *c = realloc(r->code, nc * sizeof *c);
+        if (c == NULL) return -1;
+        r->code = c;
+    }
     if (truth) {
         float *tr = realloc(r->truth, 3 * nc * sizeof *tr);
         if (tr == NULL) return -1;
@@ -94,17 +109,18 @@ int recording_read(const char *path, recording *rec, char *err, size_t errlen)
         fail(err, errlen, path, 1, "more than %d columns", MAX_COLS);
         goto out;
     }
-    int ct = -1, ca = -1, cr = -1, cc = -1, cs = -1;
+    int ct = -1, ca = -1, cr = -1, cc = -1, cs = -1, ck = -1;
     for (int i = 0; i < ncols; i++) {
         if (!strcmp(fields[i], "t_s")) ct = i;
+        else if (!strcmp(fields[i], "code")) ck = i;
         else if (!strcmp(fields[i], "angle_rad")) ca = i;
         else if (!strcmp(fields[i], "true_alpha_r")) cr = i;
         else if (!strcmp(fields[i], "true_alpha_c")) cc = i;
         else if (!strcmp(fields[i], "true_alpha_s")) cs = i;
     }
-    if (ct < 0 || ca < 0) {
+    if (ct < 0 || (ca < 0 && ck < 0)) {
         fail(err, errlen, path, 1, "header lacks the required column %s",
-             ct < 0 ? "t_s" : "angle_rad");
+             ct < 0 ? "t_s" : "angle_rad (or code)");
         goto out;
     }
     const int truth = cr >= 0 && cc >= 0 && cs >= 0;
@@ -128,7 +144,7 @@ int recording_read(const char *path, recording *rec, char *err, size_t errlen)
                  ncols);
             goto out;
         }
-        if (rec->n == cap && grow(rec, &cap, truth) != 0) {
+        if (rec->n == cap && grow(rec, &cap, truth, ck >= 0) != 0) {
             fail(err, errlen, path, lineno, "out of memory");
             goto out;
         }
@@ -138,11 +154,16 @@ int recording_read(const char *path, recording *rec, char *err, size_t errlen)
             goto out;
         }
         rec->t[rec->n] = v;
-        if (!parse_num(fields[ca], &v)) {
+        if (ca >= 0 && !parse_num(fields[ca], &v)) {
             fail(err, errlen, path, lineno, "angle_rad is not a finite number: '%s'", fields[ca]);
             goto out;
         }
-        rec->angle[rec->n] = v;
+        rec->angle[rec->n] = ca >= 0 ? v : (double)NAN;
+        if (ck >= 0 && !parse_code(fields[ck], &rec->code[rec->n])) {
+            fail(err, errlen, path, lineno,
+                 "code is not an integer in -8388608..8388607: '%s'", fields[ck]);
+            goto out;
+        }
         if (truth) {
             const int cols[3] = {cr, cc, cs};
             static const char *names[3] = {"true_alpha_r", "true_alpha_c", "true_alpha_s"};
@@ -192,6 +213,7 @@ void recording_free(recording *rec)
 {
     free(rec->t);
     free(rec->angle);
+    free(rec->code);
     free(rec->truth);
     memset(rec, 0, sizeof *rec);
 }

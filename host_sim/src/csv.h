@@ -3,11 +3,13 @@
 #define PLUMB_HOSTSIM_CSV_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 
 typedef struct {
     double *t;          /**< t_s */
-    double *angle;      /**< angle_rad */
+    double *angle;      /**< angle_rad (NaN when the file has only codes) */
+    int32_t *code;      /**< the `code` column (ADC codes) or NULL */
     float *truth;       /**< 3 per row (alpha_r, alpha_c, alpha_s) or NULL */
     size_t n;           /**< rows */
     double dt;          /**< (t_last - t_first) / (n - 1) */
@@ -15,7 +17,8 @@ typedef struct {
 
 /**
  * Read a whole recording. Returns 0, or -1 with a message in err
- * ("FILE:LINE: what"). Checks: header has t_s and angle_rad, every row has
+ * ("FILE:LINE: what"). Checks: header has t_s and angle_rad or code (a
+ * signed 24-bit ADC code, an integer in -8388608..8388607), every row has
  * as many fields as the header, every needed field is a finite number, at
  * least 2 rows, t_s increasing with uniform spacing within 1e-6 relative.
  */

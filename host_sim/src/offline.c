@@ -25,7 +25,7 @@
 
 static const char offline_usage[] =
     "usage: plumb-hostsim offline --input REC.csv --output EST.csv\n"
-    "           --estimator kf|lsq|adaline --omega-hz F --sigma S\n"
+    "           --estimator E --omega-hz F --sigma S\n"
     "           [--window K] [--xi X] [--kf-form 1|2] [--equilibrium stable|unstable]\n"
     "           [--q-r QR --q-v QV] [--x0 R,X2,X3] [--p0 PR,P2,P3]\n"
     "           [--mu M] [--eps E] [--tol T] [--hold N] [--train]\n"
@@ -34,17 +34,21 @@ static const char offline_usage[] =
     "Feeds every sample of REC.csv, in order, to the board's per-sample\n"
     "function and writes one estimate row per input row to EST.csv.\n"
     "\n"
-    "Input:  CSV with a header; columns t_s (uniform spacing) and angle_rad are\n"
-    "        required; true_alpha_r,true_alpha_c,true_alpha_s are optional truth\n"
-    "        (needed by --train). Other columns are ignored.\n"
+    "Input:  CSV with a header; columns t_s (uniform spacing) and angle_rad or\n"
+    "        code (signed 24-bit ADC codes, fed as they are; angle = code * L)\n"
+    "        are required; true_alpha_r,true_alpha_c,true_alpha_s are optional\n"
+    "        truth (needed by --train). Other columns are ignored.\n"
     "Output: t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2 (written to a temporary\n"
-    "        file, renamed into place only when complete).\n"
+    "        file, renamed into place only when complete); the fixed-point\n"
+    "        estimators add alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated: their\n"
+    "        exact outputs in ADC codes (multiples of 1/256) and the flag.\n"
     "\n"
     "%s"
     "  --lsb-rad L         (offline) quantise angle_rad to signed 24-bit ADC codes,\n"
     "                      code = floor(angle/L + 0.5) saturated to +-2^23, and feed\n"
     "                      the codes (as the CAN simulator does); default: feed\n"
-    "                      angle_rad as it is\n"
+    "                      angle_rad as it is (the fixed-point estimators then\n"
+    "                      quantise it themselves, with the lsb_rad parameter)\n"
     "  --stats             print throughput (samples/s) to stderr\n"
     "\n"
     "Exit: 0 done, 2 usage error, 3 bad input file, 4 cannot write output.\n"
@@ -67,7 +71,8 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static int write_output(const char *path, const recording *rec, const plumb_record *out)
+static int write_output(const char *path, const recording *rec, const plumb_record *out,
+                        int fixed)
 {
     size_t plen = strlen(path);
     char *tmp = malloc(plen + 32);
@@ -81,12 +86,18 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
     }
     static char iobuf[1 << 16];
     setvbuf(f, iobuf, _IOFBF, sizeof iobuf);
-    fputs("t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2\n", f);
+    fputs(fixed ? "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,"
+                  "alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated\n"
+                : "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2\n", f);
     for (size_t i = 0; i < rec->n; i++) {
         const plumb_record *r = &out[i];
-        fprintf(f, "%.12g,%d,%.9g,%.9g,%.9g,%.9g\n", rec->t[i],
+        fprintf(f, "%.12g,%d,%.9g,%.9g,%.9g,%.9g", rec->t[i],
                 (r->est.flags & PLUMB_EST_VALID) ? 1 : 0, (double)r->est.alpha_r,
                 (double)r->est.alpha_c, (double)r->est.alpha_s, (double)r->accel_mps2);
+        if (fixed) /* q / 256 is exact in 8 decimals */
+            fprintf(f, ",%.8f,%.8f,%.8f,%d", r->fx[0] / 256.0, r->fx[1] / 256.0, r->fx[2] / 256.0,
+                    (r->est.flags & PLUMB_EST_SATURATED) ? 1 : 0);
+        fputc('\n', f);
     }
     int bad = ferror(f);
     if (fclose(f) != 0) bad = 1;
@@ -161,7 +172,7 @@ int hostsim_offline(int argc, char **argv)
         recording_free(&rec);
         return EXIT_USAGE;
     }
-    if (train) plumb_adaline_f32_train_start(&app.adaline);
+    if (train) (void)plumb_app_train(&app, 1);
 
     plumb_record *out = malloc(rec.n * sizeof *out);
     if (out == NULL) {
@@ -173,7 +184,10 @@ int hostsim_offline(int argc, char **argv)
     const double t_start = now_s();
     for (size_t i = 0; i < rec.n; i++) {
         hal_sample s = {.angle_rad = (float)rec.angle[i], .seq = (uint32_t)i};
-        if (!isnan(lsb)) {
+        if (rec.code != NULL) {
+            s.is_code = 1;
+            s.code = rec.code[i];
+        } else if (!isnan(lsb)) {
             s.is_code = 1;
             s.code = hostsim_quantise(rec.angle[i], lsb, &saturated);
         }
@@ -193,7 +207,7 @@ int hostsim_offline(int argc, char **argv)
         fprintf(stderr, "plumb-hostsim offline: warning: %zu samples saturated the 24-bit ADC "
                         "range at --lsb-rad %g\n", saturated, lsb);
     const double t_w0 = now_s();
-    const int wrc = write_output(output, &rec, out);
+    const int wrc = write_output(output, &rec, out, plumb_estimator_is_fixed(id));
     const double t_write = now_s() - t_w0;
     if (stats) {
         fprintf(stderr,
@@ -205,6 +219,9 @@ int hostsim_offline(int argc, char **argv)
         if (id == PLUMB_ESTIMATOR_ADALINE)
             fprintf(stderr, "  adaline: %u NLMS updates, stopping rule %s\n",
                     app.adaline.updates, app.adaline.trained ? "met" : "not met");
+        if (id == PLUMB_ESTIMATOR_ADALINE_Q31)
+            fprintf(stderr, "  adaline-q31: %u NLMS updates, stopping rule %s\n",
+                    app.adaline_q31.updates, app.adaline_q31.trained ? "met" : "not met");
     }
     free(out);
     recording_free(&rec);

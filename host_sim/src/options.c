@@ -9,7 +9,8 @@
 
 const char est_opts_help[] =
     "Model:\n"
-    "  --estimator E       kf, lsq or adaline (required)\n"
+    "  --estimator E       kf, lsq, adaline (float32) or kf-q31, lsq-q31,\n"
+    "                      adaline-q31 (fixed point, on ADC codes) (required)\n"
     "  --omega-hz F        natural frequency w/(2 pi), Hz (required)\n"
     "  --sigma S           angle-sensor noise RMS sigma_0, rad (required)\n"
     "  --xi X              damping rate, 1/s (default 0)\n"
@@ -128,16 +129,17 @@ int est_opts_parse(est_opts *o, int c, const char *arg, const char *optname, con
 int est_opts_check(const est_opts *o, const char *cmd, plumb_estimator_id *id)
 {
     if (o->estimator == NULL) return hostsim_usage_error(cmd, "%s", "--estimator is required");
-    if (!strcmp(o->estimator, "kf")) *id = PLUMB_ESTIMATOR_KF;
-    else if (!strcmp(o->estimator, "lsq")) *id = PLUMB_ESTIMATOR_LSQ;
-    else if (!strcmp(o->estimator, "adaline")) *id = PLUMB_ESTIMATOR_ADALINE;
-    else return hostsim_usage_error(cmd, "--estimator must be kf, lsq or adaline, not '%s'", o->estimator);
+    const int e = plumb_estimator_from_name(o->estimator);
+    if (e < 0)
+        return hostsim_usage_error(cmd, "--estimator must be kf, lsq, adaline, kf-q31, lsq-q31 or "
+                                        "adaline-q31, not '%s'", o->estimator);
+    *id = (plumb_estimator_id)e;
     if (isnan(o->omega_hz)) return hostsim_usage_error(cmd, "%s", "--omega-hz is required");
     if (isnan(o->sigma)) return hostsim_usage_error(cmd, "%s", "--sigma is required");
     if (isnan(o->qr) != isnan(o->qv)) return hostsim_usage_error(cmd, "%s", "--q-r and --q-v go together");
     if (!isnan(o->lsb) && !(o->lsb > 0.0)) return hostsim_usage_error(cmd, "%s", "--lsb-rad must be > 0");
-    if (o->train && *id != PLUMB_ESTIMATOR_ADALINE)
-        return hostsim_usage_error(cmd, "%s", "--train applies to --estimator adaline only");
+    if (o->train && !plumb_estimator_is_adaline(*id))
+        return hostsim_usage_error(cmd, "%s", "--train applies to --estimator adaline or adaline-q31 only");
     if (!isnan(o->window) && (o->window != floor(o->window) || o->window < 1 || o->window > 1e9))
         return hostsim_usage_error(cmd, "%s", "--window must be a whole number of samples");
     if (!isnan(o->hold) && (o->hold != floor(o->hold) || o->hold < 0 || o->hold > 4e9))

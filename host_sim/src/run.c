@@ -35,7 +35,7 @@
 #define usage_error(...) hostsim_usage_error("run", __VA_ARGS__)
 
 static const char run_usage[] =
-    "usage: plumb-hostsim run --can IFACE --estimator kf|lsq|adaline --omega-hz F --sigma S\n"
+    "usage: plumb-hostsim run --can IFACE --estimator E --omega-hz F --sigma S\n"
     "           [--node N] [--lockstep | --rate-hz R] [--duration-s T]\n"
     "           [--config-file FILE] [--no-rt]\n"
     "           [--gpio-chip C [--gpio-isr-line L] [--gpio-led-line L] [--gpio-drdy-line D]]\n"
@@ -323,7 +323,7 @@ int hostsim_run(int argc, char **argv)
                         "Try 'plumb-hostsim run --help'.\n", plumb_status_str(st));
         return 2;
     }
-    if (eo.train) plumb_adaline_f32_train_start(&app.adaline);
+    if (eo.train) (void)plumb_app_train(&app, 1);
 
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);

@@ -27,17 +27,28 @@ head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2" && pas
 check ok-kf 0 "" -- "$bin" "${run[@]}" --estimator kf --kf-form 2 --q-r 0 --q-v 0
 check ok-adaline-train 0 "NLMS updates" -- "$bin" "${run[@]}" --estimator adaline --window 100 --train --stats
 check missing-estimator 2 "--estimator is required" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5
-check bad-estimator 2 "must be kf, lsq or adaline" -- "$bin" "${run[@]}" --estimator pid
+check bad-estimator 2 "must be kf, lsq, adaline, kf-q31" -- "$bin" "${run[@]}" --estimator pid
 check bad-number 2 "not a finite number" -- "$bin" "${run[@]}" --estimator lsq --xi abc
 check unknown-option 2 "unknown option" -- "$bin" "${run[@]}" --estimator lsq --frobnicate
 check q-pair 2 "go together" -- "$bin" "${run[@]}" --estimator kf --q-r 0
-check train-needs-adaline 2 "adaline only" -- "$bin" "${run[@]}" --estimator lsq --train
+check train-needs-adaline 2 "adaline-q31 only" -- "$bin" "${run[@]}" --estimator lsq --train
 check bad-mu 2 "mu outside" -- "$bin" "${run[@]}" --estimator adaline --mu 2
 check window-too-big 2 "window K" -- "$bin" "${run[@]}" --estimator lsq --window 100000
 check bad-form 2 "kf-form" -- "$bin" "${run[@]}" --estimator kf --kf-form 3
 check ok-lsb 0 "" -- "$bin" "${run[@]}" --estimator lsq --window 100 --lsb-rad 1e-6
 check bad-lsb 2 "lsb-rad must be > 0" -- "$bin" "${run[@]}" --estimator lsq --lsb-rad 0
 check saturating-lsb 0 "600 samples saturated" -- "$bin" "${run[@]}" --estimator lsq --window 100 --lsb-rad 1e-12
+# fixed point: codes from --lsb-rad or from a code column, the exact Q.8 columns
+check ok-lsq-q31 0 "" -- "$bin" "${run[@]}" --estimator lsq-q31 --window 100 --lsb-rad 1e-6
+head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 header"; }
+[ "$(tail -1 est.csv | cut -d, -f7,10)" = "1000.00000000,0" ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 value: $(tail -1 est.csv)"; }
+awk 'BEGIN { print "t_s,code"; for (i = 0; i < 300; i++) printf "%.3f,%d\n", i * 0.001, (i % 2) ? 8388607 : -8388608 }' > codes.csv
+for e in kf-q31 lsq-q31 adaline-q31; do
+  check "ok-codes-$e" 0 "" -- "$bin" offline --input codes.csv --output est.csv --estimator $e --omega-hz 2 --sigma 1e-5 --window 50 --lsb-rad 1e-9
+done
+check ok-adaline-q31-train 0 "adaline-q31: .* NLMS updates" -- "$bin" "${run[@]}" --estimator adaline-q31 --window 100 --lsb-rad 1e-6 --train --stats
+sed '6s/,-8388608$/,8388608/' codes.csv > badcode.csv
+check bad-code 3 "badcode.csv:6: code is not an integer in -8388608..8388607" -- "$bin" offline --input badcode.csv --output est.csv --estimator lsq-q31 --omega-hz 2 --sigma 1e-5 --window 50
 check hint 2 "Try 'plumb-hostsim offline --help'" -- "$bin" "${run[@]}" --estimator pid
 
 # Bad input files: exit 3 with FILE:LINE, and no output file left behind.

@@ -34,8 +34,8 @@ static void init_errors(void **st)
     assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_SIGMA);
     c = cfg(PLUMB_ESTIMATOR_LSQ); c.adaline.mu = 2.0;
     assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_MU);
-    assert_int_equal(plumb_app_select(&app, (plumb_estimator_id)5), PLUMB_ERR_ESTIMATOR);
-    assert_null(plumb_estimator_name((plumb_estimator_id)5));
+    assert_int_equal(plumb_app_select(&app, (plumb_estimator_id)PLUMB_ESTIMATOR_COUNT), PLUMB_ERR_ESTIMATOR);
+    assert_null(plumb_estimator_name((plumb_estimator_id)PLUMB_ESTIMATOR_COUNT));
 }
 
 static void isr_counts_and_records(void **st)
@@ -117,6 +117,41 @@ static void adc_codes_are_scaled_by_lsb(void **st)
     assert_int_equal(plumb_app_init(&app, &c), PLUMB_ERR_LSB);
 }
 
+/* Each fixed-point estimator runs from the app on codes, and on rad samples
+ * quantised with lsb_rad; the record carries the Q.8 values and their rad. */
+static void fixed_point_estimators_run_from_the_isr(void **st)
+{
+    (void)st;
+    for (int id = PLUMB_ESTIMATOR_KF_Q31; id <= PLUMB_ESTIMATOR_ADALINE_Q31; id++) {
+        plumb_app_config c = cfg((plumb_estimator_id)id);
+        c.lsb_rad = 2.5e-7;
+        assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+        assert_true(plumb_estimator_is_fixed((plumb_estimator_id)id));
+        assert_int_equal(plumb_estimator_from_name(plumb_estimator_name((plumb_estimator_id)id)), id);
+        plumb_record r = {0};
+        for (uint32_t i = 0; i < 2000; i++) {
+            hal_sample s = {.code = 1000000, .is_code = 1, .seq = i};
+            if (i % 2) { /* the same value given in rad */
+                s.is_code = 0;
+                s.angle_rad = 1000000 * 2.5e-7f;
+            }
+            hal_linux_sensor_inject(&s);
+            plumb_app_sample_isr(&app);
+            assert_int_equal(plumb_app_pop(&app, &r), 0);
+        }
+        assert_int_equal(r.estimator, id);
+        assert_true(r.est.flags & PLUMB_EST_VALID);
+        assert_near(r.fx[0], 1000000 * 256, id == PLUMB_ESTIMATOR_KF_Q31 ? 256 : 0);
+        assert_true(r.est.alpha_r == (float)r.fx[0] * (float)(2.5e-7 / 256.0));
+    }
+    assert_int_equal(plumb_estimator_from_name("lsq-q15"), -1);
+    assert_int_equal(plumb_app_train(&app, 1), PLUMB_OK); /* adaline-q31 selected */
+    assert_true(plumb_app_training(&app));
+    assert_int_equal(plumb_app_select(&app, PLUMB_ESTIMATOR_LSQ_Q31), PLUMB_OK);
+    assert_int_equal(plumb_app_train(&app, 1), PLUMB_ERR_ESTIMATOR);
+    assert_false(plumb_app_training(&app));
+}
+
 static void target_for_another_sample_is_discarded(void **st)
 {
     (void)st;
@@ -145,6 +180,7 @@ int main(void)
         cmocka_unit_test(select_and_train_target),
         cmocka_unit_test(adc_codes_are_scaled_by_lsb),
         cmocka_unit_test(target_for_another_sample_is_discarded),
+        cmocka_unit_test(fixed_point_estimators_run_from_the_isr),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

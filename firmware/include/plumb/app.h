@@ -7,8 +7,14 @@
  * the newest sample from the HAL (an ADC code is converted with lsb_rad:
  * angle = (float)code * (float)lsb_rad), runs the selected estimator, computes the
  * acceleration a = S*(alpha_r - alpha_0) and queues one plumb_record for
- * the main loop. All three estimators are initialised (so the estimator can
- * be switched at run time); only the selected one runs per sample.
+ * the main loop. All six estimators (three methods, each in float32 and in
+ * fixed point) are initialised, so the estimator can be switched at run
+ * time; only the selected one runs per sample.
+ *
+ * Fixed-point estimators take the ADC code as it is (a sample given in rad
+ * is first quantised with lsb_rad, in float: code = floor(angle/lsb + 1/2),
+ * saturated), and their Q.8 outputs are converted to rad for the record
+ * (float(q) * float(lsb/256)), the raw values kept in plumb_record.fx.
  */
 #ifndef PLUMB_APP_H
 #define PLUMB_APP_H
@@ -21,11 +27,25 @@
 typedef enum {
     PLUMB_ESTIMATOR_KF = 0,
     PLUMB_ESTIMATOR_LSQ = 1,
-    PLUMB_ESTIMATOR_ADALINE = 2
+    PLUMB_ESTIMATOR_ADALINE = 2,
+    PLUMB_ESTIMATOR_KF_Q31 = 3,
+    PLUMB_ESTIMATOR_LSQ_Q31 = 4,
+    PLUMB_ESTIMATOR_ADALINE_Q31 = 5
 } plumb_estimator_id;
+#define PLUMB_ESTIMATOR_COUNT 6
 
-/** Name ("kf", "lsq", "adaline") of an estimator id, NULL if unknown. */
+/** Name ("kf", "lsq", "adaline", "kf-q31", "lsq-q31", "adaline-q31") of an
+ *  estimator id, NULL if unknown. */
 const char *plumb_estimator_name(plumb_estimator_id id);
+/** The id of a name, or -1 when unknown. */
+int plumb_estimator_from_name(const char *name);
+/** 1 for the fixed-point variants. */
+static inline int plumb_estimator_is_fixed(plumb_estimator_id id) { return id >= PLUMB_ESTIMATOR_KF_Q31; }
+/** 1 for adaline and adaline-q31. */
+static inline int plumb_estimator_is_adaline(plumb_estimator_id id)
+{
+    return id == PLUMB_ESTIMATOR_ADALINE || id == PLUMB_ESTIMATOR_ADALINE_Q31;
+}
 
 typedef struct {
     plumb_estimator_id estimator;
@@ -50,7 +70,12 @@ typedef struct {
     plumb_kf_f32 kf;
     plumb_lsq_f32 lsq;
     plumb_adaline_f32 adaline;
+    plumb_kf_q31 kf_q31;
+    plumb_lsq_q31 lsq_q31;
+    plumb_adaline_q31 adaline_q31;
     float scale, null_rad, lsb_rad;
+    float inv_lsb;     /**< 1 / lsb_rad */
+    float lsb_q8;      /**< lsb_rad / 256: one unit of the Q.8 outputs, rad */
     float target[3];
     uint32_t target_seq;
     _Atomic int target_full;   /**< a training target waits for the ISR */
@@ -71,6 +96,11 @@ plumb_status plumb_app_select(plumb_app *app, plumb_estimator_id id);
  *  sequence number `seq` (compared on 16 bits) to the next ISR; a target for
  *  another sample is discarded there. */
 void plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq);
+/** ADALINE (either variant, whichever is selected): start training /
+ *  freeze; PLUMB_ERR_ESTIMATOR when the selected estimator is not ADALINE. */
+plumb_status plumb_app_train(plumb_app *app, int start);
+/** 1 when the selected estimator is an ADALINE in training. */
+int plumb_app_training(const plumb_app *app);
 /** The sample ISR body. */
 void plumb_app_sample_isr(plumb_app *app);
 /** Main loop: next record, 0 on success, -1 when none. */

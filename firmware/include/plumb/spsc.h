@@ -24,8 +24,10 @@ typedef struct {
     uint32_t seq;        /**< sample sequence number (from the sensor) */
     uint8_t estimator;   /**< plumb_estimator_id that produced it */
     float angle;         /**< the input sample, rad */
-    plumb_estimate est;
+    plumb_estimate est;  /**< in rad (fixed point: converted from fx) */
     float accel_mps2;    /**< S * (alpha_r - alpha_0) */
+    int32_t fx[3];       /**< fixed-point estimators: alpha_r, alpha_c, alpha_s in
+                              codes * 2^-8 as computed (fixed.h); 0 otherwise */
 } plumb_record;
 
 typedef struct {

@@ -956,12 +956,12 @@ double plumb_can_estimate_info_estimator_decode(uint8_t value)
 
 bool plumb_can_estimate_info_estimator_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool plumb_can_estimate_info_estimator_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 uint8_t plumb_can_estimate_info_valid_encode(double value)
@@ -1489,12 +1489,12 @@ double plumb_can_status_estimator_decode(uint8_t value)
 
 bool plumb_can_status_estimator_is_in_range(uint8_t value)
 {
-    return (value <= 2u);
+    return (value <= 5u);
 }
 
 bool plumb_can_status_estimator_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 2.0));
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 uint8_t plumb_can_status_stale_sample_encode(double value)

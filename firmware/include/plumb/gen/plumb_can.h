@@ -463,7 +463,7 @@ struct plumb_can_estimate_info_t {
     uint16_t seq;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
@@ -602,7 +602,7 @@ struct plumb_can_status_t {
     uint32_t isr_cycles_max;
 
     /**
-     * Range: 0..2 (0..2 -)
+     * Range: 0..5 (0..5 -)
      * Scale: 1
      * Offset: 0
      */
