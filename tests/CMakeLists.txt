@@ -57,3 +57,11 @@ endforeach()
 add_test(NAME hostsim.cli
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/hostsim/test_cli.sh $<TARGET_FILE:plumb-hostsim>
           ${CMAKE_CURRENT_BINARY_DIR}/cli-work)
+
+# The numerical floor at full scale (plumb-floor --help); the test runs a
+# shorter input, the documented figures come from the default 1e6 samples.
+add_executable(plumb-floor bench/floor.cpp)
+target_link_libraries(plumb-floor PRIVATE plumb_estimators Eigen3::Eigen)
+plumb_strict(plumb-floor)
+target_compile_options(plumb-floor PRIVATE -Wno-double-promotion)
+add_test(NAME bench.floor COMMAND plumb-floor --samples 50000)

@@ -7,12 +7,22 @@
 
 #define STATE_LIMIT ((int64_t)1 << 60) /* 2^28 codes in Q.32 */
 
-static int q30(double v, int32_t *out)
+/* v = b + m 2^-sh, |v| < 1.5, the residual's mantissa normalised to 30 bits. */
+static int split_coef(double v, plumb_kf_q31_coef *c)
 {
-    const double r = floor(v * 1073741824.0 + 0.5);
-    if (!(r < 2147483647.0 && r > -2147483647.0)) return -1;
-    *out = (int32_t)r;
+    if (!(fabs(v) < 1.5)) return -1;
+    const double b = floor(v + 0.5), r = v - b; /* |r| <= 1/2 */
+    int e = 0;                                  /* |r| < 2^-e */
+    while (e < 32 && fabs(r) < ldexp(1.0, -(e + 1))) e++;
+    c->b = (int8_t)b;
+    c->sh = (uint8_t)(30 + e);
+    c->m = (int32_t)floor(ldexp(r, 30 + e) + 0.5); /* |m| <= 2^30 */
     return 0;
+}
+
+static int64_t mul_coef(int64_t x, const plumb_kf_q31_coef *c)
+{
+    return (c->b == 0 ? 0 : (c->b > 0 ? x : -x)) + plumb_mul_shift(x, c->m, c->sh);
 }
 
 static int64_t to_state(double codes)
@@ -36,10 +46,10 @@ plumb_status plumb_kf_q31_init(plumb_kf_q31 *s, const plumb_kf_config *cfg, doub
     /* form 2 in the scaled state x3' = x3 / w1 */
     const double f[4] = {phi[0], ode ? phi[1] * w1 : phi[1], ode ? phi[2] / w1 : phi[2], phi[3]};
     for (int i = 0; i < 4; i++) {
-        if (q30(f[i], &s->phi[i]) != 0) return PLUMB_ERR_FIXED;
+        if (split_coef(f[i], &s->phi[i]) != 0) return PLUMB_ERR_FIXED;
         s->fphi[i] = (float)f[i];
     }
-    if (q30(ode ? cfg->model.xi_per_s / w1 : 0.0, &s->v_mix) != 0) return PLUMB_ERR_FIXED;
+    if (split_coef(ode ? cfg->model.xi_per_s / w1 : 0.0, &s->v_mix) != 0) return PLUMB_ERR_FIXED;
     const double l2 = lsb_rad * lsb_rad, x3u = ode ? w1 * w1 : 1.0;
     s->q[0] = (float)(cfg->q[0] / l2);
     s->q[1] = (float)(cfg->q[1] / l2);
@@ -106,10 +116,10 @@ void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out)
 {
     uint32_t sat = 0;
     const int64_t z = (int64_t)plumb_code_clamp(code, &sat) * 4294967296LL;
-    const int32_t *F = s->phi;
-    /* Predict the state (Q30 rotation, 64 x 32 products). */
-    const int64_t x2 = clamp_state(plumb_mul_q30(s->x[1], F[0]) + plumb_mul_q30(s->x[2], F[1]));
-    const int64_t x3 = clamp_state(plumb_mul_q30(s->x[1], F[2]) + plumb_mul_q30(s->x[2], F[3]));
+    const plumb_kf_q31_coef *F = s->phi;
+    /* Predict the state (64 x 32 products). */
+    const int64_t x2 = clamp_state(mul_coef(s->x[1], &F[0]) + mul_coef(s->x[2], &F[1]));
+    const int64_t x3 = clamp_state(mul_coef(s->x[1], &F[2]) + mul_coef(s->x[2], &F[3]));
     float Kg[3], S;
     plumb_kf_cov_step(s->fphi, s->q, s->L, s->P, Kg, &S);
     const int64_t nu = clamp_state(z - s->x[0] - x2);
@@ -118,7 +128,7 @@ void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     s->x[2] = clamp_state(x3 + gain_times(Kg[2], nu));
     out->alpha_r = to_q8(s->x[0], &sat);
     const int32_t u = to_q8(s->x[1], &sat);
-    const int32_t v = to_q8(s->x[2] + plumb_mul_q30(s->x[1], s->v_mix), &sat);
+    const int32_t v = to_q8(s->x[2] + mul_coef(s->x[1], &s->v_mix), &sat);
     plumb_osc_ref_to_abs_q31(&s->ref, u, v, &out->alpha_c, &out->alpha_s, &sat);
     out->innovation = to_q8(nu, &sat);
     out->innov_var = S;

@@ -109,22 +109,34 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float angle, plumb_estimate *out);
  *   - the covariance recursion is kf-f32's (Joseph form, float32, shared
  *     code, IEEE basic operations only: bit-identical on board and host),
  *     in codes^2 and, for form 2, in the scaled state x3' = x3 / w1;
- *   - the state is int64 in codes with 32 fractional bits ("Q31.32"):
- *     x2, x3 rotate by Phi in Q30 (error 2^-31 per element; the float32
- *     filter's Phi has 2^-24), the update x += K nu uses K in Q30 and the
- *     innovation nu at full precision, products via plumb_mul_q30 (64 x 32
- *     bit, rounded). States are clamped to +-2^28 codes (16 times full
- *     scale), which keeps every product within int64.
+ *   - the state is int64 in codes with 32 fractional bits ("Q31.32");
+ *   - x2, x3 rotate by Phi held as "integer + residual": each element is
+ *     b + m 2^-sh with b in {-1, 0, 1} and the residual's mantissa m
+ *     normalised to 30 bits, so cos(w1 dt) ~ 1 - 1e-4 keeps 30 significant
+ *     bits of 1 - cos (an absolute error ~1e-14, against 2^-31 in plain Q30
+ *     and 2^-25 in float32: at full-scale amplitude 2^23 codes that is the
+ *     difference between 1e-7 and 0.004 LSB of rotation error per sample);
+ *   - the update x += K nu multiplies nu by the float gain's exact 24-bit
+ *     significand and shifts by its exponent (no rounding of K).
+ *   Products are 64 x 32 bit (plumb_mul_shift). States are clamped to
+ *   +-2^28 codes (32 times full scale), which keeps them within int64.
  * Cost: the float covariance (about 60 flops) plus 8 64x32 products.
  * Outputs in codes * 2^-8 (fixed.h); innov_var in codes^2.
- * Constants: Phi (scaled) and xi/w1 must fit Q30 (|.| < 2), else
+ * Constants: Phi (scaled) and xi/w1 must be below 1.5 in magnitude, else
  * PLUMB_ERR_FIXED. x0, P0, Q, sigma_0, valid_std are in the config's rad
  * units and converted with `lsb_rad`.
  */
+/** A constant b + m 2^-sh (see kf-q31 above). */
+typedef struct {
+    int32_t m;
+    int8_t b;
+    uint8_t sh;
+} plumb_kf_q31_coef;
+
 typedef struct {
     plumb_kf_config cfg;
-    int32_t phi[4];     /**< oscillator block of Phi (scaled), Q30 */
-    int32_t v_mix;      /**< form 2: xi/w1 in Q30; form 1: 0 */
+    plumb_kf_q31_coef phi[4]; /**< oscillator block of Phi (scaled) */
+    plumb_kf_q31_coef v_mix;  /**< form 2: xi/w1; form 1: 0 */
     float fphi[4];      /**< the same in float, for the covariance */
     float q[3];         /**< codes^2 */
     float L, valid_var; /**< codes^2 */
