@@ -1,9 +1,10 @@
 cmake_minimum_required(VERSION 3.25)
 project(plumb VERSION 0.1.0 LANGUAGES C CXX)
 
-# Target selection: "host" (Linux simulator, tests) now; "board" comes with
-# the STM32F4 port and its arm-none-eabi toolchain file.
+# Target selection: "host" (Linux simulator, tests) or "board" (the STM32F4
+# image; presets board and board-qemu, toolchain cmake/arm-none-eabi.cmake).
 set(PLUMB_TARGET "host" CACHE STRING "host or board")
+option(PLUMB_BOARD_QEMU "board: build for QEMU netduinoplus2 (SysTick sample timer)" OFF)
 option(PLUMB_SANITIZE "Build with ASan and UBSan" OFF)
 option(PLUMB_TESTS "Build the tests" ON)
 set(PLUMB_MAX_WINDOW 4096 CACHE STRING "Largest estimator window K")
@@ -75,4 +76,8 @@ if(PLUMB_TARGET STREQUAL "host")
     enable_testing()
     add_subdirectory(tests)
   endif()
+endif()
+
+if(PLUMB_TARGET STREQUAL "board")
+  include(cmake/Board.cmake)
 endif()

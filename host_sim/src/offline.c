@@ -29,7 +29,7 @@ static const char offline_usage[] =
     "           [--window K] [--xi X] [--kf-form 1|2] [--equilibrium stable|unstable]\n"
     "           [--q-r QR --q-v QV] [--x0 R,X2,X3] [--p0 PR,P2,P3]\n"
     "           [--mu M] [--eps E] [--tol T] [--hold N] [--train]\n"
-    "           [--scale S --null A0] [--stats]\n"
+    "           [--scale S --null A0] [--rate-hz R] [--stats]\n"
     "\n"
     "Feeds every sample of REC.csv, in order, to the board's per-sample\n"
     "function and writes one estimate row per input row to EST.csv.\n"
@@ -49,6 +49,8 @@ static const char offline_usage[] =
     "                      the codes (as the CAN simulator does); default: feed\n"
     "                      angle_rad as it is (the fixed-point estimators then\n"
     "                      quantise it themselves, with the lsb_rad parameter)\n"
+    "  --rate-hz R         take dt = 1/R exactly (as the board does) instead of the\n"
+    "                      file's mean t_s spacing, which must agree within 1e-6\n"
     "  --stats             print throughput (samples/s) to stderr\n"
     "\n"
     "Exit: 0 done, 2 usage error, 3 bad input file, 4 cannot write output.\n"
@@ -112,12 +114,13 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
 
 int hostsim_offline(int argc, char **argv)
 {
-    enum { O_INPUT = 256, O_OUTPUT, O_STATS, O_HELP };
+    enum { O_INPUT = 256, O_OUTPUT, O_STATS, O_HELP, O_RATE };
     static const struct option opts[] = {
         {"input", required_argument, 0, O_INPUT}, {"output", required_argument, 0, O_OUTPUT},
         {"stats", no_argument, 0, O_STATS},       {"help", no_argument, 0, O_HELP},
-        EST_LONG_OPTIONS};
+        {"rate-hz", required_argument, 0, O_RATE}, EST_LONG_OPTIONS};
     const char *input = NULL, *output = NULL;
+    double rate = NAN;
     int stats = 0;
     est_opts eo;
     est_opts_init(&eo);
@@ -129,6 +132,13 @@ int hostsim_offline(int argc, char **argv)
         case O_INPUT: input = optarg; break;
         case O_OUTPUT: output = optarg; break;
         case O_STATS: stats = 1; break;
+        case O_RATE: {
+            char *end;
+            rate = strtod(optarg, &end);
+            if (end == optarg || *end != '\0' || !(rate > 0.0) || !isfinite(rate))
+                return usage_error("--rate-hz must be a positive number, not '%s'", optarg);
+            break;
+        }
         case 'h':
         case O_HELP: print_offline_usage(stdout); return 0;
         default:
@@ -156,10 +166,20 @@ int hostsim_offline(int argc, char **argv)
         return EXIT_INPUT;
     }
 
+    double dt = rec.dt;
+    if (!isnan(rate)) { /* the board's dt exactly, as long as the file agrees */
+        dt = 1.0 / rate;
+        if (fabs(rec.dt - dt) > 1e-6 * dt) {
+            fprintf(stderr, "plumb-hostsim offline: %s: t_s spacing %.9g s does not match "
+                            "--rate-hz %g\n", input, rec.dt, rate);
+            recording_free(&rec);
+            return EXIT_INPUT;
+        }
+    }
     plumb_params params;
     est_opts_params(&eo, id, &params);
     plumb_app_config cfg;
-    plumb_params_to_config(&params, rec.dt, rec.t[0], &cfg);
+    plumb_params_to_config(&params, dt, rec.t[0], &cfg);
     est_opts_extras(&eo, &cfg);
     const uint32_t k = cfg.lsq.window;
 

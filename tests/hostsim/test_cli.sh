@@ -49,6 +49,9 @@ done
 check ok-adaline-q31-train 0 "adaline-q31: .* NLMS updates" -- "$bin" "${run[@]}" --estimator adaline-q31 --window 100 --lsb-rad 1e-6 --train --stats
 sed '6s/,-8388608$/,8388608/' codes.csv > badcode.csv
 check bad-code 3 "badcode.csv:6: code is not an integer in -8388608..8388607" -- "$bin" offline --input badcode.csv --output est.csv --estimator lsq-q31 --omega-hz 2 --sigma 1e-5 --window 50
+check ok-rate 0 "" -- "$bin" "${run[@]}" --estimator lsq --window 100 --rate-hz 1000
+check rate-mismatch 3 "does not match --rate-hz 500" -- "$bin" "${run[@]}" --estimator lsq --window 100 --rate-hz 500
+check bad-rate 2 "rate-hz must be a positive number" -- "$bin" "${run[@]}" --estimator lsq --rate-hz x
 check hint 2 "Try 'plumb-hostsim offline --help'" -- "$bin" "${run[@]}" --estimator pid
 
 # Bad input files: exit 3 with FILE:LINE, and no output file left behind.

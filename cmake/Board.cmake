@@ -1,0 +1,48 @@
+# The STM32F405/407 image: plumb.elf, .bin, .hex, a map file and a size
+# report that fails the build over budget; flash targets for OpenOCD
+# (ST-Link) and st-flash. Options (cache variables, -D...):
+set(PLUMB_HSE_HZ 8000000 CACHE STRING "board: HSE crystal, Hz (multiple of 1 MHz)")
+set(PLUMB_SAMPLE_RATE_HZ 1000 CACHE STRING "board: sample rate, Hz")
+set(PLUMB_CAN_BITRATE 500000 CACHE STRING "board: CAN bit rate, 500000 or 1000000")
+set(PLUMB_BOARD_NODE 0 CACHE STRING "board: CAN node number 0..15")
+set(PLUMB_FLASH_BUDGET 262144 CACHE STRING "board: largest flash use, bytes")
+set(PLUMB_RAM_BUDGET 98304 CACHE STRING "board: largest SRAM use (data+bss+noinit+stack), bytes")
+set(PLUMB_CCM_BUDGET 65536 CACHE STRING "board: largest CCM use, bytes")
+if(NOT PLUMB_CAN_BITRATE MATCHES "^(500000|1000000)$")
+  message(FATAL_ERROR "PLUMB_CAN_BITRATE must be 500000 or 1000000")
+endif()
+
+set(BOARD_DIR ${PROJECT_SOURCE_DIR}/hal/stm32f4)
+add_executable(plumb.elf
+  ${BOARD_DIR}/startup.c ${BOARD_DIR}/clock.c ${BOARD_DIR}/uart.c ${BOARD_DIR}/slcan.c
+  ${BOARD_DIR}/can_bxcan.c ${BOARD_DIR}/adc_spi.c ${BOARD_DIR}/hal_board.c
+  ${BOARD_DIR}/fault.c ${BOARD_DIR}/main.c)
+target_include_directories(plumb.elf PRIVATE ${BOARD_DIR})
+target_compile_definitions(plumb.elf PRIVATE
+  PLUMB_HSE_HZ=${PLUMB_HSE_HZ}u PLUMB_SAMPLE_RATE_HZ=${PLUMB_SAMPLE_RATE_HZ}u
+  PLUMB_CAN_BITRATE=${PLUMB_CAN_BITRATE}u PLUMB_BOARD_NODE=${PLUMB_BOARD_NODE}u
+  $<$<BOOL:${PLUMB_BOARD_QEMU}>:PLUMB_BOARD_QEMU>)
+target_link_libraries(plumb_estimators PUBLIC m)
+target_link_libraries(plumb.elf PRIVATE plumb_app m)
+plumb_strict(plumb.elf)
+target_link_options(plumb.elf PRIVATE -T${BOARD_DIR}/stm32f405.ld
+  -Wl,-Map=${CMAKE_CURRENT_BINARY_DIR}/plumb.map -Wl,--print-memory-usage)
+set_target_properties(plumb.elf PROPERTIES LINK_DEPENDS ${BOARD_DIR}/stm32f405.ld)
+add_custom_command(TARGET plumb.elf POST_BUILD
+  COMMAND ${CMAKE_OBJCOPY} -O binary plumb.elf plumb.bin
+  COMMAND ${CMAKE_OBJCOPY} -O ihex plumb.elf plumb.hex
+  COMMAND ${CMAKE_COMMAND} -DSIZE=${CMAKE_SIZE} -DELF=plumb.elf
+          -DFLASH_BUDGET=${PLUMB_FLASH_BUDGET} -DRAM_BUDGET=${PLUMB_RAM_BUDGET}
+          -DCCM_BUDGET=${PLUMB_CCM_BUDGET} -P ${PROJECT_SOURCE_DIR}/cmake/SizeReport.cmake
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+  BYPRODUCTS plumb.bin plumb.hex plumb.map
+  VERBATIM)
+
+# flash: ST-Link on SWD (see README "Flashing the board")
+add_custom_target(flash-openocd
+  COMMAND openocd -f interface/stlink.cfg -f target/stm32f4x.cfg
+          -c "program plumb.elf verify reset exit"
+  DEPENDS plumb.elf WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} USES_TERMINAL VERBATIM)
+add_custom_target(flash-stflash
+  COMMAND st-flash --reset write plumb.bin 0x08000000
+  DEPENDS plumb.elf WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} USES_TERMINAL VERBATIM)

@@ -1,0 +1,166 @@
+/*
+ * bxCAN1 (PB8 RX, PB9 TX, AF9): 500 kbit/s or 1 Mbit/s, acceptance filters
+ * for this node's SENSOR_SAMPLE, COMMAND and TRAINING_TARGET, automatic
+ * bus-off recovery (ABOM), TX mailboxes fed from a lock-free ring
+ * (hal_can_send -> ring -> CAN1_TX interrupt), RX FIFO 0 by interrupt into
+ * a ring. Every drop is counted. Without a controller (QEMU: the registers
+ * read 0) can_init() returns -1 and the board runs on SLCAN only.
+ */
+#include "board.h"
+#include "plumb/proto.h"
+#include "regs.h"
+
+#define TXR 64u
+#define RXR 32u
+static hal_can_frame txr[TXR], rxr[RXR];
+static volatile uint32_t tx_head, tx_tail, rx_head, rx_tail;
+static int present;
+volatile uint32_t can_tx_dropped, can_rx_overruns;
+
+int can_present(void) { return present; }
+
+static int wait_msr(uint32_t mask, uint32_t want)
+{
+    for (uint32_t i = 0; i < 100000u; i++)
+        if ((CAN1->MSR & mask) == want) return 0;
+    return -1;
+}
+
+/* Bit timing for the APB1 clock: the prescaler giving 8..25 time quanta
+ * per bit closest to 16, sample point near 87.5 %. */
+static int bit_timing(uint32_t pclk, uint32_t bitrate, uint32_t *btr)
+{
+    uint32_t best = 0, best_n = 0;
+    for (uint32_t brp = 1; brp <= 1024u; brp++) {
+        const uint32_t n = pclk / (bitrate * brp);
+        if (n < 8u || n > 25u || n * brp * bitrate != pclk) continue;
+        if (best == 0 || (n > 16u ? n - 16u : 16u - n) < (best_n > 16u ? best_n - 16u : 16u - best_n)) {
+            best = brp;
+            best_n = n;
+        }
+    }
+    if (best == 0) return -1;
+    uint32_t bs2 = (best_n + 4u) / 8u;
+    if (bs2 < 2u) bs2 = 2u;
+    const uint32_t bs1 = best_n - 1u - bs2;
+    *btr = (0u << 24) | ((bs2 - 1u) << 20) | ((bs1 - 1u) << 16) | (best - 1u);
+    return 0;
+}
+
+int can_init(uint32_t bitrate, uint32_t node)
+{
+    RCC_AHB1ENR |= 1u << 1; /* GPIOB */
+    RCC_APB1ENR |= 1u << 25; /* CAN1 */
+    for (unsigned pin = 8; pin <= 9; pin++) {
+        GPIOB->MODER = (GPIOB->MODER & ~(3u << (2 * pin))) | (2u << (2 * pin));
+        GPIOB->AFR[1] = (GPIOB->AFR[1] & ~(0xFu << (4 * (pin - 8)))) | (9u << (4 * (pin - 8)));
+    }
+    CAN1->MCR = CAN_MCR_INRQ; /* leave sleep, request init */
+    if (wait_msr(CAN_MSR_INAK, CAN_MSR_INAK) != 0) return -1; /* no controller */
+    uint32_t btr;
+    if (bit_timing(board_apb1_hz, bitrate, &btr) != 0) return -1;
+    CAN1->MCR = CAN_MCR_INRQ | CAN_MCR_ABOM | CAN_MCR_TXFP;
+    CAN1->BTR = btr;
+    /* filter bank 0: 16-bit list mode, four identifiers, FIFO 0 */
+    CAN1->FMR |= 1u;
+    CAN1->FA1R &= ~1u;
+    CAN1->FS1R &= ~1u;
+    CAN1->FM1R |= 1u;
+    CAN1->FFA1R &= ~1u;
+    const uint32_t a = plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, node) << 5,
+                   b = plumb_proto_id(PLUMB_ID_COMMAND, node) << 5,
+                   c = plumb_proto_id(PLUMB_ID_TRAINING_TARGET, node) << 5;
+    CAN1->FB[0].FR1 = (b << 16) | a;
+    CAN1->FB[0].FR2 = (c << 16) | c;
+    CAN1->FA1R |= 1u;
+    CAN1->FMR &= ~1u;
+    CAN1->IER = CAN_IER_TMEIE | CAN_IER_FMPIE0 | CAN_IER_FOVIE0;
+    CAN1->MCR &= ~CAN_MCR_INRQ;
+    if (wait_msr(CAN_MSR_INAK, 0u) != 0) return -1;
+    NVIC_IPR[IRQ_CAN1_TX] = 0x40;
+    NVIC_IPR[IRQ_CAN1_RX0] = 0x40;
+    NVIC_ISER(IRQ_CAN1_TX / 32) = 1u << (IRQ_CAN1_TX % 32);
+    NVIC_ISER(IRQ_CAN1_RX0 / 32) = 1u << (IRQ_CAN1_RX0 % 32);
+    present = 1;
+    return 0;
+}
+
+/* Move queued frames into free mailboxes (the ring's only consumer). */
+void CAN1_TX_IRQHandler(void)
+{
+    CAN1->TSR = (1u << 0) | (1u << 8) | (1u << 16); /* clear RQCP0..2 */
+    while (tx_tail != tx_head && (CAN1->TSR & CAN_TSR_TME_ALL)) {
+        const uint32_t mb = (CAN1->TSR >> 24) & 3u; /* CODE: next free mailbox */
+        const hal_can_frame *f = &txr[tx_tail % TXR];
+        CAN1->TX[mb].TDTR = f->dlc;
+        CAN1->TX[mb].TDLR = (uint32_t)f->data[0] | ((uint32_t)f->data[1] << 8) |
+                            ((uint32_t)f->data[2] << 16) | ((uint32_t)f->data[3] << 24);
+        CAN1->TX[mb].TDHR = (uint32_t)f->data[4] | ((uint32_t)f->data[5] << 8) |
+                            ((uint32_t)f->data[6] << 16) | ((uint32_t)f->data[7] << 24);
+        CAN1->TX[mb].TIR = (f->id << 21) | CAN_TIR_TXRQ;
+        tx_tail = tx_tail + 1u;
+    }
+}
+
+/* Main loop: queue a frame (the ring's only producer) and kick the ISR. */
+int can_send(const hal_can_frame *f)
+{
+    if (!present) return 0;
+    if (tx_head - tx_tail >= TXR) {
+        can_tx_dropped++;
+        return -1;
+    }
+    txr[tx_head % TXR] = *f;
+    tx_head = tx_head + 1u;
+    NVIC_ISPR(IRQ_CAN1_TX / 32) = 1u << (IRQ_CAN1_TX % 32);
+    return 0;
+}
+
+void CAN1_RX0_IRQHandler(void)
+{
+    if (CAN1->RF0R & CAN_RF0R_FOVR0) {
+        can_rx_overruns++;
+        CAN1->RF0R = CAN_RF0R_FOVR0;
+    }
+    while (CAN1->RF0R & CAN_RF0R_FMP0) {
+        const can_rx_t *m = &CAN1->RX[0];
+        hal_can_frame f;
+        f.id = m->RIR >> 21;
+        f.dlc = (uint8_t)(m->RDTR & 15u);
+        const uint32_t lo = m->RDLR, hi = m->RDHR;
+        for (int i = 0; i < 4; i++) {
+            f.data[i] = (uint8_t)(lo >> (8 * i));
+            f.data[4 + i] = (uint8_t)(hi >> (8 * i));
+        }
+        CAN1->RF0R = CAN_RF0R_RFOM0;
+        if (!(m->RIR & (1u << 2)) && rx_head - rx_tail < RXR) { /* standard ids only */
+            rxr[rx_head % RXR] = f;
+            rx_head = rx_head + 1u;
+        } else {
+            can_rx_overruns++;
+        }
+    }
+}
+
+int can_recv(hal_can_frame *f)
+{
+    if (rx_tail == rx_head) return 0;
+    *f = rxr[rx_tail % RXR];
+    rx_tail = rx_tail + 1u;
+    return 1;
+}
+
+void can_poll_errors(uint8_t *bus_error, uint8_t *error_passive, uint8_t *bus_off,
+                     uint32_t *bus_errors)
+{
+    if (!present) return;
+    const uint32_t esr = CAN1->ESR;
+    const uint32_t lec = (esr >> 4) & 7u;
+    if (lec != 0u && lec != 7u) { /* a new error since the last poll */
+        (*bus_errors)++;
+        *bus_error = 1;
+        CAN1->ESR = 7u << 4; /* mark "no new error" */
+    }
+    if (esr & CAN_ESR_EPVF) *error_passive = 1;
+    if (esr & CAN_ESR_BOFF) *bus_off = 1; /* ABOM recovers by itself */
+}
