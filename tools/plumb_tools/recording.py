@@ -63,8 +63,13 @@ def read_recording(path: str) -> Recording:
     return Recording(data[:, idx["t_s"]], data[:, idx["angle_rad"]], truth)
 
 
+EST_FIXED_COLUMNS = EST_COLUMNS + ("alpha_r_lsb", "alpha_c_lsb", "alpha_s_lsb", "saturated")
+
+
 def read_estimates(path: str) -> dict[str, np.ndarray]:
+    """An estimates CSV (float32 estimators, or fixed point with the exact
+    *_lsb columns) as {column: array}."""
     header, data = _read_table(path)
-    if tuple(header) != EST_COLUMNS:
+    if tuple(header) not in (EST_COLUMNS, EST_FIXED_COLUMNS):
         raise ValueError(f"{path}: unexpected header {header}")
     return {h: data[:, i] for i, h in enumerate(header)}

@@ -1,0 +1,175 @@
+"""Run the board image in QEMU (netduinoplus2, an STM32F405) with its SLCAN
+link on a TCP socket, for python-can's ``slcan`` interface.
+
+    plumb-qemu [--elf build/board-qemu/plumb.elf] [--port 5555]
+
+The first USART (USART1, the board's SLCAN link) is QEMU's first -serial: a
+TCP server on 127.0.0.1:PORT; the debug console (USART2) goes to stdout or a
+file. Connect with ``can.Bus(interface="slcan",
+channel="socket://127.0.0.1:PORT")`` or any plumb tool's ``--slcan`` option.
+QEMU runs with ``-icount shift=0,sleep=off``: one instruction per virtual
+nanosecond, deterministic.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+from .hostsim import ROOT
+
+QEMU = "qemu-system-arm"
+DEFAULT_ELF = os.path.join(ROOT, "build", "board-qemu", "plumb.elf")
+
+# The parameter table (firmware/src/params.c, docs/protocol.md).
+PARAMS = ["estimator", "omega_hz", "sigma", "window", "xi", "equilibrium", "kf_form",
+          "q_r", "q_v", "mu", "scale", "null", "lsb_rad", "telemetry_divider"]
+ESTIMATORS = ["kf", "lsq", "adaline", "kf-q31", "lsq-q31", "adaline-q31"]
+OP = {"SELECT_ESTIMATOR": 1, "RESET": 2, "TRAIN_START": 3, "TRAIN_STOP": 4, "GET_PARAM": 5,
+      "SET_PARAM": 6, "SAVE_CONFIG": 7, "LOAD_CONFIG": 8, "GET_VERSION": 9, "PING": 10}
+ID = {"SENSOR_SAMPLE": 0x040, "COMMAND": 0x080, "RESPONSE": 0x090, "TRAINING_TARGET": 0x0C0,
+      "ESTIMATE": 0x200, "OSC_STATE": 0x210, "ESTIMATE_INFO": 0x220, "STATUS": 0x300,
+      "HEARTBEAT": 0x700, "FW_VERSION": 0x710}
+
+
+def find_elf(explicit: str | None = None) -> str:
+    path = explicit or os.environ.get("PLUMB_BOARD_ELF") or DEFAULT_ELF
+    if not os.path.exists(path):
+        raise FileNotFoundError(f"{path}: no board image; build it with "
+                                "cmake --preset board-qemu && cmake --build build/board-qemu")
+    return path
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class BoardQemu:
+    """The image in QEMU; .bus is a python-can slcan Bus on its SLCAN link."""
+
+    def __init__(self, elf: str | None = None, console: str | None = None, port: int | None = None):
+        if shutil.which(QEMU) is None:
+            raise FileNotFoundError(f"{QEMU} not found (apt-get install qemu-system-arm)")
+        self.elf = find_elf(elf)
+        self.port = port or free_port()
+        self.console = console
+        self.proc = None
+        self.bus = None
+
+    def __enter__(self):
+        import can
+        import tempfile
+        if self.console is None:
+            self._tmp = tempfile.TemporaryDirectory()
+            self.console = os.path.join(self._tmp.name, "console.log")
+        con = f"file:{self.console}"
+        self.proc = subprocess.Popen(
+            [QEMU, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+             "-icount", "shift=0,sleep=off", "-kernel", self.elf,
+             "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on", "-serial", con],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        # QEMU starts the CPU on the first connection: python-can's (retried
+        # until QEMU listens)
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                self.bus = can.Bus(interface="slcan", channel=f"socket://127.0.0.1:{self.port}",
+                                   sleep_after_open=0)
+                break
+            except Exception:
+                if self.proc.poll() is not None or time.monotonic() > deadline:
+                    err = self.proc.stderr.read().decode(errors="replace") if self.proc.stderr else ""
+                    self.close()
+                    raise RuntimeError(f"QEMU did not start: {err.strip()}")
+                time.sleep(0.05)
+        # python-can's "O" can arrive before the firmware has enabled its
+        # USART (QEMU drops bytes then): open again once the console says the
+        # board is up.
+        deadline = time.monotonic() + 20
+        while "ADC:" not in self.console_text():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.close()
+                raise RuntimeError(f"the board did not boot; console: {self.console_text()!r}")
+            time.sleep(0.02)
+        self.bus.open()
+        return self
+
+    def console_text(self) -> str:
+        try:
+            with open(self.console, errors="replace") as f:
+                return f.read()
+        except OSError:
+            return ""
+
+    def close(self):
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except Exception:
+                pass
+            self.bus = None
+        if self.proc is not None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+            self.proc = None
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def command(bus, opcode: str, index: int = 0, value: float = 0.0, node: int = 0,
+            seq: int = 1, timeout: float = 10.0):
+    """Send a COMMAND, wait for its RESPONSE: (result, value)."""
+    import can
+    data = bytes([seq & 0xFF, OP[opcode], index, 0]) + struct.pack("<f", value)
+    bus.send(can.Message(arbitration_id=ID["COMMAND"] + node, data=data, is_extended_id=False))
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = bus.recv(0.1)
+        if m is not None and m.arbitration_id == ID["RESPONSE"] + node and m.data[0] == seq & 0xFF:
+            return m.data[2], struct.unpack("<f", bytes(m.data[4:8]))[0]
+    raise TimeoutError(f"no RESPONSE to {opcode} within {timeout} s")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="plumb-qemu",
+        description="Run the plumb board image in QEMU (netduinoplus2) with its SLCAN link "
+                    "on a TCP port, until interrupted.",
+        epilog="example:\n  plumb-qemu --port 5555 &\n"
+               "  python -c \"import can; b = can.Bus(interface='slcan', "
+               "channel='socket://127.0.0.1:5555'); print(b.recv(2))\"",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--elf", help=f"image (default {os.path.relpath(DEFAULT_ELF)})")
+    ap.add_argument("--port", type=int, default=5555, help="TCP port of the SLCAN link")
+    a = ap.parse_args(argv)
+    try:
+        elf = find_elf(a.elf)
+    except FileNotFoundError as e:
+        print(f"plumb-qemu: {e}", file=sys.stderr)
+        return 1
+    if shutil.which(QEMU) is None:
+        print(f"plumb-qemu: {QEMU} not found (apt-get install qemu-system-arm)", file=sys.stderr)
+        return 1
+    print(f"plumb-qemu: SLCAN on socket://127.0.0.1:{a.port} (QEMU waits for the first "
+          "connection); console below", file=sys.stderr)
+    try:
+        return subprocess.call([QEMU, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+                                "-icount", "shift=0,sleep=off", "-kernel", elf, "-serial",
+                                f"tcp:127.0.0.1:{a.port},server=on,wait=on", "-serial", "stdio"])
+    except KeyboardInterrupt:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""The board image in QEMU (netduinoplus2), driven over its SLCAN link with
+python-can's slcan interface: configured by COMMAND frames, fed a recording
+as SENSOR_SAMPLE frames (lock-step: one sample ISR per frame), its telemetry
+decoded with cantools, and held against plumb-hostsim offline on the same
+codes: bit-identical for the fixed-point estimators, within a stated
+tolerance for float32 (the host's x86 dot product and the board's portable
+loop round differently).
+
+Skipped when qemu-system-arm or the image (build/board-qemu/plumb.elf) is
+missing, unless PLUMB_REQUIRE_QEMU=1 (CI), which makes that a failure."""
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import time
+
+import cantools
+import numpy as np
+import pytest
+
+from plumb_tools.hostsim import ROOT, find_hostsim, run_offline
+from plumb_tools.qemu import DEFAULT_ELF, ESTIMATORS, ID, PARAMS, QEMU, BoardQemu, command
+from plumb_tools.recording import read_estimates
+
+HAVE = shutil.which(QEMU) is not None and os.path.exists(os.environ.get("PLUMB_BOARD_ELF", DEFAULT_ELF))
+if not HAVE and os.environ.get("PLUMB_REQUIRE_QEMU") == "1":
+    pytest.fail("PLUMB_REQUIRE_QEMU=1 but qemu-system-arm or the board image is missing",
+                pytrace=False)
+pytestmark = pytest.mark.skipif(not HAVE, reason="needs qemu-system-arm and build/board-qemu/plumb.elf")
+
+# values exactly representable in float32 (SET_PARAM carries binary32)
+OMEGA_HZ, SIGMA, WINDOW, LSB = 2.0, 2.0**-16, 200, 2.0**-26
+N = 1200
+FS = 2.0**23 * LSB  # rad
+DB = cantools.database.load_file(os.path.join(ROOT, "tools", "plumb.dbc"))
+
+
+def recording(path):
+    """Codes near full scale (a 2.1 Hz oscillation against the 2 Hz model, so
+    that training has something to learn) and float32 training targets
+    referenced to t = 0 with the model's w (osc.h)."""
+    rng = np.random.default_rng(7)
+    t = np.arange(N) / 1000.0
+    wt, w1, a = 2 * np.pi * 2.1, 2 * np.pi * OMEGA_HZ, 0.75 * FS
+    angle = 0.1 * FS + a * np.sin(wt * t + 0.4) + SIGMA * rng.standard_normal(N)
+    code = np.clip(np.floor(angle / LSB + 0.5), -2**23, 2**23 - 1).astype(np.int64)
+    u, v = a * np.sin(wt * t + 0.4), a * wt / w1 * np.cos(wt * t + 0.4)
+    truth = np.stack([np.full(N, 0.1 * FS), u * np.cos(w1 * t) - v * np.sin(w1 * t),
+                      u * np.sin(w1 * t) + v * np.cos(w1 * t)], axis=1).astype(np.float32)
+    with open(path, "w") as f:
+        f.write("t_s,code,true_alpha_r,true_alpha_c,true_alpha_s\n")
+        for ti, c, tr in zip(t, code, truth):
+            f.write(f"{ti:.3f},{c},{tr[0]:.9g},{tr[1]:.9g},{tr[2]:.9g}\n")
+    return code, truth
+
+
+def configure(bus, estimator):
+    for name, value in (("lsb_rad", LSB), ("sigma", SIGMA), ("omega_hz", OMEGA_HZ),
+                        ("window", WINDOW)):
+        res, now = command(bus, "SET_PARAM", PARAMS.index(name), value)
+        assert res == 0 and now == value, (name, res, now)
+    res, _ = command(bus, "SELECT_ESTIMATOR", 0, ESTIMATORS.index(estimator))
+    assert res == 0
+
+
+def replay(bus, codes, targets=None, window=16):
+    """Send every sample (after its three TRAINING_TARGET frames when
+    targets are given), collect (alpha_r, alpha_c, alpha_s, valid) per seq."""
+    import can
+    out = {}
+    pending = {}
+    sent = 0
+    while len(out) < len(codes):
+        while sent < len(codes) and sent - len(out) < window:
+            c = int(codes[sent])
+            if targets is not None:
+                for comp in range(3):
+                    tdata = struct.pack("<BHxf", comp, sent & 0xFFFF, float(targets[sent][comp]))
+                    bus.send(can.Message(arbitration_id=ID["TRAINING_TARGET"], data=tdata,
+                                         is_extended_id=False))
+            data = struct.pack("<H", sent & 0xFFFF) + (c & 0xFFFFFF).to_bytes(3, "little")
+            bus.send(can.Message(arbitration_id=ID["SENSOR_SAMPLE"], data=data, is_extended_id=False))
+            sent += 1
+        m = bus.recv(5.0)
+        assert m is not None, f"telemetry stopped after {len(out)} of {len(codes)} samples"
+        base = m.arbitration_id
+        if base in (ID["ESTIMATE"], ID["OSC_STATE"]):
+            pending.update(DB.decode_message(base, m.data))
+        elif base == ID["ESTIMATE_INFO"]:
+            info = DB.decode_message(base, m.data, decode_choices=False)
+            out[info["seq"]] = (pending["alpha_r"], pending["alpha_c"], pending["alpha_s"], info["valid"])
+            pending = {}
+    return out
+
+
+@pytest.fixture(scope="module")
+def board(tmp_path_factory):
+    d = tmp_path_factory.mktemp("qemu")
+    with BoardQemu(console=str(d / "console.log")) as q:
+        yield q
+
+
+@pytest.mark.parametrize("estimator", ["lsq-q31", "kf-q31", "adaline-q31", "adaline-q31+train",
+                                       "lsq", "kf"])
+def test_board_matches_offline(board, tmp_path, estimator):
+    train = estimator.endswith("+train")
+    estimator = estimator.removesuffix("+train")
+    rec = tmp_path / "rec.csv"
+    codes, truth = recording(rec)
+    est = tmp_path / "est.csv"
+    run_offline(find_hostsim(), str(rec), str(est), estimator, OMEGA_HZ, SIGMA, window=WINDOW,
+                lsb_rad=LSB, rate_hz=1000, train=train)
+    ref = read_estimates(str(est))
+    configure(board.bus, estimator)
+    if train:
+        assert command(board.bus, "TRAIN_START")[0] == 0
+    t0 = time.monotonic()
+    got = replay(board.bus, codes, truth if train else None)
+    if train:
+        assert command(board.bus, "TRAIN_STOP")[0] == 0
+    rate = N / (time.monotonic() - t0)
+    assert sorted(got) == list(range(N))
+    b = np.array([got[i][:3] for i in range(N)], dtype=np.float32)
+    valid = np.array([got[i][3] for i in range(N)])
+    r = np.stack([ref["alpha_r"], ref["alpha_c"], ref["alpha_s"]], axis=1).astype(np.float32)
+    assert (valid == ref["valid"]).all()
+    if estimator.endswith("-q31"):
+        diff = np.flatnonzero((b != r).any(axis=1))
+        assert diff.size == 0, f"first difference at sample {diff[0]}: board {b[diff[0]]}, offline {r[diff[0]]}"
+        if train:  # the weights moved: training changed the estimates
+            plain = tmp_path / "plain.csv"
+            run_offline(find_hostsim(), str(rec), str(plain), estimator, OMEGA_HZ, SIGMA,
+                        window=WINDOW, lsb_rad=LSB, rate_hz=1000)
+            assert (read_estimates(str(plain))["alpha_r"] != ref["alpha_r"]).any()
+        print(f"{estimator}{' training' if train else ''}: {N} samples bit-identical ({rate:.0f} samples/s through QEMU)")
+    else:
+        worst = np.abs(b - r).max() / FS
+        # stated tolerance: 1e-6 of full scale (8 LSB) for float32
+        assert worst <= 1e-6, f"{estimator}: worst |board - offline| = {worst:.3g} of full scale"
+        print(f"{estimator}: worst |board - offline| = {worst:.3g} of full scale")
