@@ -2,23 +2,30 @@
 # Install everything plumb needs on Debian 12, idempotently:
 # apt packages (compiler, CMake, Ninja, cmocka, Eigen, Python venv) and a
 # project venv (.venv) with the tools package and its test dependencies.
-# With --vm, also what the bus integration tests need: QEMU, Debian's kernel
-# (it has vcan), busybox, can-utils, libgpiod, and virtme-ng in the venv.
+# With --board, the board's cross toolchain and emulator (gcc-arm-none-eabi,
+# libnewlib-arm-none-eabi, qemu-system-arm). With --vm, also what the bus
+# integration tests need: QEMU, Debian's kernel (it has vcan), busybox,
+# can-utils, libgpiod, and virtme-ng in the venv.
 # Run as root or as a user with sudo. Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 VM=0
+BOARD=0
 for arg in "$@"; do
   case "$arg" in
     --vm) VM=1 ;;
-    -h|--help) sed -n '2,8p' "$0"; exit 0 ;;
+    --board) BOARD=1 ;;
+    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
     *) echo "setup: unknown option $arg (try --help)" >&2; exit 2 ;;
   esac
 done
 
 APT_PKGS=(build-essential cmake ninja-build pkg-config libcmocka-dev libeigen3-dev
           libgpiod-dev python3 python3-venv python3-pip)
+if [ "$BOARD" = 1 ]; then
+  APT_PKGS+=(gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)
+fi
 if [ "$VM" = 1 ]; then
   APT_PKGS+=(qemu-system-x86 linux-image-amd64 busybox-static can-utils gpiod
              iproute2 kmod xz-utils)
