@@ -46,3 +46,19 @@ add_custom_target(flash-openocd
 add_custom_target(flash-stflash
   COMMAND st-flash --reset write plumb.bin 0x08000000
   DEPENDS plumb.elf WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} USES_TERMINAL VERBATIM)
+
+# The ISR instruction-count benchmark (QEMU build only: tools/plumb_tools/isr_bench.py)
+if(PLUMB_BOARD_QEMU)
+  add_executable(plumb-isr-bench.elf
+    ${BOARD_DIR}/startup.c ${BOARD_DIR}/clock.c ${BOARD_DIR}/uart.c ${BOARD_DIR}/slcan.c
+    ${BOARD_DIR}/can_bxcan.c ${BOARD_DIR}/hal_board.c ${BOARD_DIR}/fault.c
+    ${BOARD_DIR}/bench_main.c)
+  target_include_directories(plumb-isr-bench.elf PRIVATE ${BOARD_DIR})
+  target_compile_definitions(plumb-isr-bench.elf PRIVATE PLUMB_BOARD_QEMU
+    PLUMB_SAMPLE_RATE_HZ=${PLUMB_SAMPLE_RATE_HZ}u PLUMB_HSE_HZ=${PLUMB_HSE_HZ}u
+    PLUMB_CAN_BITRATE=${PLUMB_CAN_BITRATE}u PLUMB_BOARD_NODE=${PLUMB_BOARD_NODE}u)
+  target_link_libraries(plumb-isr-bench.elf PRIVATE plumb_app m)
+  plumb_strict(plumb-isr-bench.elf)
+  target_compile_options(plumb-isr-bench.elf PRIVATE -Wno-double-promotion)
+  target_link_options(plumb-isr-bench.elf PRIVATE -T${BOARD_DIR}/stm32f405.ld)
+endif()

@@ -71,6 +71,50 @@ void plumb_adaline_f32_freeze(plumb_adaline_f32 *s) { s->mode = PLUMB_ADALINE_FR
 
 void plumb_adaline_f32_unfreeze(plumb_adaline_f32 *s) { s->mode = PLUMB_ADALINE_TRAINING; }
 
+/* w_m[j] += e_m * a[j], m = 0..2: the product rounded, then the sum (C
+ * under -ffp-contract=off; VMLA.F32 on a Cortex-M4F, four taps of three
+ * rows per VLDM/VMLA/VSTM block, gives the same bits). */
+static void update3(float *w, const float *a, uint32_t k, float e0, float e1, float e2)
+{
+    float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
+    uint32_t j = 0;
+#if defined(__ARM_ARCH_7EM__) && defined(__ARM_FP) && defined(__thumb2__)
+    uint32_t nblk = k / 4u;
+    if (nblk > 0u) {
+        const float *pa = a;
+        float *p0 = w0, *p1 = w1, *p2 = w2;
+        __asm volatile(
+            "1:\n"
+            "vldmia %[a]!, {s0-s3}\n"
+            "vldmia %[p0], {s4-s7}\n"
+            "vldmia %[p1], {s8-s11}\n"
+            "vldmia %[p2], {s12-s15}\n"
+            "vmla.f32 s4, s0, %[e0]\n vmla.f32 s5, s1, %[e0]\n"
+            "vmla.f32 s6, s2, %[e0]\n vmla.f32 s7, s3, %[e0]\n"
+            "vmla.f32 s8, s0, %[e1]\n vmla.f32 s9, s1, %[e1]\n"
+            "vmla.f32 s10, s2, %[e1]\n vmla.f32 s11, s3, %[e1]\n"
+            "vmla.f32 s12, s0, %[e2]\n vmla.f32 s13, s1, %[e2]\n"
+            "vmla.f32 s14, s2, %[e2]\n vmla.f32 s15, s3, %[e2]\n"
+            "vstmia %[p0]!, {s4-s7}\n"
+            "vstmia %[p1]!, {s8-s11}\n"
+            "vstmia %[p2]!, {s12-s15}\n"
+            "subs %[n], %[n], #1\n"
+            "bne 1b\n"
+            : [a] "+r"(pa), [p0] "+r"(p0), [p1] "+r"(p1), [p2] "+r"(p2), [n] "+r"(nblk)
+            : [e0] "t"(e0), [e1] "t"(e1), [e2] "t"(e2)
+            : "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10", "s11", "s12",
+              "s13", "s14", "s15", "memory", "cc");
+        j = 4u * (k / 4u);
+    }
+#endif
+    for (; j < k; j++) {
+        const float x = a[j];
+        w0[j] += e0 * x;
+        w1[j] += e1 * x;
+        w2[j] += e2 * x;
+    }
+}
+
 void plumb_adaline_f32_step(plumb_adaline_f32 *s, float angle,
                             const float *target, plumb_estimate *out)
 {
@@ -104,13 +148,7 @@ void plumb_adaline_f32_step(plumb_adaline_f32 *s, float angle,
                 const float e0 = g * (target[0] - y[0]);
                 const float e1 = g * (tu - y[1]);
                 const float e2 = g * (tv - y[2]);
-                float *w0 = s->w, *w1 = s->w + k, *w2 = s->w + 2u * k;
-                for (uint32_t j = 0; j < k; j++) {
-                    const float x = a[j];
-                    w0[j] += e0 * x;
-                    w1[j] += e1 * x;
-                    w2[j] += e2 * x;
-                }
+                update3(s->w, a, k, e0, e1, e2);
                 s->updates++;
             }
         }

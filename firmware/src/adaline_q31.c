@@ -71,6 +71,41 @@ static int32_t scale_gain(int64_t t, int sh)
     return (int32_t)(t * ((int64_t)1 << -sh));
 }
 
+/* (g x + 2^31) >> 32: SMMULR on a Cortex-M4. */
+static inline int32_t mul_hi_round(int32_t g, int32_t x)
+{
+#if defined(__ARM_ARCH_7EM__) && defined(__thumb2__)
+    int32_t r;
+    __asm("smmulr %0, %1, %2" : "=r"(r) : "r"(g), "r"(x));
+    return r;
+#else
+    return (int32_t)(((int64_t)g * x + 0x80000000LL) >> 32);
+#endif
+}
+
+/* w += round(g x / 2^32), clamped to +-cap. With cap = 2^31 - 1 (K <= 256)
+ * the clamp is int32 saturation: SMMULR and QADD, two instructions per
+ * weight on a Cortex-M4. */
+static void update_row(int32_t *w, const int32_t *a, uint32_t k, int32_t g, int32_t cap)
+{
+    if (g == 0) return; /* nothing to add: the common case near convergence */
+    if (cap == INT32_MAX) {
+        for (uint32_t j = 0; j < k; j++) {
+            const int32_t d = mul_hi_round(g, a[j]);
+#if defined(__ARM_FEATURE_DSP)
+            w[j] = __builtin_arm_qadd(w[j], d);
+#else
+            w[j] = plumb_sat32((int64_t)w[j] + d);
+#endif
+        }
+        return;
+    }
+    for (uint32_t j = 0; j < k; j++) {
+        const int64_t v = (int64_t)w[j] + mul_hi_round(g, a[j]);
+        w[j] = (int32_t)(v > cap ? cap : (v < -cap ? -cap : v));
+    }
+}
+
 static int32_t diff32(int32_t a, int32_t b) { return plumb_sat32((int64_t)a - b); }
 static uint32_t absdiff_le(int32_t a, int32_t b, int32_t tol)
 {
@@ -119,17 +154,7 @@ void plumb_adaline_q31_step(plumb_adaline_q31 *s, int32_t code, const int32_t *t
                     const int64_t t = (int64_t)s->mu_q14 * diff32(tl[m], yq[m]) * R; /* < 2^62 */
                     g[m] = scale_gain(t, 5 + (int)n - (int)s->shift[m]);
                 }
-                const int32_t cap = s->wcap;
-                int32_t *w0 = s->w, *w1 = s->w + k, *w2 = s->w + 2u * k;
-                for (uint32_t j = 0; j < k; j++) {
-                    const int64_t x = a[j];
-                    int64_t v0 = w0[j] + ((x * g[0] + 0x80000000LL) >> 32);
-                    int64_t v1 = w1[j] + ((x * g[1] + 0x80000000LL) >> 32);
-                    int64_t v2 = w2[j] + ((x * g[2] + 0x80000000LL) >> 32);
-                    w0[j] = (int32_t)(v0 > cap ? cap : (v0 < -cap ? -cap : v0));
-                    w1[j] = (int32_t)(v1 > cap ? cap : (v1 < -cap ? -cap : v1));
-                    w2[j] = (int32_t)(v2 > cap ? cap : (v2 < -cap ? -cap : v2));
-                }
+                for (int m = 0; m < 3; m++) update_row(s->w + (uint32_t)m * k, a, k, g[m], s->wcap);
                 s->updates++;
             }
         }

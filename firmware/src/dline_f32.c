@@ -169,26 +169,62 @@ void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
 
 #else /* portable: the board */
 
-static void dot3_finish(const float *w, const float *a, uint32_t k, uint32_t j, float s[3][8],
-                        float y[3]);
+/*
+ * Four partial sums per output: partial m takes taps j = m mod 4 in
+ * increasing j, each product rounded, then added (two roundings: the C
+ * below under -ffp-contract=off, and VMLA.F32, which is not fused, give the
+ * same bits); y = (p0 + p1) + (p2 + p3). On a Cortex-M4F the blocks of four
+ * taps are one VLDM per array and twelve VMLA (4.5 instructions per tap);
+ * elsewhere (the host's PLUMB_DOT3_PORTABLE test build) the same
+ * arithmetic in C.
+ */
+static void dot3_blocks(const float *w0, const float *w1, const float *w2, const float *a,
+                        uint32_t nblk, float s[12])
+{
+#if defined(__ARM_ARCH_7EM__) && defined(__ARM_FP) && defined(__thumb2__) && !defined(PLUMB_DOT3_C)
+    __asm volatile(
+        "vldmia %[s], {s16-s27}\n"
+        "1:\n"
+        "vldmia %[a]!, {s0-s3}\n"
+        "vldmia %[w0]!, {s4-s7}\n"
+        "vldmia %[w1]!, {s8-s11}\n"
+        "vldmia %[w2]!, {s12-s15}\n"
+        "vmla.f32 s16, s4, s0\n vmla.f32 s17, s5, s1\n vmla.f32 s18, s6, s2\n vmla.f32 s19, s7, s3\n"
+        "vmla.f32 s20, s8, s0\n vmla.f32 s21, s9, s1\n vmla.f32 s22, s10, s2\n vmla.f32 s23, s11, s3\n"
+        "vmla.f32 s24, s12, s0\n vmla.f32 s25, s13, s1\n vmla.f32 s26, s14, s2\n vmla.f32 s27, s15, s3\n"
+        "subs %[n], %[n], #1\n"
+        "bne 1b\n"
+        "vstmia %[s], {s16-s27}\n"
+        : [a] "+r"(a), [w0] "+r"(w0), [w1] "+r"(w1), [w2] "+r"(w2), [n] "+r"(nblk)
+        : [s] "r"(s)
+        : "s0", "s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10", "s11", "s12", "s13",
+          "s14", "s15", "s16", "s17", "s18", "s19", "s20", "s21", "s22", "s23", "s24", "s25",
+          "s26", "s27", "memory", "cc");
+#else
+    for (uint32_t b = 0; b < nblk; b++, a += 4, w0 += 4, w1 += 4, w2 += 4) {
+        for (uint32_t m = 0; m < 4u; m++) {
+            s[m] += w0[m] * a[m];
+            s[4u + m] += w1[m] * a[m];
+            s[8u + m] += w2[m] * a[m];
+        }
+    }
+#endif
+}
 
 void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
 {
-    const float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
-    float s[3][8] = {{0}};
-    uint32_t j = 0;
-    for (; j + 8u <= k; j += 8u) {
-        for (uint32_t m = 0; m < 8u; m++) {
-            const float x = a[j + m];
-            s[0][m] += w0[j + m] * x;
-            s[1][m] += w1[j + m] * x;
-            s[2][m] += w2[j + m] * x;
-        }
-    }
-    dot3_finish(w, a, k, j, s, y);
+    float s[12] = {0};
+    const uint32_t nblk = k / 4u;
+    if (nblk > 0u) dot3_blocks(w, w + k, w + 2u * k, a, nblk, s);
+    for (uint32_t j = 4u * nblk; j < k; j++)
+        for (uint32_t r = 0; r < 3u; r++) s[4u * r + (j & 3u)] += w[r * k + j] * a[j];
+    for (uint32_t r = 0; r < 3u; r++)
+        y[r] = (s[4u * r] + s[4u * r + 1u]) + (s[4u * r + 2u] + s[4u * r + 3u]);
 }
 #endif
 
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && defined(__linux__) && \
+    !defined(PLUMB_DOT3_PORTABLE)
 /* Tail from tap j (tap j joins partial sum j mod 8), then the tree. */
 static void dot3_finish(const float *w, const float *a, uint32_t k, uint32_t j, float s[3][8],
                         float y[3])
@@ -201,3 +237,4 @@ static void dot3_finish(const float *w, const float *a, uint32_t k, uint32_t j, 
         y[r] = ((s[r][0] + s[r][4]) + (s[r][1] + s[r][5])) +
                ((s[r][2] + s[r][6]) + (s[r][3] + s[r][7]));
 }
+#endif

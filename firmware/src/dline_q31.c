@@ -31,18 +31,40 @@ const int32_t *plumb_dline_q31_push(plumb_dline_q31 *d, int32_t x)
     return &d->buf[p + 1u];
 }
 
+/* One row: sum_j w[j] a[j] in int64. On a Cortex-M4 (DSP extension) four
+ * taps are two LDM and four SMLAL; integer sums are exact, so any order
+ * gives the same result as the C loop. */
+static int64_t dot_row(const int32_t *w, const int32_t *a, uint32_t k)
+{
+    int64_t acc = 0;
+    uint32_t j = 0;
+#if defined(__ARM_ARCH_7EM__) && defined(__thumb2__)
+    uint32_t nblk = k / 4u;
+    if (nblk > 0u) {
+        const int32_t *pa = a, *pw = w;
+        __asm volatile(
+            "1:\n"
+            "ldmia %[a]!, {r4, r5, r6, r8}\n"
+            "ldmia %[w]!, {r9, r10, r11, r12}\n"
+            "smlal %Q[acc], %R[acc], r4, r9\n"
+            "smlal %Q[acc], %R[acc], r5, r10\n"
+            "smlal %Q[acc], %R[acc], r6, r11\n"
+            "smlal %Q[acc], %R[acc], r8, r12\n"
+            "subs %[n], %[n], #1\n"
+            "bne 1b\n"
+            : [a] "+r"(pa), [w] "+r"(pw), [n] "+r"(nblk), [acc] "+r"(acc)
+            :
+            : "r4", "r5", "r6", "r8", "r9", "r10", "r11", "r12", "memory", "cc");
+        j = 4u * (k / 4u);
+    }
+#endif
+    for (; j < k; j++) acc += (int64_t)a[j] * w[j];
+    return acc;
+}
+
 void plumb_dot3_q31(const int32_t *w, const int32_t *a, uint32_t k, int64_t y[3])
 {
-    const int32_t *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
-    int64_t s0 = 0, s1 = 0, s2 = 0;
-    /* One pass over a; on a Cortex-M4 each product is one SMLAL. */
-    for (uint32_t j = 0; j < k; j++) {
-        const int64_t x = a[j];
-        s0 += x * w0[j];
-        s1 += x * w1[j];
-        s2 += x * w2[j];
-    }
-    y[0] = s0;
-    y[1] = s1;
-    y[2] = s2;
+    y[0] = dot_row(w, a, k);
+    y[1] = dot_row(w + k, a, k);
+    y[2] = dot_row(w + 2u * k, a, k);
 }

@@ -7,6 +7,9 @@
 #ifndef PLUMB_KF_COV_H
 #define PLUMB_KF_COV_H
 
+#include <stdint.h>
+#include <string.h>
+
 /* P (symmetric P00 P01 P02 P11 P12 P22) -> P(k|k) for C = [1 1 0];
  * Kg = the gain, *S = C P(k|k-1) C^T + L. */
 static inline void plumb_kf_cov_step(const float F[4], const float q[3], float L, float P[6],
@@ -44,6 +47,51 @@ static inline void plumb_kf_cov_step(const float F[4], const float q[3], float L
         }
     }
     *S_out = S;
+}
+
+/* 1 when every entry of P moved by at most 2^-21 of itself (a few ulps):
+ * the recursion has converged as far as float32 can tell (it may then sit
+ * on its fixed point or cycle between neighbouring floats). */
+static inline int plumb_kf_converged(const float before[6], const float P[6])
+{
+    for (int i = 0; i < 6; i++) {
+        const float d = P[i] - before[i];
+        const float lim = (before[i] < 0.0f ? -before[i] : before[i]) * 0x1p-21f;
+        if (!(d <= lim && -d <= lim)) return 0;
+    }
+    return 1;
+}
+
+/* The gains for this step: from the cache once *steady, else from a full
+ * covariance step; the gains of the step that converged are kept for good.
+ * Deterministic (the same on every target), so host and board agree. */
+static inline void plumb_kf_gains(const float F[4], const float q[3], float L, float P[6],
+                                  uint32_t *steady, float kg_cache[3], float *S_cache,
+                                  float Kg[3], float *S)
+{
+    if (*steady & 0x80000000u) {
+        Kg[0] = kg_cache[0];
+        Kg[1] = kg_cache[1];
+        Kg[2] = kg_cache[2];
+        *S = *S_cache;
+        return;
+    }
+    /* the convergence test every 8th step (P and the sample count are the
+     * same on every target, so the step it stops at is too) */
+    if ((++*steady & 0x7FFFFFFFu) % 8u != 0u) {
+        plumb_kf_cov_step(F, q, L, P, Kg, S);
+        return;
+    }
+    float before[6];
+    memcpy(before, P, sizeof before);
+    plumb_kf_cov_step(F, q, L, P, Kg, S);
+    if (plumb_kf_converged(before, P)) {
+        *steady = 0x80000000u;
+        kg_cache[0] = Kg[0];
+        kg_cache[1] = Kg[1];
+        kg_cache[2] = Kg[2];
+        *S_cache = *S;
+    }
 }
 
 #endif /* PLUMB_KF_COV_H */

@@ -111,6 +111,7 @@ void plumb_kf_f32_reset(plumb_kf_f32 *s)
     s->P[3] = (float)c->p0[1];
     s->P[4] = 0.0f;
     s->P[5] = (float)c->p0[2];
+    s->steady = 0;
     plumb_osc_ref_reset(&s->ref);
 }
 
@@ -121,7 +122,7 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
     const float x2 = F[0] * s->x2 + F[1] * s->x3;
     const float x3 = F[2] * s->x2 + F[3] * s->x3;
     float Kg[3], S;
-    plumb_kf_cov_step(F, s->q, s->L, s->P, Kg, &S);
+    plumb_kf_gains(F, s->q, s->L, s->P, &s->steady, s->kg, &s->S, Kg, &S);
     const float nu = ((z - s->xr_hi) - s->xr_lo) - x2;
     /* alpha_r += K0 nu, compensated (TwoSum, then renormalise). */
     {

@@ -78,6 +78,7 @@ void plumb_kf_q31_reset(plumb_kf_q31 *s)
     s->P[3] = s->p0[1];
     s->P[4] = 0.0f;
     s->P[5] = s->p0[2];
+    s->steady = 0;
     plumb_osc_ref_reset(&s->ref);
 }
 
@@ -121,7 +122,7 @@ void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     const int64_t x2 = clamp_state(mul_coef(s->x[1], &F[0]) + mul_coef(s->x[2], &F[1]));
     const int64_t x3 = clamp_state(mul_coef(s->x[1], &F[2]) + mul_coef(s->x[2], &F[3]));
     float Kg[3], S;
-    plumb_kf_cov_step(s->fphi, s->q, s->L, s->P, Kg, &S);
+    plumb_kf_gains(s->fphi, s->q, s->L, s->P, &s->steady, s->kg, &s->S, Kg, &S);
     const int64_t nu = clamp_state(z - s->x[0] - x2);
     s->x[0] = clamp_state(s->x[0] + gain_times(Kg[0], nu));
     s->x[1] = clamp_state(x2 + gain_times(Kg[1], nu));

@@ -168,6 +168,51 @@ static void reset_returns_to_x0(void **st)
     assert_int_equal(kf.ref.n, 0);
 }
 
+/* Q > 0: the gains freeze once P has converged (kf.h), within a few
+ * memories; the frozen filter stays within 1e-4 sigma_0 of one that keeps
+ * updating P; reset() unfreezes; Q = 0 never freezes. Both variants. */
+static plumb_kf_f32 kf_ref;
+static plumb_kf_q31 kq, kq_ref;
+static void steady_gains_freeze_after_convergence(void **st)
+{
+    (void)st;
+    plumb_kf_config c = cfg_default(PLUMB_KF_FORM_QUADRATURE, 40);
+    assert_int_equal(plumb_kf_f32_init(&kf, &c), PLUMB_OK);
+    assert_int_equal(plumb_kf_f32_init(&kf_ref, &c), PLUMB_OK);
+    assert_int_equal(plumb_kf_q31_init(&kq, &c, 1e-7), PLUMB_OK);
+    assert_int_equal(plumb_kf_q31_init(&kq_ref, &c, 1e-7), PLUMB_OK);
+    test_rng r = {5};
+    int frozen_at = -1, frozen_q = -1;
+    double worst = 0.0, worst_q = 0.0;
+    for (int i = 0; i < 3000; i++) {
+        const double z = 1e-3 + 2e-4 * sin(c.model.omega_rad_s * i * 1e-3) + 1e-5 * test_gauss(&r);
+        plumb_estimate e, er;
+        plumb_estimate_q31 q, qr;
+        plumb_kf_f32_step(&kf, (float)z, &e);
+        plumb_kf_f32_step(&kf_ref, (float)z, &er);
+        kf_ref.steady &= 0x7FFFFFFFu; /* never frozen */
+        plumb_kf_q31_step(&kq, (int32_t)lround(z / 1e-7), &q);
+        plumb_kf_q31_step(&kq_ref, (int32_t)lround(z / 1e-7), &qr);
+        kq_ref.steady &= 0x7FFFFFFFu;
+        if (frozen_at < 0 && (kf.steady >> 31)) frozen_at = i;
+        if (frozen_q < 0 && (kq.steady >> 31)) frozen_q = i;
+        worst = fmax(worst, fabs((double)e.alpha_r - er.alpha_r));
+        worst_q = fmax(worst_q, fabs((q.alpha_r - qr.alpha_r) / 256.0 * 1e-7));
+    }
+    print_message("steady gains from sample %d (f32), %d (q31); worst alpha_r change %.2g, %.2g rad\n",
+                  frozen_at, frozen_q, worst, worst_q);
+    assert_true(frozen_at > 0 && frozen_at < 1200);
+    assert_true(frozen_q > 0 && frozen_q < 1200);
+    assert_true(worst <= 1e-9 && worst_q <= 1e-9); /* 1e-4 sigma_0 */
+    plumb_kf_f32_reset(&kf);
+    assert_false(kf.steady >> 31);
+    c = cfg_default(PLUMB_KF_FORM_QUADRATURE, 0); /* Q = 0 */
+    assert_int_equal(plumb_kf_f32_init(&kf, &c), PLUMB_OK);
+    plumb_estimate e;
+    for (int i = 0; i < 3000; i++) plumb_kf_f32_step(&kf, 1e-3f, &e);
+    assert_false(kf.steady >> 31);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -177,6 +222,7 @@ int main(void)
         cmocka_unit_test(covariance_stays_symmetric_psd_and_gain_decays_with_q0),
         cmocka_unit_test(process_noise_lets_it_follow_a_step),
         cmocka_unit_test(reset_returns_to_x0),
+        cmocka_unit_test(steady_gains_freeze_after_convergence),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

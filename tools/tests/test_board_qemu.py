@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from plumb_tools.hostsim import ROOT, find_hostsim, run_offline
+from plumb_tools import isr_bench
 from plumb_tools.qemu import DEFAULT_ELF, ESTIMATORS, ID, PARAMS, QEMU, BoardQemu, command
 from plumb_tools.recording import read_estimates
 
@@ -31,7 +32,8 @@ pytestmark = pytest.mark.skipif(not HAVE, reason="needs qemu-system-arm and buil
 
 # values exactly representable in float32 (SET_PARAM carries binary32)
 OMEGA_HZ, SIGMA, WINDOW, LSB = 2.0, 2.0**-16, 200, 2.0**-26
-N = 1200
+KF_WINDOW = 40  # the Kalman filter's memory: short, so that it reaches its steady gains
+N = 2000  # the Kalman filters reach their steady gains after ~1100
 FS = 2.0**23 * LSB  # rad
 DB = cantools.database.load_file(os.path.join(ROOT, "tools", "plumb.dbc"))
 
@@ -55,9 +57,9 @@ def recording(path):
     return code, truth
 
 
-def configure(bus, estimator):
+def configure(bus, estimator, window):
     for name, value in (("lsb_rad", LSB), ("sigma", SIGMA), ("omega_hz", OMEGA_HZ),
-                        ("window", WINDOW)):
+                        ("window", window)):
         res, now = command(bus, "SET_PARAM", PARAMS.index(name), value)
         assert res == 0 and now == value, (name, res, now)
     res, _ = command(bus, "SELECT_ESTIMATOR", 0, ESTIMATORS.index(estimator))
@@ -109,10 +111,11 @@ def test_board_matches_offline(board, tmp_path, estimator):
     rec = tmp_path / "rec.csv"
     codes, truth = recording(rec)
     est = tmp_path / "est.csv"
-    run_offline(find_hostsim(), str(rec), str(est), estimator, OMEGA_HZ, SIGMA, window=WINDOW,
+    window = KF_WINDOW if estimator.startswith("kf") else WINDOW
+    run_offline(find_hostsim(), str(rec), str(est), estimator, OMEGA_HZ, SIGMA, window=window,
                 lsb_rad=LSB, rate_hz=1000, train=train)
     ref = read_estimates(str(est))
-    configure(board.bus, estimator)
+    configure(board.bus, estimator, window)
     if train:
         assert command(board.bus, "TRAIN_START")[0] == 0
     t0 = time.monotonic()
@@ -139,3 +142,15 @@ def test_board_matches_offline(board, tmp_path, estimator):
         # stated tolerance: 1e-6 of full scale (8 LSB) for float32
         assert worst <= 1e-6, f"{estimator}: worst |board - offline| = {worst:.3g} of full scale"
         print(f"{estimator}: worst |board - offline| = {worst:.3g} of full scale")
+
+
+def test_isr_bench_prints_every_estimator():
+    elf = os.path.join(os.path.dirname(os.environ.get("PLUMB_BOARD_ELF", DEFAULT_ELF)),
+                       "plumb-isr-bench.elf")
+    cal, parts, rows = isr_bench.run(elf)
+    assert abs(cal - 1e9 / 168e6) < 0.01  # -icount shift=0 against a 168 MHz SysTick
+    names = {(r[0], r[1]) for r in rows}
+    for k in (64, 256):
+        for e in ESTIMATORS + ["adaline+train", "adaline-q31+train", "kf+steady"]:
+            assert (e, k) in names
+    print(isr_bench.table(cal, parts, rows))

@@ -25,6 +25,15 @@
  * (compensated update, Fast2Sum) so that increments far below an ulp of
  * alpha_r are not lost when the gain becomes small (Q = 0, long runs).
  *
+ * Steady state: the covariance recursion depends on nothing but P. Once a
+ * step moves no entry of P by more than 2^-21 of itself (a few float32
+ * ulps: it has converged as far as float32 can resolve, and then sits on
+ * its fixed point or cycles between neighbouring floats), the filter keeps
+ * that step's gains and stops updating P (flag `steady`): the gains are
+ * then within ~1e-5 (relative) of their limit, at a fraction of the cost.
+ * With Q > 0 this happens after a few memories; with Q = 0, P keeps
+ * shrinking and the full update runs every sample. reset() clears it.
+ *
  * The first updates cancel P0 against L: float32 keeps about
  * 7 - log10(P0/L) digits there, so P0 is limited to
  * P0 <= PLUMB_KF_MAX_P0_RATIO * sigma_0^2 per state (in alpha_v units), which
@@ -91,6 +100,8 @@ typedef struct {
     float x2, x3;
     float P[6];         /**< symmetric: P00 P01 P02 P11 P12 P22 */
     plumb_osc_ref ref;
+    uint32_t steady;    /**< bit 31: the gains are steady (see above); low bits: steps */
+    float kg[3], S;     /**< its gains and innovation variance, once steady */
 } plumb_kf_f32;
 
 plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg);
@@ -145,6 +156,8 @@ typedef struct {
     float p0[3];        /**< P0 diagonal, codes^2 */
     float P[6];
     plumb_osc_ref ref;
+    uint32_t steady;
+    float kg[3], S;
 } plumb_kf_q31;
 
 plumb_status plumb_kf_q31_init(plumb_kf_q31 *s, const plumb_kf_config *cfg, double lsb_rad);
