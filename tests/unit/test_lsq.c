@@ -246,6 +246,73 @@ static void q31_matches_float64_on_large_oscillation(void **st)
     }
 }
 
+/* The shared vectors (python -m plumb_tools.q31_vectors): lsq-q31 against
+ * numpy's float64 estimate on code sequences with INT32_MIN/MAX, zero,
+ * full-scale and saturating runs. Within 0.01 LSB (alpha_r) and 0.05 LSB
+ * (alpha_c, alpha_s); where the input clips or an estimate is beyond the
+ * range the flag is set, and an estimate beyond the range is clamped. */
+static void q31_matches_shared_vectors(void **st)
+{
+    (void)st;
+    FILE *f = fopen(PLUMB_VECTORS_DIR "/q31_cases.txt", "r");
+    assert_non_null(f);
+    char line[256];
+    int cases = 0;
+    long checked = 0, saturated = 0;
+    plumb_lsq_config c;
+    unsigned eq = 0;
+    long n_rows = 0, row = 0;
+    while (fgets(line, sizeof line, f)) {
+        if (line[0] == '#') continue;
+        if (strncmp(line, "case", 4) == 0) {
+            unsigned k;
+            assert_int_equal(sscanf(line, "case %u %lf %lf %lf %u %ld", &k, &c.model.dt_s,
+                                    &c.model.omega_rad_s, &c.model.xi_per_s, &eq, &n_rows), 6);
+            c.model.equilibrium = eq ? PLUMB_EQ_UNSTABLE : PLUMB_EQ_STABLE;
+            c.model.t0_s = 0.0;
+            c.window = k;
+            assert_int_equal(plumb_lsq_q31_init(&lq, &c), PLUMB_OK);
+            cases++;
+            row = 0;
+            continue;
+        }
+        long n, code;
+        char rs[32], cs[32], ss[32], sats[8];
+        assert_int_equal(sscanf(line, "%ld %ld %31s %31s %31s %7s", &n, &code, rs, cs, ss, sats), 6);
+        assert_int_equal(n, row++);
+        plumb_estimate_q31 e;
+        plumb_lsq_q31_step(&lq, (int32_t)code, &e);
+        if (rs[0] == '-') continue;
+        const double want[3] = {atof(rs), atof(cs), atof(ss)};
+        const int32_t got[3] = {e.alpha_r, e.alpha_c, e.alpha_s};
+        const int sat = atoi(sats); /* 1: input clipped, 2: out of range */
+        if (sat) {
+            saturated++;
+            assert_true(e.flags & PLUMB_EST_SATURATED);
+        }
+        for (int i = 0; i < 3; i++) {
+            const double lim = 8388608.0 - 1.0 / 256;
+            if (i == 0 && fabs(want[i]) > lim + 1e-3) { /* beyond the range: clamped */
+                assert_int_equal(got[i], want[i] > 0 ? INT32_MAX : INT32_MIN);
+                continue;
+            }
+            /* alpha_c, alpha_s beyond the range, or rotated from a clipped
+             * (u, v): flagged, values unspecified */
+            if (sat & 2) continue;
+            const double tol = i == 0 ? 0.01 : 0.05;
+            if (!(fabs(got[i] / 256.0 - want[i]) <= tol))
+                fail_msg("case %d row %ld output %d: %.6f LSB, numpy %.6f", cases, n, i,
+                         got[i] / 256.0, want[i]);
+            checked++;
+        }
+    }
+    fclose(f);
+    assert_true(cases >= 4);
+    print_message("q31 shared vectors: %ld values checked, %ld samples saturated\n", checked, saturated);
+    assert_true(checked > 500 && saturated > 50);
+    (void)n_rows;
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -258,6 +325,7 @@ int main(void)
         cmocka_unit_test(q31_full_scale_constant_is_exact),
         cmocka_unit_test(q31_int32_extremes_saturate),
         cmocka_unit_test(q31_matches_float64_on_large_oscillation),
+        cmocka_unit_test(q31_matches_shared_vectors),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -25,3 +25,18 @@ def test_coefficients_reproduce_the_basis():
         from plumb_tools.model import design_matrix
         h = design_matrix(c["k"], c["dt"], c["w"], c["xi"], c["eq"])
         np.testing.assert_allclose(c["coef"] @ h, np.eye(3), atol=1e-9)
+
+
+def test_q31_vectors_file_is_up_to_date(tmp_path):
+    """tests/vectors/q31_cases.txt is what numpy gives now."""
+    from plumb_tools import q31_vectors
+    fresh = tmp_path / "q31.txt"
+    assert q31_vectors.main([str(fresh)]) == 0
+    have = open(os.path.join(os.path.dirname(VEC), "q31_cases.txt")).read()
+    a, b = have.splitlines(), fresh.read_text().splitlines()
+    assert len(a) == len(b)
+    for x, y in zip(a, b):  # numbers to 1e-5 LSB (BLAS rounding may differ by machine)
+        if x != y:
+            fx, fy = x.split(), y.split()
+            assert fx[:2] == fy[:2] and fx[-1] == fy[-1], (x, y)
+            assert all(abs(float(p) - float(q)) < 1e-5 for p, q in zip(fx[2:5], fy[2:5])), (x, y)
