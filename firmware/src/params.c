@@ -62,7 +62,8 @@ plumb_status plumb_param_check(unsigned index, double v)
 
 int plumb_param_redesigns(unsigned index)
 {
-    return index >= PLUMB_P_OMEGA_HZ && index <= PLUMB_P_MU;
+    /* lsb_rad too: the fixed-point estimators' constants are in codes */
+    return (index >= PLUMB_P_OMEGA_HZ && index <= PLUMB_P_MU) || index == PLUMB_P_LSB_RAD;
 }
 
 uint32_t plumb_params_window(const plumb_params *p, double dt_s)

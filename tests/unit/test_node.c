@@ -108,6 +108,11 @@ static void get_and_set_params(void **st)
     r = cmd(12, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 9.5f);
     assert_int_equal(r.result, PLUMB_RESULT_OK);
     assert_true(app.scale == 9.5f);
+    /* lsb_rad rebuilds the estimators: the fixed-point ones scale by it */
+    r = cmd(13, PLUMB_OP_SET_PARAM, PLUMB_P_LSB_RAD, 0x1p-20f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(app.lsb_rad == 0x1p-20f && app.inv_lsb == 0x1p20f);
+    assert_near(app.kf_q31.L, app.cfg.kf.sigma0 * app.cfg.kf.sigma0 / 0x1p-40, app.kf_q31.L * 1e-6);
 }
 
 static void wrong_dlc_unknown_opcode_train_reset_ping_version(void **st)
