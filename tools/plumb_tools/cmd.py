@@ -94,7 +94,8 @@ def _estimator_id(proto: Protocol, name: str) -> int:
 def _fmt(v: float) -> str:
     """A float32 from the wire, shortest form that reads back the same."""
     import numpy as np
-    return str(np.float32(v))
+    s = str(np.float32(v))
+    return s[:-2] if s.endswith(".0") else s
 
 
 def run(a) -> int:
