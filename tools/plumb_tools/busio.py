@@ -162,3 +162,10 @@ class Protocol:
     def choices(self, message: str, signal: str) -> dict[int, str]:
         s = self.db.get_message_by_name(message).get_signal_by_name(signal)
         return {int(k): str(v) for k, v in (s.choices or {}).items()}
+
+
+def fmt32(v: float) -> str:
+    """A float32 from the wire in its shortest form that reads back the same."""
+    import numpy as np
+    s = str(np.float32(v))
+    return s[:-2] if s.endswith(".0") else s

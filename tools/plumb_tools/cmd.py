@@ -12,8 +12,8 @@ import struct
 import sys
 import time
 
-from .busio import (EXIT_MISMATCH, EXIT_SILENT, EXIT_USAGE, Protocol, ToolError, add_bus_args,
-                    check_protocol, load_dbc, open_bus)
+from .busio import (EXIT_SILENT, EXIT_USAGE, Protocol, ToolError, add_bus_args, check_protocol,
+                    dbc_protocol, fmt32, load_dbc, open_bus)
 
 RESULT_EXIT_BASE = 10  # exit code of a refusal = 10 + the RESPONSE result code
 
@@ -92,10 +92,7 @@ def _estimator_id(proto: Protocol, name: str) -> int:
 
 
 def _fmt(v: float) -> str:
-    """A float32 from the wire, shortest form that reads back the same."""
-    import numpy as np
-    s = str(np.float32(v))
-    return s[:-2] if s.endswith(".0") else s
+    return fmt32(v)
 
 
 def run(a) -> int:
@@ -118,7 +115,7 @@ def run(a) -> int:
         if verb == "version":
             fw = v["fw"]
             fws = f"{fw['fw_major']}.{fw['fw_minor']}.{fw['fw_patch']}" if fw else "?"
-            want = ".".join(map(str, __import__("plumb_tools.busio", fromlist=["x"]).dbc_protocol(db)))
+            want = ".".join(map(str, dbc_protocol(db)))
             print(f"node {a.node}: firmware {fws}, protocol {v['proto'][0]}.{v['proto'][1]} "
                   f"(DBC: {want})")
             return 0
