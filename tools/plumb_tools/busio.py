@@ -22,6 +22,9 @@ DBC_PATH = os.path.join(ROOT, "tools", "plumb.dbc")
 NODE_MAX = 15
 
 EXIT_OK, EXIT_BUS, EXIT_USAGE, EXIT_SILENT, EXIT_MISMATCH = 0, 1, 2, 3, 4
+# STATUS page 0 flags, in words by replacing '_' with ' '
+HEALTH_FLAGS = ["stale_sample", "sensor_missing", "queue_overflow", "tx_overflow", "bus_error",
+                "error_passive", "bus_off", "config_error"]
 
 
 class ToolError(Exception):

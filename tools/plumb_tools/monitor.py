@@ -18,7 +18,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
-from .busio import (EXIT_USAGE, NODE_MAX, ToolError, add_bus_args, dbc_protocol, fmt32, load_dbc,
+from .busio import (EXIT_USAGE, HEALTH_FLAGS, NODE_MAX, ToolError, add_bus_args, dbc_protocol, fmt32, load_dbc,
                     open_bus, open_log)
 
 EPILOG = """examples:
@@ -28,8 +28,7 @@ EPILOG = """examples:
   plumb-monitor --log run.log --headless   (no UI: print the final view as text)
 """
 
-HEALTH = ["stale_sample", "sensor_missing", "queue_overflow", "tx_overflow", "bus_error",
-          "error_passive", "bus_off", "config_error"]
+HEALTH = HEALTH_FLAGS
 COUNTERS = ["samples_received", "samples_processed", "samples_missed", "samples_late",
             "tx_dropped", "rx_ignored", "bus_errors", "isr_cycles_max"]
 
