@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import time
 from dataclasses import dataclass, field
 
 import cantools
@@ -76,16 +77,39 @@ def open_bus(args, receive_own_messages: bool = False):
         if not up:
             raise ToolError(f"CAN interface {iface} is down (ip link set up {iface})")
         try:
-            return can.Bus(interface="socketcan", channel=iface,
-                           receive_own_messages=receive_own_messages)
+            bus = can.Bus(interface="socketcan", channel=iface,
+                          receive_own_messages=receive_own_messages)
         except (OSError, can.CanError) as e:
             raise ToolError(f"cannot open {iface} ({state}): {e}") from e
+        _big_receive_buffer(bus)
+        return bus
     if getattr(args, "slcan", None):
         try:
-            return can.Bus(interface="slcan", channel=args.slcan, sleep_after_open=0.1)
+            bus = can.Bus(interface="slcan", channel=args.slcan, sleep_after_open=0.1)
         except Exception as e:  # pyserial raises its own, python-can wraps some
             raise ToolError(f"cannot open SLCAN port {args.slcan}: {e}") from e
+        # open the channel once more: a device (or QEMU's socket) still settling
+        # after the connection can miss the first "O"; a second one is harmless
+        time.sleep(0.05)
+        bus.open()
+        return bus
     raise ToolError("give --can IFACE or --slcan PORT", EXIT_USAGE)
+
+
+def _big_receive_buffer(bus, size: int = 16 << 20) -> None:
+    """A deep socket buffer, so that a Python reader falling behind a burst
+    (a slow machine, a full-rate board) catches up instead of losing frames
+    (SO_RCVBUFFORCE needs CAP_NET_ADMIN; otherwise up to net.core.rmem_max)."""
+    import socket
+    sock = getattr(bus, "socket", None)
+    if sock is None:
+        return
+    for opt in (33, socket.SO_RCVBUF):  # 33 = SO_RCVBUFFORCE
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, size)
+            return
+        except OSError:
+            continue
 
 
 def open_log(path: str):

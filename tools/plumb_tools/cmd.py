@@ -49,6 +49,7 @@ class Node:
         self.ops = {v: k for k, v in proto.choices("COMMAND", "opcode").items()}
         self.results = proto.choices("RESPONSE", "result")
         self.params = {v: k for k, v in proto.choices("COMMAND", "index").items()}
+        self.fw = None  # the last FW_VERSION seen (the node sends it just before its RESPONSE)
 
     def command(self, op: str, index: int = 0, value: float = 0.0) -> tuple[int, float]:
         self.seq = (self.seq + 1) & 0xFF
@@ -57,25 +58,24 @@ class Node:
         self.bus.send(can.Message(arbitration_id=self.p.id("COMMAND"), data=data,
                                   is_extended_id=False))
         deadline = time.monotonic() + self.timeout
-        rid = self.p.id("RESPONSE")
+        rid, vid = self.p.id("RESPONSE"), self.p.id("FW_VERSION")
         while (left := deadline - time.monotonic()) > 0:
             m = self.bus.recv(min(left, 0.1))
-            if m is not None and m.arbitration_id == rid and len(m.data) == 8 and m.data[0] == self.seq:
+            if m is None:
+                continue
+            if m.arbitration_id == vid:
+                d = self.p.decode(m)
+                self.fw = d.signals if d else self.fw
+            elif m.arbitration_id == rid and len(m.data) == 8 and m.data[0] == self.seq:
                 return m.data[2], struct.unpack("<f", bytes(m.data[4:8]))[0]
         raise ToolError(f"node {self.p.node} silent: no RESPONSE to {op} within "
                         f"{self.timeout:g} s", EXIT_SILENT)
 
     def version(self) -> dict:
+        self.fw = None
         res, value = self.command("GET_VERSION")
-        vid = self.p.id("FW_VERSION")
-        deadline = time.monotonic() + self.timeout
-        fw = None
-        while fw is None and time.monotonic() < deadline:  # sent just before the RESPONSE
-            m = self.bus.recv(0.05)
-            if m is not None and m.arbitration_id == vid:
-                fw = self.p.decode(m).signals
         major, minor = int(value) // 256, int(value) % 256
-        return {"result": res, "proto": (major, minor), "fw": fw}
+        return {"result": res, "proto": (major, minor), "fw": self.fw}
 
     def param_index(self, name: str) -> int:
         if name not in self.params:

@@ -1,9 +1,10 @@
 """plumb-log: record the bus to a candump -l log (and a CSV of the decoded
 plumb signals), rotating by size or time, stopping cleanly.
 
-Every line is written whole and flushed, so a log cut by a power loss or a
-kill ends on a complete frame; Ctrl-C / SIGTERM finish the line being
-written, close the files and print the totals. Rotation: FILE is the first
+Lines are written whole, in batches of at most 0.2 s (one write of complete
+lines each, flushed), so a log cut by a power loss or a kill ends on a
+complete frame; Ctrl-C / SIGTERM write what was received, close the files
+and print the totals. Rotation: FILE is the first
 file, then the extension keeps its place: run.log, run.1.log, run.2.log, ...
 (run.csv, run.1.csv, ... alike), so every part opens in the usual tools.
 """
@@ -42,25 +43,36 @@ class Rotating:
         root, ext = os.path.splitext(self.base)
         path = self.base if self.index == 0 else f"{root}.{self.index}{ext}"
         try:
-            self.f = open(path, "w", buffering=1)
+            self.f = open(path, "w")
         except OSError as e:
             raise ToolError(f"cannot write {path}: {e.strerror}") from e
         self.files.append(path)
         self.opened, self.size = time.monotonic(), 0
         if self.header:
-            self.write(self.header)
+            self.f.write(self.header)
+            self.size += len(self.header)
 
-    def write(self, line: str):
-        self.f.write(line)
+    def write(self, lines):
+        """Whole lines (a str or a list of them): written, rotating before a
+        line that would start past the size limit or the age, then flushed."""
+        if isinstance(lines, str):
+            lines = [lines]
+        chunk = []
+        for line in lines:
+            if (self.max_bytes and self.size >= self.max_bytes) or \
+                    (self.max_s and time.monotonic() - self.opened >= self.max_s):
+                self.f.write("".join(chunk))
+                chunk = []
+                self._rotate()
+            chunk.append(line)
+            self.size += len(line)
+        self.f.write("".join(chunk))
         self.f.flush()
-        self.size += len(line)
 
-    def maybe_rotate(self):
-        if ((self.max_bytes and self.size >= self.max_bytes) or
-                (self.max_s and time.monotonic() - self.opened >= self.max_s)):
-            self.f.close()
-            self.index += 1
-            self._open()
+    def _rotate(self):
+        self.f.close()
+        self.index += 1
+        self._open()
 
     def close(self):
         if self.f:
@@ -97,23 +109,37 @@ def run(a) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     frames = unknown = 0
     t_end = time.monotonic() + a.duration_s if a.duration_s else None
+    lines, rows, t_flush = [], [], time.monotonic()
+
+    def flush():
+        nonlocal lines, rows, t_flush
+        if lines:
+            out.write(lines)
+        if rows:
+            csv.write(rows)
+        lines, rows, t_flush = [], [], time.monotonic()
     try:
         while not stop["now"] and (t_end is None or time.monotonic() < t_end):
-            msg = bus.recv(0.1)
+            msg = bus.recv(0.05)
+            if msg is not None:
+                lines.append(candump_line(msg, iface))
+                frames += 1
+                if csv is not None:
+                    d = proto.decode(msg)
+                    if d is None:
+                        unknown += 1
+                    else:
+                        rows += [f"{msg.timestamp:.6f},{msg.arbitration_id:03X},{d.name},{k},{v}\n"
+                                 for k, v in d.signals.items()]
+            if len(lines) >= 2000 or time.monotonic() - t_flush >= 0.2:
+                flush()
+        while True:  # what the socket still holds when asked to stop
+            msg = bus.recv(0.0)
             if msg is None:
-                continue
-            out.write(candump_line(msg, iface))
+                break
+            lines.append(candump_line(msg, iface))
             frames += 1
-            if csv is not None:
-                d = proto.decode(msg)
-                if d is None:
-                    unknown += 1
-                else:
-                    csv.write("".join(f"{msg.timestamp:.6f},{msg.arbitration_id:03X},{d.name},{k},{v}\n"
-                                      for k, v in d.signals.items()))
-            out.maybe_rotate()
-            if csv is not None:
-                csv.maybe_rotate()
+        flush()
     finally:
         for s, h in old.items():
             signal.signal(s, h)

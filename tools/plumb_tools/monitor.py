@@ -226,15 +226,25 @@ def _now_of(args, state: MonitorState) -> float:
 
 
 def headless(args, state: MonitorState) -> int:
+    """Read until the log ends, --duration-s passes, or SIGINT/SIGTERM; print the view."""
+    import signal
     src = Source(args)
     src.start()
+    stop = {"now": False}
+
+    def on_signal(*_):
+        stop["now"] = True
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, on_signal)
     t_end = time.monotonic() + (args.duration_s if args.duration_s else (1e9 if args.log else 2.0))
-    while time.monotonic() < t_end and not (src.done.is_set() and src.q.empty()):
+    while time.monotonic() < t_end and not stop["now"] and not (src.done.is_set() and src.q.empty()):
         try:
             state.feed(src.q.get(timeout=0.1))
         except queue.Empty:
             pass
     src.close()
+    while not src.q.empty():  # what was read before the stop
+        state.feed(src.q.get_nowait())
     print(state.text(_now_of(args, state)))
     nodes = [args.node] if args.node_given else state.node_ids()
     for n in nodes:

@@ -54,7 +54,8 @@ def free_port() -> int:
 class BoardQemu:
     """The image in QEMU; .bus is a python-can slcan Bus on its SLCAN link."""
 
-    def __init__(self, elf: str | None = None, console: str | None = None, port: int | None = None):
+    def __init__(self, elf: str | None = None, console: str | None = None, port: int | None = None,
+                 connect: bool = True):
         if shutil.which(QEMU) is None:
             raise FileNotFoundError(f"{QEMU} not found (apt-get install qemu-system-arm)")
         self.elf = find_elf(elf)
@@ -62,6 +63,7 @@ class BoardQemu:
         self.console = console
         self.proc = None
         self.bus = None
+        self.connect = connect
 
     def __enter__(self):
         import can
@@ -73,10 +75,19 @@ class BoardQemu:
         self.proc = subprocess.Popen(
             [QEMU, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
              "-icount", "shift=0,sleep=off", "-kernel", self.elf,
-             "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on", "-serial", con],
+             "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=off", "-serial", con],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        # QEMU starts the CPU on the first connection: python-can's (retried
-        # until QEMU listens)
+        # the board boots at once (wait=off); bytes it sends before a client
+        # connects are dropped, and a client that connects later finds it up
+        deadline = time.monotonic() + 20
+        while "ADC:" not in self.console_text():
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                err = self.proc.stderr.read().decode(errors="replace") if self.proc.stderr else ""
+                self.close()
+                raise RuntimeError(f"the board did not boot: {err.strip()} {self.console_text()!r}")
+            time.sleep(0.02)
+        if not self.connect:
+            return self
         deadline = time.monotonic() + 20
         while True:
             try:
@@ -89,16 +100,6 @@ class BoardQemu:
                     self.close()
                     raise RuntimeError(f"QEMU did not start: {err.strip()}")
                 time.sleep(0.05)
-        # python-can's "O" can arrive before the firmware has enabled its
-        # USART (QEMU drops bytes then): open again once the console says the
-        # board is up.
-        deadline = time.monotonic() + 20
-        while "ADC:" not in self.console_text():
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                self.close()
-                raise RuntimeError(f"the board did not boot; console: {self.console_text()!r}")
-            time.sleep(0.02)
-        self.bus.open()
         return self
 
     def console_text(self) -> str:
@@ -161,12 +162,11 @@ def main(argv=None) -> int:
     if shutil.which(QEMU) is None:
         print(f"plumb-qemu: {QEMU} not found (apt-get install qemu-system-arm)", file=sys.stderr)
         return 1
-    print(f"plumb-qemu: SLCAN on socket://127.0.0.1:{a.port} (QEMU waits for the first "
-          "connection); console below", file=sys.stderr)
+    print(f"plumb-qemu: SLCAN on socket://127.0.0.1:{a.port}; console below", file=sys.stderr)
     try:
         return subprocess.call([QEMU, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
                                 "-icount", "shift=0,sleep=off", "-kernel", elf, "-serial",
-                                f"tcp:127.0.0.1:{a.port},server=on,wait=on", "-serial", "stdio"])
+                                f"tcp:127.0.0.1:{a.port},server=on,wait=off", "-serial", "stdio"])
     except KeyboardInterrupt:
         return 0
 

@@ -154,3 +154,31 @@ def test_isr_bench_prints_every_estimator():
         for e in ESTIMATORS + ["adaline+train", "adaline-q31+train", "kf+steady"]:
             assert (e, k) in names
     print(isr_bench.table(cal, parts, rows))
+
+
+def test_tools_over_slcan(tmp_path):
+    """plumb-cmd and plumb-monitor reach the board through python-can's slcan
+    interface on QEMU's socket, one connection after the other."""
+    import subprocess
+    import sys
+    bindir = os.path.dirname(sys.executable)
+    with BoardQemu(console=str(tmp_path / "console.log"), connect=False) as q:
+        url = f"socket://127.0.0.1:{q.port}"
+
+        def cmd(*a):
+            r = subprocess.run([os.path.join(bindir, "plumb-cmd"), "--slcan", url, *a],
+                               capture_output=True, text=True, timeout=60)
+            return r.returncode, r.stdout + r.stderr
+        rc, out = cmd("version")
+        assert rc == 0 and "firmware 0.1.0, protocol 1.0 (DBC: 1.0)" in out, out
+        assert cmd("set", "window", "321")[0] == 0
+        rc, out = cmd("get", "window")
+        assert rc == 0 and "window = 321" in out
+        rc, out = cmd("set", "mu", "3")
+        assert rc == 13 and "OUT_OF_RANGE" in out
+        rc, out = cmd("save")  # QEMU's flash is ROM: the write does not verify
+        assert rc == 16 and "STORAGE_ERROR" in out
+        r = subprocess.run([os.path.join(bindir, "plumb-monitor"), "--slcan", url, "--headless",
+                            "--duration-s", "2.5"], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        assert "protocol  1.0 (DBC 1.0)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout
