@@ -211,10 +211,23 @@ class Source(threading.Thread):
         finally:
             self.done.set()
 
+    def drain(self):
+        """After a stop: what the bus socket still holds (live sources)."""
+        self.stop.set()
+        self.join(timeout=2)
+        out = []
+        while self.bus is not None:
+            m = self.bus.recv(0.0)
+            if m is None:
+                break
+            out.append(m)
+        return out
+
     def close(self):
         self.stop.set()
         if self.bus is not None:
             self.bus.shutdown()
+            self.bus = None
 
 
 def _now_of(args, state: MonitorState) -> float:
@@ -242,9 +255,12 @@ def headless(args, state: MonitorState) -> int:
             state.feed(src.q.get(timeout=0.1))
         except queue.Empty:
             pass
-    src.close()
-    while not src.q.empty():  # what was read before the stop
+    rest = src.drain()
+    while not src.q.empty():  # what was read before the stop, then what the socket holds
         state.feed(src.q.get_nowait())
+    for m in rest:
+        state.feed(m)
+    src.close()
     print(state.text(_now_of(args, state)))
     nodes = [args.node] if args.node_given else state.node_ids()
     for n in nodes:
