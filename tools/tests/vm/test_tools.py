@@ -48,8 +48,12 @@ def test_log_monitor_plot_and_the_ecosystem(tmp_path):
     logger = bg("plumb-log", "--can", IFACE, "-o", str(log), "--csv", str(csv))
     mon = bg("plumb-monitor", "--can", IFACE, "--headless", "--duration-s", "30")
     decoded = open(tmp_path / "decoded.txt", "w")
-    pipe = subprocess.Popen(f"candump {IFACE} | {BIN}/cantools decode {DBC}", shell=True,
-                            stdout=decoded, stderr=subprocess.DEVNULL, start_new_session=True)
+    # candump | cantools decode, as a user types it (the first 400 frames:
+    # cantools decodes a few hundred lines a second in the emulated VM)
+    dump = subprocess.Popen(["candump", "-n", "400", IFACE], stdout=subprocess.PIPE)
+    pipe = subprocess.Popen([f"{BIN}/cantools", "decode", DBC], stdin=dump.stdout, stdout=decoded,
+                            stderr=subprocess.DEVNULL)
+    dump.stdout.close()
     mon_cm = None
     if shutil.which("script"):  # cantools monitor is curses: give it a pseudo-terminal
         mon_cm = subprocess.Popen(["script", "-qfc", f"{BIN}/cantools monitor -i socketcan -c {IFACE} {DBC}",
@@ -67,8 +71,8 @@ def test_log_monitor_plot_and_the_ecosystem(tmp_path):
     assert logger.returncode == 0, lerr
     mon.send_signal(signal.SIGINT)
     mout, merr = mon.communicate(timeout=60)
-    os.killpg(pipe.pid, signal.SIGINT)
-    pipe.wait(timeout=10)
+    dump.wait(timeout=60)
+    pipe.wait(timeout=120)
     decoded.close()
     if mon_cm is not None:
         os.killpg(mon_cm.pid, signal.SIGTERM)
@@ -92,8 +96,9 @@ def test_log_monitor_plot_and_the_ecosystem(tmp_path):
     dec = (tmp_path / "decoded.txt").read_text()
     assert "ESTIMATE(" in dec and "alpha_r:" in dec and "HEARTBEAT(" in dec
     # cantools monitor showed plumb messages
-    if mon_cm is not None:
-        assert "ESTIMATE" in (tmp_path / "cm.txt").read_text(errors="replace")
+    if mon_cm is not None:  # curses output: words between cursor moves
+        screen = (tmp_path / "cm.txt").read_text(errors="replace")
+        assert any(w in screen for w in ("ESTIMATE", "HEARTBEAT", "isr_load", "alpha_r")), screen[-2000:]
     # cantools plot and plumb-plot on the plumb-log file
     with open(log) as f:
         r = subprocess.run([f"{BIN}/cantools", "plot", "-o", str(tmp_path / "cp.png"), DBC,
