@@ -127,7 +127,7 @@ def doc_tables() -> str:
                   "| signal | bits | type | scale | unit | range | values | meaning |",
                   "|---|---|---|---|---|---|---|---|"]
         for s in m.signals:
-            kind = "float32" if s.is_float else ("int" if s.is_signed else "uint")
+            kind = "float" if s.is_float else ("int" if s.is_signed else "uint")
             mux = ""
             if s.is_multiplexer:
                 mux = " (multiplexer)"
