@@ -47,13 +47,6 @@ void plumb_adaline_q31_train_start(plumb_adaline_q31 *s)
 void plumb_adaline_q31_freeze(plumb_adaline_q31 *s) { s->mode = PLUMB_ADALINE_FROZEN; }
 void plumb_adaline_q31_unfreeze(plumb_adaline_q31 *s) { s->mode = PLUMB_ADALINE_TRAINING; }
 
-static int32_t out_round(int64_t y, uint8_t shift, uint32_t *sat)
-{
-    const int64_t q = plumb_round_shift64(y, (unsigned)shift - PLUMB_Q_FRAC);
-    const int32_t r = plumb_sat32(q);
-    if (r != q) *sat = 1u;
-    return r;
-}
 
 static unsigned bit_length64(uint64_t x)
 {
@@ -122,7 +115,7 @@ void plumb_adaline_q31_step(plumb_adaline_q31 *s, int32_t code, const int32_t *t
     int64_t y[3];
     plumb_dot3_q31(s->w, a, k, y);
     int32_t yq[3];
-    for (int m = 0; m < 3; m++) yq[m] = out_round(y[m], s->shift[m], &sat);
+    for (int m = 0; m < 3; m++) yq[m] = plumb_round_sat32(y[m], (unsigned)s->shift[m] - PLUMB_Q_FRAC, &sat);
     out->alpha_r = yq[0];
     plumb_osc_ref_to_abs_q31(&s->ref, yq[1], yq[2], &out->alpha_c, &out->alpha_s, &sat);
     out->innovation = 0;

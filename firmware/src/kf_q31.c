@@ -105,13 +105,8 @@ static int64_t gain_times(float k, int64_t nu)
     return plumb_mul_shift(nu, (b >> 31) ? -m : m, (unsigned)sh);
 }
 
-static int32_t to_q8(int64_t x, uint32_t *sat)
-{
-    const int64_t q = plumb_round_shift64(x, 32u - PLUMB_Q_FRAC);
-    const int32_t r = plumb_sat32(q);
-    if (r != q) *sat = 1u;
-    return r;
-}
+/* Q31.32 state -> codes * 2^-8 */
+static int32_t to_q8(int64_t x, uint32_t *sat) { return plumb_round_sat32(x, 32u - PLUMB_Q_FRAC, sat); }
 
 void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out)
 {

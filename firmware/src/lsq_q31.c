@@ -19,13 +19,6 @@ void plumb_lsq_q31_reset(plumb_lsq_q31 *s)
     plumb_osc_ref_reset(&s->ref);
 }
 
-static int32_t out_round(int64_t y, uint8_t shift, uint32_t *sat)
-{
-    const int64_t q = plumb_round_shift64(y, (unsigned)shift - PLUMB_Q_FRAC);
-    const int32_t r = plumb_sat32(q);
-    if (r != q) *sat = 1u;
-    return r;
-}
 
 void plumb_lsq_q31_step(plumb_lsq_q31 *s, int32_t code, plumb_estimate_q31 *out)
 {
@@ -34,9 +27,9 @@ void plumb_lsq_q31_step(plumb_lsq_q31 *s, int32_t code, plumb_estimate_q31 *out)
     const int32_t *a = plumb_dline_q31_push(&s->dl, x);
     int64_t y[3];
     plumb_dot3_q31(s->coef, a, s->dl.k, y);
-    out->alpha_r = out_round(y[0], s->shift[0], &sat);
-    const int32_t u = out_round(y[1], s->shift[1], &sat);
-    const int32_t v = out_round(y[2], s->shift[2], &sat);
+    out->alpha_r = plumb_round_sat32(y[0], (unsigned)s->shift[0] - PLUMB_Q_FRAC, &sat);
+    const int32_t u = plumb_round_sat32(y[1], (unsigned)s->shift[1] - PLUMB_Q_FRAC, &sat);
+    const int32_t v = plumb_round_sat32(y[2], (unsigned)s->shift[2] - PLUMB_Q_FRAC, &sat);
     plumb_osc_ref_to_abs_q31(&s->ref, u, v, &out->alpha_c, &out->alpha_s, &sat);
     out->innovation = 0;
     out->innov_var = 0.0f;

@@ -101,14 +101,6 @@ void plumb_osc_ref_to_local(const plumb_osc_ref *r, float alpha_c,
     }
 }
 
-static int32_t sat_round_q31(int64_t x, uint32_t *sat)
-{
-    const int64_t y = plumb_round_shift64(x, 31u);
-    const int32_t z = plumb_sat32(y);
-    if (z != y) *sat = 1u;
-    return z;
-}
-
 static int32_t sat_double(double x, uint32_t *sat)
 {
     const double y = floor(x + 0.5);
@@ -125,8 +117,8 @@ void plumb_osc_ref_to_abs_q31(const plumb_osc_ref *r, int32_t u, int32_t v,
     if (r->eq == PLUMB_EQ_STABLE) {
         int32_t c, s;
         plumb_sincos_q31((uint32_t)(r->phase >> 32), &c, &s);
-        *alpha_c = sat_round_q31((int64_t)u * c - (int64_t)v * s, sat);
-        *alpha_s = sat_round_q31((int64_t)u * s + (int64_t)v * c, sat);
+        *alpha_c = plumb_round_sat32((int64_t)u * c - (int64_t)v * s, 31u, sat);
+        *alpha_s = plumb_round_sat32((int64_t)u * s + (int64_t)v * c, 31u, sat);
     } else {
         const double ch = 0.5 * (r->ep + r->em), sh = 0.5 * (r->ep - r->em);
         *alpha_c = sat_double((double)u * ch - (double)v * sh, sat);
@@ -140,8 +132,8 @@ void plumb_osc_ref_to_local_q31(const plumb_osc_ref *r, int32_t alpha_c,
     if (r->eq == PLUMB_EQ_STABLE) {
         int32_t c, s;
         plumb_sincos_q31((uint32_t)(r->phase >> 32), &c, &s);
-        *u = sat_round_q31((int64_t)alpha_c * c + (int64_t)alpha_s * s, sat);
-        *v = sat_round_q31((int64_t)alpha_s * c - (int64_t)alpha_c * s, sat);
+        *u = plumb_round_sat32((int64_t)alpha_c * c + (int64_t)alpha_s * s, 31u, sat);
+        *v = plumb_round_sat32((int64_t)alpha_s * c - (int64_t)alpha_c * s, 31u, sat);
     } else {
         const double ch = 0.5 * (r->ep + r->em), sh = 0.5 * (r->ep - r->em);
         *u = sat_double((double)alpha_c * ch + (double)alpha_s * sh, sat);

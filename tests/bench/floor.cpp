@@ -22,6 +22,8 @@
 #include <string>
 #include <vector>
 
+#include "../ref/ref_rng.hpp"
+
 extern "C" {
 #include "plumb/adaline.h"
 #include "plumb/kf.h"
@@ -30,21 +32,8 @@ extern "C" {
 
 namespace {
 
-constexpr double kTwoPi = 6.283185307179586;
 constexpr double kLsb = 1e-7;  // rad per code (full scale +-0.84 rad)
 constexpr double kSigma = 4.0; // noise, codes
-
-struct Rng { // xorshift64 + Box-Muller
-    uint64_t s;
-    double uniform() {
-        s ^= s << 13; s ^= s >> 7; s ^= s << 17;
-        return (static_cast<double>(s >> 11) + 0.5) / 9007199254740992.0;
-    }
-    double gauss() {
-        const double u1 = uniform(), u2 = uniform();
-        return std::sqrt(-2.0 * std::log(u1)) * std::cos(kTwoPi * u2);
-    }
-};
 
 struct Input { const char *name; std::vector<int32_t> code; };
 

@@ -18,20 +18,10 @@ extern "C" {
 #include <cmocka.h>
 }
 
-constexpr double kTwoPi = 6.283185307179586;
+#include "ref_rng.hpp"
+
 constexpr double kU = 5.9604644775390625e-8; // float32 unit roundoff 2^-24
 
-struct Rng { // xorshift64 + Box-Muller, deterministic
-    uint64_t s;
-    double uniform() {
-        s ^= s << 13; s ^= s >> 7; s ^= s << 17;
-        return (static_cast<double>(s >> 11) + 0.5) / 9007199254740992.0;
-    }
-    double gauss() {
-        const double u1 = uniform(), u2 = uniform();
-        return std::sqrt(-2.0 * std::log(u1)) * std::cos(kTwoPi * u2);
-    }
-};
 
 #define REF_NEAR(a, b, tol)                                                                  \
     do {                                                                                     \

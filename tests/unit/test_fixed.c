@@ -1,4 +1,4 @@
-/* fixed.h: rounding, saturation, the Q30 multiply and the integer sincos. */
+/* fixed.h: rounding, saturation, the 64 x 32 multiply and the integer sincos. */
 #include "test_common.h"
 
 #include "plumb/fixed.h"
@@ -26,21 +26,31 @@ static void round_shift_and_saturation(void **st)
     assert_int_equal(sat, 0);
 }
 
-static void mul_q30_matches_wide_product(void **st)
+/* plumb_mul_shift (the Kalman filter's 64 x 32 products) against __int128:
+ * exactly rounded for sh <= 32, within one unit above, saturated to
+ * +-2^62 when the product does not fit. */
+static void mul_shift_matches_wide_product(void **st)
 {
     (void)st;
     test_rng r = {0x9E3779B97F4A7C15ull};
+    const __int128 lim = (__int128)1 << 62;
     for (int i = 0; i < 200000; i++) {
         const int64_t x = (int64_t)((test_uniform(&r) * 2.0 - 1.0) * 0x1p60);
         const int32_t p = (int32_t)((test_uniform(&r) * 2.0 - 1.0) * 2147483647.0);
+        const unsigned sh = 1u + (unsigned)(test_uniform(&r) * 62.0);
         const __int128 exact = (__int128)x * p;
-        const int64_t want = (int64_t)((exact + ((__int128)1 << 29)) >> 30);
-        if (plumb_mul_q30(x, p) != want)
-            fail_msg("x=%lld p=%d: %lld != %lld", (long long)x, p, (long long)plumb_mul_q30(x, p),
+        __int128 want = (exact + ((__int128)1 << (sh - 1u))) >> sh;
+        if (want >= lim) want = lim;
+        if (want <= -lim) want = -lim;
+        const int64_t got = plumb_mul_shift(x, p, sh);
+        const __int128 d = (__int128)got - want;
+        if (sh <= 32u ? d != 0 : (d > 1 || d < -1))
+            fail_msg("x=%lld p=%d sh=%u: %lld != %lld", (long long)x, p, sh, (long long)got,
                      (long long)want);
     }
-    assert_int_equal(plumb_mul_q30(-((int64_t)1 << 60), INT32_MAX),
+    assert_int_equal(plumb_mul_shift(-((int64_t)1 << 60), INT32_MAX, 30u),
                      -(int64_t)(((__int128)1 << 60) * INT32_MAX >> 30));
+    assert_int_equal(plumb_mul_shift((int64_t)1 << 60, INT32_MAX, 1u), (int64_t)1 << 62);
 }
 
 static void sincos_within_three_units(void **st)
@@ -77,7 +87,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(round_shift_and_saturation),
-        cmocka_unit_test(mul_q30_matches_wide_product),
+        cmocka_unit_test(mul_shift_matches_wide_product),
         cmocka_unit_test(sincos_within_three_units),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

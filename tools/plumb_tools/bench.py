@@ -16,7 +16,6 @@ import argparse
 import json
 import os
 import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -308,7 +307,7 @@ def fmt(v, f=".3f"):
 
 def markdown(rows, tp, meta):
     lines = [
-        f"# plumb accuracy benchmark",
+        "# plumb accuracy benchmark",
         "",
         f"{meta['when']}; {meta['rate']} Hz, w = 2 pi {F0} rad/s, sigma = {SIGMA} rad, "
         f"K = {K} (one period) unless noted, alpha_r = 1e-3 rad, A = 1e-3 rad. Bound: "

@@ -28,7 +28,6 @@ EPILOG = """examples:
   plumb-monitor --log run.log --headless   (no UI: print the final view as text)
 """
 
-HEALTH = HEALTH_FLAGS
 COUNTERS = ["samples_received", "samples_processed", "samples_missed", "samples_late",
             "tx_dropped", "rx_ignored", "bus_errors", "isr_cycles_max"]
 
@@ -86,8 +85,6 @@ class MonitorState:
             self.unknown += 1
             return
         m, n = hit
-        if m.senders and "PLUMB" not in m.senders:  # host -> node frames: not telemetry
-            pass
         try:
             sig = m.decode(bytes(msg.data), decode_choices=False)
         except Exception:
@@ -98,11 +95,9 @@ class MonitorState:
         v.last_t = t
         v.counts[m.name] = v.counts.get(m.name, 0) + 1
         v.recent.setdefault(m.name, deque()).append(t)
-        if m.name == "STATUS":
-            page = sig.pop("page")
-            for k, val in sig.items():
-                v.values[k] = val
-            del page
+        if m.name == "STATUS":  # a page: its signals, the multiplexer aside
+            sig.pop("page")
+            v.values.update(sig)
         elif m.name in ("HEARTBEAT", "FW_VERSION"):
             v.values.update(sig)
             v.proto = (int(sig["proto_major"]), int(sig["proto_minor"]))
@@ -142,7 +137,7 @@ class MonitorState:
             flags = [w for w in ("valid", "training", "trained", "no_target") if g(w)]
             out.append(("estimate", f"seq {int(g('ESTIMATE_INFO.seq', 0))}, "
                         f"{', '.join(flags) or 'not valid yet'}, innovation {g('innovation'):.3g} rad"))
-        health = [h.replace("_", " ") for h in HEALTH if g(h)]
+        health = [h.replace("_", " ") for h in HEALTH_FLAGS if g(h)]
         if "mode" in v.values:
             out.append(("health", ", ".join(health) if health else "ok"))
         if "isr_load" in v.values:

@@ -8,13 +8,12 @@ saturation, training starting or stopping) are marked on every panel.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 
 import numpy as np
 
-from .busio import EXIT_USAGE, HEALTH_FLAGS, Protocol, ToolError, load_dbc, open_log
+from .busio import DBC_PATH, EXIT_USAGE, HEALTH_FLAGS, Protocol, ToolError, load_dbc, open_log
 
 SIGNALS = {"accel": "acceleration, m/s^2", "alpha_r": "alpha_r, rad",
            "amplitude": "oscillation amplitude, rad", "innovation": "innovation, rad",
@@ -127,7 +126,7 @@ def main(argv=None) -> int:
     ap.add_argument("-o", "--output", help="PNG to write (default: FILE with .png)")
     ap.add_argument("--node", type=int, default=0, help="log: the node (default 0)")
     ap.add_argument("--truth", metavar="REC.csv", help="a recording with true_alpha_r, plotted with alpha_r")
-    ap.add_argument("--dbc", default=os.path.join(os.path.dirname(__file__), "..", "plumb.dbc"))
+    ap.add_argument("--dbc", default=DBC_PATH, help="the protocol's DBC (default tools/plumb.dbc)")
     a = ap.parse_args(argv)
     try:
         csv = a.file.endswith(".csv")

@@ -16,25 +16,29 @@ import argparse
 import os
 import shutil
 import socket
-import struct
 import subprocess
 import sys
 import time
 
+from .busio import load_dbc
 from .hostsim import ROOT
 
 QEMU = "qemu-system-arm"
 DEFAULT_ELF = os.path.join(ROOT, "build", "board-qemu", "plumb.elf")
 
-# The parameter table (firmware/src/params.c, docs/protocol.md).
-PARAMS = ["estimator", "omega_hz", "sigma", "window", "xi", "equilibrium", "kf_form",
-          "q_r", "q_v", "mu", "scale", "null", "lsb_rad", "telemetry_divider"]
-ESTIMATORS = ["kf", "lsq", "adaline", "kf-q31", "lsq-q31", "adaline-q31"]
-OP = {"SELECT_ESTIMATOR": 1, "RESET": 2, "TRAIN_START": 3, "TRAIN_STOP": 4, "GET_PARAM": 5,
-      "SET_PARAM": 6, "SAVE_CONFIG": 7, "LOAD_CONFIG": 8, "GET_VERSION": 9, "PING": 10}
-ID = {"SENSOR_SAMPLE": 0x040, "COMMAND": 0x080, "RESPONSE": 0x090, "TRAINING_TARGET": 0x0C0,
-      "ESTIMATE": 0x200, "OSC_STATE": 0x210, "ESTIMATE_INFO": 0x220, "STATUS": 0x300,
-      "HEARTBEAT": 0x700, "FW_VERSION": 0x710}
+# Names and numbers from the DBC, the protocol's one description.
+_DB = load_dbc()
+
+
+def _choices(message: str, signal: str) -> dict[int, str]:
+    sig = _DB.get_message_by_name(message).get_signal_by_name(signal)
+    return {int(k): str(v) for k, v in sig.choices.items()}
+
+
+PARAMS = [n for _, n in sorted(_choices("COMMAND", "index").items())]
+ESTIMATORS = [n for _, n in sorted(_choices("ESTIMATE_INFO", "estimator").items())]
+OP = {n: k for k, n in _choices("COMMAND", "opcode").items()}
+ID = {m.name: m.frame_id for m in _DB.messages}
 
 
 def find_elf(explicit: str | None = None) -> str:
@@ -129,17 +133,11 @@ class BoardQemu:
 
 
 def command(bus, opcode: str, index: int = 0, value: float = 0.0, node: int = 0,
-            seq: int = 1, timeout: float = 10.0):
-    """Send a COMMAND, wait for its RESPONSE: (result, value)."""
-    import can
-    data = bytes([seq & 0xFF, OP[opcode], index, 0]) + struct.pack("<f", value)
-    bus.send(can.Message(arbitration_id=ID["COMMAND"] + node, data=data, is_extended_id=False))
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        m = bus.recv(0.1)
-        if m is not None and m.arbitration_id == ID["RESPONSE"] + node and m.data[0] == seq & 0xFF:
-            return m.data[2], struct.unpack("<f", bytes(m.data[4:8]))[0]
-    raise TimeoutError(f"no RESPONSE to {opcode} within {timeout} s")
+            timeout: float = 10.0):
+    """Send a COMMAND, wait for its RESPONSE: (result, value) (plumb-cmd's Node)."""
+    from .busio import Protocol
+    from .cmd import Node
+    return Node(bus, Protocol(_DB, node), timeout).command(opcode, index, value)
 
 
 def main(argv=None) -> int:

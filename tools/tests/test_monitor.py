@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 
 import can
-import pytest
 
 from plumb_tools import monitor
 from plumb_tools.busio import load_dbc

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-import pytest
 
 from plumb_tools import plot
 
@@ -18,7 +17,7 @@ def test_plot_log_and_csv(tmp_path, capsys):
     assert plot.main([str(log)]) == 0
     png = tmp_path / "run.png"
     assert png.stat().st_size > 10000 and png.read_bytes()[:4] == b"\x89PNG"
-    data, events = plot.from_log(str(log), 0, plot.load_dbc.__globals__["DBC_PATH"])
+    data, events = plot.from_log(str(log), 0, plot.DBC_PATH)
     labels = plot.plot(data, events, ["accel", "alpha_r", "amplitude", "innovation"],
                        str(tmp_path / "x.png"), "t")
     assert labels == ["acceleration, m/s^2", "alpha_r, rad", "oscillation amplitude, rad",

@@ -67,17 +67,15 @@ static inline int64_t plumb_round_shift64(int64_t x, unsigned s)
 }                                               /* arithmetic on every supported compiler) */
 
 /**
- * (x * p) / 2^30 for a 64-bit x and a Q30 constant p, rounded to nearest,
- * without a 96-bit intermediate: x = hi * 2^32 + lo. Requires
- * |x| < 2^61 and |p| <= 2^31 - 1 so the result and every partial product
- * fit an int64 (|result| < 2^62).
+ * x / 2^s rounded (plumb_round_shift64), then saturated to int32;
+ * *sat |= 1 when it clipped. The one rounding of every fixed-point output.
  */
-static inline int64_t plumb_mul_q30(int64_t x, int32_t p)
+static inline int32_t plumb_round_sat32(int64_t x, unsigned s, uint32_t *sat)
 {
-    const int64_t hi = x >> 32;                       /* signed */
-    const uint32_t lo = (uint32_t)((uint64_t)x & 0xFFFFFFFFu);
-    const int64_t lo_p = (int64_t)lo * p;             /* |.| < 2^63 */
-    return hi * p * 4 + plumb_round_shift64(lo_p, 30u);
+    const int64_t q = plumb_round_shift64(x, s);
+    const int32_t r = plumb_sat32(q);
+    if (r != q) *sat = 1u;
+    return r;
 }
 
 /**
