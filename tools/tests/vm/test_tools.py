@@ -10,6 +10,7 @@ import os
 import sys
 import shutil
 import signal
+import struct
 import subprocess
 import time
 
@@ -44,16 +45,8 @@ def test_log_monitor_plot_and_the_ecosystem(tmp_path):
     assert gen.main(["ideal", "-o", str(rec), "--duration-s", "1.5", "--seed", "9"]) == 0
     sim = start_sim("--lockstep", "--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5",
                     "--window", "250", "--lsb-rad", str(LSB), "--rate-hz", "1000")
-    log, csv = tmp_path / "run.log", tmp_path / "run.csv"
-    logger = bg("plumb-log", "--can", IFACE, "-o", str(log), "--csv", str(csv))
-    mon = bg("plumb-monitor", "--can", IFACE, "--headless", "--duration-s", "30")
-    decoded = open(tmp_path / "decoded.txt", "w")
-    # candump | cantools decode, as a user types it (the first 400 frames:
-    # cantools decodes a few hundred lines a second in the emulated VM)
-    dump = subprocess.Popen(["candump", "-n", "400", IFACE], stdout=subprocess.PIPE)
-    pipe = subprocess.Popen([f"{BIN}/cantools", "decode", DBC], stdin=dump.stdout, stdout=decoded,
-                            stderr=subprocess.DEVNULL)
-    dump.stdout.close()
+    # cantools monitor first: the emulated VM starts it slowly, so wait for
+    # its screen before the other listeners start and the replay runs
     mon_cm = None
     if shutil.which("script"):  # cantools monitor is curses: give it a pseudo-terminal
         mon_cm = subprocess.Popen(["script", "-qfc", f"{BIN}/cantools monitor -i socketcan -c {IFACE} {DBC}",
@@ -61,6 +54,21 @@ def test_log_monitor_plot_and_the_ecosystem(tmp_path):
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                   env={**os.environ, "TERM": "xterm", "COLUMNS": "160", "LINES": "50"},
                                   start_new_session=True)
+        screen = tmp_path / "cm.txt"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (
+                screen.exists() and "Received:" in screen.read_text(errors="replace")):
+            time.sleep(0.5)
+    log, csv = tmp_path / "run.log", tmp_path / "run.csv"
+    logger = bg("plumb-log", "--can", IFACE, "-o", str(log), "--csv", str(csv))
+    mon = bg("plumb-monitor", "--can", IFACE, "--headless", "--duration-s", "600")  # stopped by SIGINT
+    decoded = open(tmp_path / "decoded.txt", "w")
+    # candump | cantools decode, as a user types it (the first 400 frames:
+    # cantools decodes a few hundred lines a second in the emulated VM)
+    dump = subprocess.Popen(["candump", "-n", "400", IFACE], stdout=subprocess.PIPE)
+    pipe = subprocess.Popen([f"{BIN}/cantools", "decode", DBC], stdin=dump.stdout, stdout=decoded,
+                            stderr=subprocess.DEVNULL)
+    dump.stdout.close()
     time.sleep(1.0)
     r = tool("plumb-replay", str(rec), "--can", IFACE, "--lsb-rad", str(LSB), "--wait-ack",
              "--no-progress", timeout=600)
@@ -87,9 +95,7 @@ def test_log_monitor_plot_and_the_ecosystem(tmp_path):
     assert len(est) == 1500
     assert "ESTIMATE,alpha_r," in csv.read_text()
     # the monitor saw the same last estimate
-    last = can.Message(data=est[-1].data)
-    import struct
-    alpha_r = struct.unpack("<f", bytes(last.data[0:4]))[0]
+    alpha_r = struct.unpack("<f", bytes(est[-1].data[0:4]))[0]
     assert f"alpha_r  {fmt32(alpha_r)} rad" in mout, mout
     assert "lsq / RUN" in mout and "received 1500" in mout
     # candump | cantools decode
