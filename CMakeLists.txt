@@ -20,7 +20,7 @@ include(cmake/PlumbWarnings.cmake)
 
 # --- firmware: target-independent estimators and application ---------------
 set(PLUMB_ESTIMATOR_SOURCES)
-foreach(src types fixed osc dline_f32 dline_q31 lsq_design lsq_f32 lsq_q31 kf_f32 kf_q31 adaline_f32 adaline_q31 spsc cost)
+foreach(src types fixed osc dline_f32 dline_q31 lsq_design lsq_f32 lsq_q31 kf_f32 kf_q31 ekf_core ekf_f32 ekf_q31 adaline_f32 adaline_q31 spsc cost)
   list(APPEND PLUMB_ESTIMATOR_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/firmware/src/${src}.c)
 endforeach()
 find_library(MATH_LIB m)
@@ -31,6 +31,10 @@ function(plumb_estimator_library name)
   target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/firmware/include)
   target_compile_definitions(${name} PUBLIC PLUMB_MAX_WINDOW=${PLUMB_MAX_WINDOW}u PRIVATE ${ARGN})
   plumb_strict(${name})
+  # sqrtf as the one instruction it is (IEEE, correctly rounded on every
+  # target): no errno path into the C library from the sample path (after
+  # plumb_strict: its -fno-fast-math turns math-errno back on)
+  target_compile_options(${name} PRIVATE -fno-math-errno)
   if(MATH_LIB)
     target_link_libraries(${name} PUBLIC ${MATH_LIB})
   endif()
@@ -47,6 +51,8 @@ add_library(plumb_app STATIC firmware/src/app.c firmware/src/params.c firmware/s
 target_include_directories(plumb_app PUBLIC hal/include)
 target_link_libraries(plumb_app PUBLIC plumb_estimators plumb_can)
 plumb_strict(plumb_app)
+# the stored image of trained ADALINE weights (issue 10; tests/unit/test_weights.c)
+target_sources(plumb_app PRIVATE firmware/src/weights.c)
 
 if(PLUMB_TARGET STREQUAL "host")
   find_package(PkgConfig REQUIRED)

@@ -6,7 +6,14 @@ set(PLUMB_ADC_OSR 4096 CACHE STRING "board: ADC oversampling ratio (sample rate 
 set(PLUMB_CAN_BITRATE 500000 CACHE STRING "board: CAN bit rate, 500000 or 1000000")
 set(PLUMB_BOARD_NODE 0 CACHE STRING "board: CAN node number 0..15")
 set(PLUMB_FLASH_BUDGET 262144 CACHE STRING "board: largest flash use, bytes")
-set(PLUMB_RAM_BUDGET 98304 CACHE STRING "board: largest SRAM use (data+bss+noinit+stack), bytes")
+# The QEMU image keeps its emulated flash sectors (config and weights) and
+# what the board puts in CCM (netduinoplus2 has none) in SRAM: 16 KiB more.
+if(PLUMB_BOARD_QEMU)
+  set(_plumb_ram_default 114688)
+else()
+  set(_plumb_ram_default 98304)
+endif()
+set(PLUMB_RAM_BUDGET ${_plumb_ram_default} CACHE STRING "board: largest SRAM use (data+bss+noinit+stack), bytes")
 set(PLUMB_CCM_BUDGET 65536 CACHE STRING "board: largest CCM use, bytes")
 if(NOT PLUMB_CAN_BITRATE MATCHES "^(500000|1000000)$")
   message(FATAL_ERROR "PLUMB_CAN_BITRATE must be 500000 or 1000000")

@@ -5,7 +5,7 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 set(PLUMB_VECTORS_DIR ${CMAKE_CURRENT_SOURCE_DIR}/vectors)
 
 # One cmocka suite per firmware module.
-foreach(mod types fixed osc dline lsq kf adaline spsc app node)
+foreach(mod types fixed osc dline lsq kf ekf adaline spsc app node)
   add_executable(test_${mod} unit/test_${mod}.c)
   target_link_libraries(test_${mod} PRIVATE plumb_app plumb_hal_linux PkgConfig::CMOCKA)
   target_compile_definitions(test_${mod} PRIVATE
@@ -14,6 +14,21 @@ foreach(mod types fixed osc dline lsq kf adaline spsc app node)
   target_compile_options(test_${mod} PRIVATE -Wno-double-promotion)
   add_test(NAME unit.${mod} COMMAND test_${mod})
 endforeach()
+
+# The stored weights image (firmware/src/weights.c, in plumb_app).
+add_executable(test_weights unit/test_weights.c)
+target_link_libraries(test_weights PRIVATE plumb_app PkgConfig::CMOCKA)
+plumb_strict(test_weights)
+target_compile_definitions(test_weights PRIVATE PLUMB_VECTORS_DIR="${PLUMB_VECTORS_DIR}")
+target_compile_options(test_weights PRIVATE -Wno-double-promotion)
+add_test(NAME unit.weights COMMAND test_weights)
+
+# The Linux target's weights file (hal_weights_*, hal/linux/hal_misc_linux.c).
+add_executable(test_hal_weights_linux unit/test_hal_weights_linux.c)
+target_link_libraries(test_hal_weights_linux PRIVATE plumb_hal_linux PkgConfig::CMOCKA)
+target_compile_definitions(test_hal_weights_linux PRIVATE _DEFAULT_SOURCE)
+plumb_strict(test_hal_weights_linux)
+add_test(NAME unit.hal_weights_linux COMMAND test_hal_weights_linux)
 
 # The ISR cost model: the estimators library only (no application, no HAL).
 add_executable(test_cost unit/test_cost.c)
@@ -38,7 +53,7 @@ plumb_strict(test_proto)
 add_test(NAME unit.proto COMMAND test_proto)
 
 # float64 Eigen references held against the C float32 estimators.
-foreach(ref lsq kf nlms)
+foreach(ref lsq kf ekf nlms)
   add_executable(ref_${ref} ref/ref_${ref}.cpp)
   target_link_libraries(ref_${ref} PRIVATE plumb_estimators Eigen3::Eigen PkgConfig::CMOCKA)
   plumb_strict(ref_${ref})

@@ -6,6 +6,14 @@
 
 /* ---- the estimator table: each estimator registered once -------------- */
 
+/*
+ * One entry per estimator: everything in this file (and every caller of the
+ * plumb_estimator_* functions) that depends on the kind of estimator asks
+ * its entry, never its id. The optional hooks are NULL where they do not
+ * apply: an estimator with `train` is an ADALINE (training, its NLMS
+ * counters, trained weights kept apart and given back), one with `health`
+ * is an ekf.
+ */
 typedef struct {
     const char *name;
     uint8_t fixed;
@@ -18,7 +26,20 @@ typedef struct {
     /* one sample; the code (fixed) or the angle (float); target or NULL */
     void (*step)(const plumb_app_slot *s, plumb_est_any *e, int32_t code, float angle,
                  const float *target, plumb_record *r);
+    /* ADALINE: start training (1) or freeze (0); 1 while training */
+    void (*train)(plumb_est_any *e, int start);
+    int (*training)(const plumb_est_any *e);
+    void (*adaline_info)(const plumb_est_any *e, uint32_t *updates, int *trained);
+    /* ADALINE: copy trained weights into w->w (and w->shift): 1, or 0 when
+     * there are none (never trained); give them back to a new instance of
+     * the same design */
+    int (*keep)(const plumb_est_any *e, plumb_app_weights *w);
+    void (*give)(plumb_est_any *e, const plumb_app_weights *w);
+    /* ekf: health and tracking figures */
+    void (*health)(const plumb_est_any *e, plumb_ekf_health *h);
 } plumb_estimator_desc;
+
+/* -- init: begin, end -- */
 
 static plumb_status kf_begin(plumb_app_slot *s, const plumb_app_config *c, plumb_lsq_designer *d,
                              double *scratch, int *design)
@@ -60,6 +81,20 @@ static plumb_status adaline_q31_begin(plumb_app_slot *s, const plumb_app_config 
     *design = 1;
     return plumb_adaline_q31_init_begin(&s->est.adaline_q31, &c->adaline, c->lsb_rad, d, scratch);
 }
+static plumb_status ekf_begin(plumb_app_slot *s, const plumb_app_config *c, plumb_lsq_designer *d,
+                              double *scratch, int *design)
+{
+    (void)d, (void)scratch;
+    *design = 0;
+    return plumb_ekf_f32_init(&s->est.ekf, &c->ekf);
+}
+static plumb_status ekf_q31_begin(plumb_app_slot *s, const plumb_app_config *c,
+                                  plumb_lsq_designer *d, double *scratch, int *design)
+{
+    (void)d, (void)scratch;
+    *design = 0;
+    return plumb_ekf_q31_init(&s->est.ekf_q31, &c->ekf, c->lsb_rad);
+}
 
 static void no_end(plumb_app_slot *s, const plumb_app_config *c) { (void)s, (void)c; }
 static void lsq_end(plumb_app_slot *s, const plumb_app_config *c)
@@ -79,12 +114,18 @@ static void adaline_q31_end(plumb_app_slot *s, const plumb_app_config *c)
     plumb_adaline_q31_init_end(&s->est.adaline_q31, &c->adaline);
 }
 
+/* -- reset -- */
+
 static void kf_reset(plumb_est_any *e) { plumb_kf_f32_reset(&e->kf); }
 static void lsq_reset(plumb_est_any *e) { plumb_lsq_f32_reset(&e->lsq); }
 static void adaline_reset(plumb_est_any *e) { plumb_adaline_f32_reset(&e->adaline); }
 static void kf_q31_reset(plumb_est_any *e) { plumb_kf_q31_reset(&e->kf_q31); }
 static void lsq_q31_reset(plumb_est_any *e) { plumb_lsq_q31_reset(&e->lsq_q31); }
 static void adaline_q31_reset(plumb_est_any *e) { plumb_adaline_q31_reset(&e->adaline_q31); }
+static void ekf_reset(plumb_est_any *e) { plumb_ekf_f32_reset(&e->ekf); }
+static void ekf_q31_reset(plumb_est_any *e) { plumb_ekf_q31_reset(&e->ekf_q31); }
+
+/* -- step -- */
 
 static void kf_step(const plumb_app_slot *s, plumb_est_any *e, int32_t code, float angle,
                     const float *t, plumb_record *r)
@@ -103,6 +144,12 @@ static void adaline_step(const plumb_app_slot *s, plumb_est_any *e, int32_t code
 {
     (void)s, (void)code;
     plumb_adaline_f32_step(&e->adaline, angle, t, &r->est);
+}
+static void ekf_step(const plumb_app_slot *s, plumb_est_any *e, int32_t code, float angle,
+                     const float *t, plumb_record *r)
+{
+    (void)s, (void)code, (void)t;
+    plumb_ekf_f32_step(&e->ekf, angle, &r->est);
 }
 
 /* rad -> integer (code or Q.8 code) in float: floor(x * scale + 1/2), saturated. */
@@ -155,26 +202,138 @@ static void adaline_q31_step(const plumb_app_slot *s, plumb_est_any *e, int32_t 
     fixed_out(s, &q, r);
 }
 
+static void ekf_q31_step(const plumb_app_slot *s, plumb_est_any *e, int32_t code, float angle,
+                         const float *t, plumb_record *r)
+{
+    (void)angle, (void)t;
+    plumb_estimate_q31 q;
+    plumb_ekf_q31_step(&e->ekf_q31, code, &q);
+    fixed_out(s, &q, r);
+}
+
+/* -- ADALINE: training, weights -- */
+
+static void adaline_train(plumb_est_any *e, int start)
+{
+    if (start) plumb_adaline_f32_train_start(&e->adaline);
+    else plumb_adaline_f32_freeze(&e->adaline);
+}
+static void adaline_q31_train(plumb_est_any *e, int start)
+{
+    if (start) plumb_adaline_q31_train_start(&e->adaline_q31);
+    else plumb_adaline_q31_freeze(&e->adaline_q31);
+}
+static int adaline_training(const plumb_est_any *e)
+{
+    return e->adaline.mode == PLUMB_ADALINE_TRAINING;
+}
+static int adaline_q31_training(const plumb_est_any *e)
+{
+    return e->adaline_q31.mode == PLUMB_ADALINE_TRAINING;
+}
+static void adaline_info(const plumb_est_any *e, uint32_t *updates, int *trained)
+{
+    *updates = e->adaline.updates;
+    *trained = e->adaline.trained != 0;
+}
+static void adaline_q31_info(const plumb_est_any *e, uint32_t *updates, int *trained)
+{
+    *updates = e->adaline_q31.updates;
+    *trained = e->adaline_q31.trained != 0;
+}
+static int adaline_keep(const plumb_est_any *e, plumb_app_weights *w)
+{
+    const plumb_adaline_f32 *a = &e->adaline;
+    if (a->updates == 0) return 0;
+    (void)plumb_adaline_f32_export(a, w->w.f, 3u * a->dl.k);
+    return 1;
+}
+static int adaline_q31_keep(const plumb_est_any *e, plumb_app_weights *w)
+{
+    const plumb_adaline_q31 *a = &e->adaline_q31;
+    if (a->updates == 0) return 0;
+    memcpy(w->w.q, a->w, 3u * a->dl.k * sizeof a->w[0]);
+    memcpy(w->shift, a->shift, sizeof w->shift);
+    return 1;
+}
+static void adaline_give(plumb_est_any *e, const plumb_app_weights *w)
+{
+    (void)plumb_adaline_f32_load(&e->adaline, w->w.f, 3u * w->cfg.window);
+}
+static void adaline_q31_give(plumb_est_any *e, const plumb_app_weights *w)
+{
+    plumb_adaline_q31 *a = &e->adaline_q31;
+    if (memcmp(w->shift, a->shift, sizeof w->shift) == 0)
+        memcpy(a->w, w->w.q, 3u * w->cfg.window * sizeof w->w.q[0]);
+}
+
+/* -- ekf: health -- */
+
+static void ekf_health(const plumb_est_any *e, plumb_ekf_health *h)
+{
+    plumb_ekf_f32_health(&e->ekf, h);
+}
+static void ekf_q31_health(const plumb_est_any *e, plumb_ekf_health *h)
+{
+    plumb_ekf_q31_health(&e->ekf_q31, h);
+}
+
+#define ADALINE_HOOKS(v)                                                                      \
+    .train = v##_train, .training = v##_training, .adaline_info = v##_info, .keep = v##_keep, \
+    .give = v##_give
+
 static const plumb_estimator_desc estimators[PLUMB_ESTIMATOR_COUNT] = {
-    [PLUMB_ESTIMATOR_KF] = {"kf", 0, kf_begin, no_end, kf_reset, kf_step},
-    [PLUMB_ESTIMATOR_LSQ] = {"lsq", 0, lsq_begin, lsq_end, lsq_reset, lsq_step},
-    [PLUMB_ESTIMATOR_ADALINE] = {"adaline", 0, adaline_begin, adaline_end, adaline_reset,
-                                 adaline_step},
-    [PLUMB_ESTIMATOR_KF_Q31] = {"kf-q31", 1, kf_q31_begin, no_end, kf_q31_reset, kf_q31_step},
-    [PLUMB_ESTIMATOR_LSQ_Q31] = {"lsq-q31", 1, lsq_q31_begin, lsq_q31_end, lsq_q31_reset,
-                                 lsq_q31_step},
-    [PLUMB_ESTIMATOR_ADALINE_Q31] = {"adaline-q31", 1, adaline_q31_begin, adaline_q31_end,
-                                     adaline_q31_reset, adaline_q31_step},
+    [PLUMB_ESTIMATOR_KF] = {.name = "kf", .begin = kf_begin, .end = no_end, .reset = kf_reset,
+                            .step = kf_step},
+    [PLUMB_ESTIMATOR_LSQ] = {.name = "lsq", .begin = lsq_begin, .end = lsq_end,
+                             .reset = lsq_reset, .step = lsq_step},
+    [PLUMB_ESTIMATOR_ADALINE] = {.name = "adaline", .begin = adaline_begin, .end = adaline_end,
+                                 .reset = adaline_reset, .step = adaline_step,
+                                 ADALINE_HOOKS(adaline)},
+    [PLUMB_ESTIMATOR_KF_Q31] = {.name = "kf-q31", .fixed = 1, .begin = kf_q31_begin,
+                                .end = no_end, .reset = kf_q31_reset, .step = kf_q31_step},
+    [PLUMB_ESTIMATOR_LSQ_Q31] = {.name = "lsq-q31", .fixed = 1, .begin = lsq_q31_begin,
+                                 .end = lsq_q31_end, .reset = lsq_q31_reset,
+                                 .step = lsq_q31_step},
+    [PLUMB_ESTIMATOR_ADALINE_Q31] = {.name = "adaline-q31", .fixed = 1,
+                                     .begin = adaline_q31_begin, .end = adaline_q31_end,
+                                     .reset = adaline_q31_reset, .step = adaline_q31_step,
+                                     ADALINE_HOOKS(adaline_q31)},
+    [PLUMB_ESTIMATOR_EKF] = {.name = "ekf", .begin = ekf_begin, .end = no_end,
+                             .reset = ekf_reset, .step = ekf_step, .health = ekf_health},
+    [PLUMB_ESTIMATOR_EKF_Q31] = {.name = "ekf-q31", .fixed = 1, .begin = ekf_q31_begin,
+                                 .end = no_end, .reset = ekf_q31_reset, .step = ekf_q31_step,
+                                 .health = ekf_q31_health},
 };
+
+/* The entry of a known id, NULL otherwise. */
+static const plumb_estimator_desc *desc_of(plumb_estimator_id id)
+{
+    return (unsigned)id < PLUMB_ESTIMATOR_COUNT ? &estimators[id] : NULL;
+}
 
 const char *plumb_estimator_name(plumb_estimator_id id)
 {
-    return (unsigned)id < PLUMB_ESTIMATOR_COUNT ? estimators[id].name : NULL;
+    const plumb_estimator_desc *d = desc_of(id);
+    return d != NULL ? d->name : NULL;
 }
 
 int plumb_estimator_is_fixed(plumb_estimator_id id)
 {
-    return (unsigned)id < PLUMB_ESTIMATOR_COUNT && estimators[id].fixed;
+    const plumb_estimator_desc *d = desc_of(id);
+    return d != NULL && d->fixed;
+}
+
+int plumb_estimator_is_adaline(plumb_estimator_id id)
+{
+    const plumb_estimator_desc *d = desc_of(id);
+    return d != NULL && d->train != NULL;
+}
+
+int plumb_estimator_is_ekf(plumb_estimator_id id)
+{
+    const plumb_estimator_desc *d = desc_of(id);
+    return d != NULL && d->health != NULL;
 }
 
 int plumb_estimator_from_name(const char *name)
@@ -201,6 +360,7 @@ plumb_status plumb_app_config_check(const plumb_app_config *cfg)
     plumb_status st = plumb_kf_config_validate(&cfg->kf);
     if (st == PLUMB_OK) st = plumb_adaline_config_validate(&cfg->adaline);
     if (st == PLUMB_OK) st = plumb_lsq_config_validate(&cfg->lsq);
+    if (st == PLUMB_OK) st = plumb_ekf_config_validate(&cfg->ekf);
     return st;
 }
 
@@ -238,27 +398,19 @@ plumb_status plumb_app_configure_begin(plumb_app *app, const plumb_app_config *c
 }
 
 /* Trained ADALINE weights: kept when the active ADALINE leaves, given back
- * to a new one of the same variant and design. */
+ * to a new one of the same variant and design (the table's keep / give). */
 static int same_design(const plumb_app_weights *w, const plumb_app_config *c)
 {
     return w->valid && w->id == c->estimator && w->cfg.window == c->adaline.window &&
            memcmp(&w->cfg.model, &c->adaline.model, sizeof w->cfg.model) == 0 &&
-           (w->id != PLUMB_ESTIMATOR_ADALINE_Q31 || w->lsb_rad == c->lsb_rad);
+           (!plumb_estimator_is_fixed(w->id) || w->lsb_rad == c->lsb_rad);
 }
 
 static void keep_weights(plumb_app *app, const plumb_app_slot *old, const plumb_app_config *cfg)
 {
     plumb_app_weights *w = &app->weights;
-    if (old->id == PLUMB_ESTIMATOR_ADALINE && old->est.adaline.updates > 0) {
-        const uint32_t n = 3u * old->est.adaline.dl.k;
-        (void)plumb_adaline_f32_export(&old->est.adaline, w->w.f, n);
-    } else if (old->id == PLUMB_ESTIMATOR_ADALINE_Q31 && old->est.adaline_q31.updates > 0) {
-        const plumb_adaline_q31 *a = &old->est.adaline_q31;
-        memcpy(w->w.q, a->w, 3u * a->dl.k * sizeof a->w[0]);
-        memcpy(w->shift, a->shift, sizeof w->shift);
-    } else {
-        return;
-    }
+    const plumb_estimator_desc *d = &estimators[old->id];
+    if (d->keep == NULL || !d->keep(&old->est, w)) return;
     w->valid = 1;
     w->id = old->id;
     w->cfg = cfg->adaline;
@@ -268,12 +420,9 @@ static void keep_weights(plumb_app *app, const plumb_app_slot *old, const plumb_
 static void give_weights(plumb_app *app, plumb_app_slot *s, const plumb_app_config *cfg)
 {
     const plumb_app_weights *w = &app->weights;
-    if (!same_design(w, cfg)) return;
-    if (s->id == PLUMB_ESTIMATOR_ADALINE) {
-        (void)plumb_adaline_f32_load(&s->est.adaline, w->w.f, 3u * w->cfg.window);
-    } else if (memcmp(w->shift, s->est.adaline_q31.shift, sizeof w->shift) == 0) {
-        memcpy(s->est.adaline_q31.w, w->w.q, 3u * w->cfg.window * sizeof w->w.q[0]);
-    }
+    const plumb_estimator_desc *d = &estimators[s->id];
+    if (d->give == NULL || !same_design(w, cfg)) return;
+    d->give(&s->est, w);
 }
 
 int plumb_app_configure_step(plumb_app *app, uint32_t budget)
@@ -371,15 +520,9 @@ void plumb_app_reset(plumb_app *app)
 plumb_status plumb_app_train(plumb_app *app, int start)
 {
     plumb_app_slot *s = active_slot(app);
-    if (s == NULL || !plumb_estimator_is_adaline(s->id)) return PLUMB_ERR_ESTIMATOR;
+    if (s == NULL || estimators[s->id].train == NULL) return PLUMB_ERR_ESTIMATOR;
     hal_isr_lock();
-    if (s->id == PLUMB_ESTIMATOR_ADALINE) {
-        if (start) plumb_adaline_f32_train_start(&s->est.adaline);
-        else plumb_adaline_f32_freeze(&s->est.adaline);
-    } else {
-        if (start) plumb_adaline_q31_train_start(&s->est.adaline_q31);
-        else plumb_adaline_q31_freeze(&s->est.adaline_q31);
-    }
+    estimators[s->id].train(&s->est, start);
     hal_isr_unlock();
     return PLUMB_OK;
 }
@@ -387,12 +530,28 @@ plumb_status plumb_app_train(plumb_app *app, int start)
 int plumb_app_training(const plumb_app *app)
 {
     const plumb_app_slot *s = active_slot(app);
-    if (s == NULL) return 0;
-    switch (s->id) {
-    case PLUMB_ESTIMATOR_ADALINE: return s->est.adaline.mode == PLUMB_ADALINE_TRAINING;
-    case PLUMB_ESTIMATOR_ADALINE_Q31: return s->est.adaline_q31.mode == PLUMB_ADALINE_TRAINING;
-    default: return 0;
-    }
+    if (s == NULL || estimators[s->id].training == NULL) return 0;
+    return estimators[s->id].training(&s->est);
+}
+
+int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained)
+{
+    const plumb_app_slot *s = active_slot(app);
+    if (s == NULL || estimators[s->id].adaline_info == NULL) return -1;
+    hal_isr_lock(); /* the two fields from one sample */
+    estimators[s->id].adaline_info(&s->est, updates, trained);
+    hal_isr_unlock();
+    return 0;
+}
+
+int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
+{
+    const plumb_app_slot *s = active_slot(app);
+    if (s == NULL || estimators[s->id].health == NULL) return -1;
+    hal_isr_lock(); /* a consistent copy: the sample path writes these every sample */
+    estimators[s->id].health(&s->est, h);
+    hal_isr_unlock();
+    return 0;
 }
 
 /* ---- training targets: a single-producer single-consumer ring ----------- */

@@ -15,6 +15,9 @@ static const plumb_cost_line lines[PLUMB_COST_EST_COUNT][2] = {
     [PLUMB_COST_KF_Q31] = {{1235, 0, 200}, {1235, 0, 200}},
     [PLUMB_COST_LSQ_Q31] = {{423, 6172, 230}, {423, 6172, 230}},
     [PLUMB_COST_ADALINE_Q31] = {{467, 6186, 230}, {1019, 16244, 230}},
+    /* ekf, ekf-q31: not fitted yet: the per-sample targets (cost.h), any K */
+    [PLUMB_COST_EKF] = {{700, 0, 200}, {700, 0, 200}},
+    [PLUMB_COST_EKF_Q31] = {{1000, 0, 200}, {1000, 0, 200}},
 };
 
 const plumb_cost_line *plumb_cost_line_of(plumb_cost_est est, int training)

@@ -1,5 +1,6 @@
 #include "plumb/kf.h"
 
+#include "fsum.h"
 #include "kf_cov.h"
 
 #include <math.h>
@@ -124,17 +125,7 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
     float Kg[3], S;
     plumb_kf_gains(F, s->q, s->L, s->P, &s->steady, s->kg, &s->S, Kg, &S);
     const float nu = ((z - s->xr_hi) - s->xr_lo) - x2;
-    /* alpha_r += K0 nu, compensated (TwoSum, then renormalise). */
-    {
-        const float d = Kg[0] * nu;
-        const float sum = s->xr_hi + d;
-        const float bp = sum - s->xr_hi;
-        const float err = (s->xr_hi - (sum - bp)) + (d - bp);
-        const float lo = s->xr_lo + err;
-        const float hi = sum + lo;
-        s->xr_lo = lo - (hi - sum);
-        s->xr_hi = hi;
-    }
+    plumb_fsum_add(&s->xr_hi, &s->xr_lo, Kg[0] * nu); /* alpha_r += K0 nu, compensated */
     s->x2 = x2 + Kg[1] * nu;
     s->x3 = x3 + Kg[2] * nu;
 

@@ -9,7 +9,15 @@
 
 #define STATUS_PERIOD_MS 100u
 #define HEARTBEAT_PERIOD_MS 1000u
-#define STATUS_PAGES 12u
+#define EKF_COUNT_MAX 0xFFFFFFu /* STATUS pages 12, 13: 24-bit counters */
+#define TWO_PI 6.283185307179586476925286766559
+
+/* the cost model's ids are the estimator ids (cost.h) */
+_Static_assert(PLUMB_COST_EST_COUNT == PLUMB_ESTIMATOR_COUNT, "a cost line per estimator");
+_Static_assert((int)PLUMB_COST_EKF == (int)PLUMB_ESTIMATOR_EKF &&
+                   (int)PLUMB_COST_EKF_Q31 == (int)PLUMB_ESTIMATOR_EKF_Q31 &&
+                   (int)PLUMB_COST_ADALINE_Q31 == (int)PLUMB_ESTIMATOR_ADALINE_Q31,
+               "cost ids follow the estimator ids");
 #define CONFIG_MAGIC 0x424d4c50u /* "PLMB" */
 
 void plumb_node_send(plumb_node *n, const plumb_can_frame *f)
@@ -323,14 +331,24 @@ static void run_pending(plumb_node *n)
 
 /* ---- periodic ------------------------------------------------------------ */
 
+static uint32_t sat24(uint32_t v) { return v > EKF_COUNT_MAX ? EKF_COUNT_MAX : v; }
+
 static void send_status(plumb_node *n)
 {
     const plumb_app_counters *a = &n->app->cnt;
     const hal_counters *h = &n->cnt.hal;
     struct plumb_can_status_t s = {.page = n->status_page};
+    plumb_ekf_health eh = {0};
+    const int ekf = n->status_page == 0 || n->status_page >= 12u
+                        ? plumb_app_ekf_health(n->app, &eh) == 0
+                        : 0;
     switch (n->status_page) {
     case 0:
-        /* flags over the last cycle of pages (about 1 s) */
+        /* a divergence since the previous page 0 (the count restarts with
+         * every new ekf: any change then, as long as it is not 0) */
+        s.diverged = ekf && eh.divergences != n->last_divergences && eh.divergences > 0;
+        n->last_divergences = ekf ? eh.divergences : 0;
+        /* flags over the last cycle of pages (about 1.4 s) */
         n->cnt.stale = h->samples_late != n->last_late;
         n->cnt.sensor_missing = h->samples_late != n->last_late && a->processed == n->last_processed;
         n->last_late = h->samples_late;
@@ -361,12 +379,20 @@ static void send_status(plumb_node *n)
     case 8: s.isr_cycles_max = h->isr_max; break;
     case 9: s.samples_bad = h->samples_bad; break;
     case 10: s.link_dropped = h->link_dropped; break;
-    default: s.rx_overruns = h->rx_overruns; break;
+    case 11: s.rx_overruns = h->rx_overruns; break;
+    case 12:
+        s.ekf_nis = ekf ? eh.nis : NAN;
+        s.ekf_steps = ekf ? sat24(eh.steps) : 0;
+        break;
+    default:
+        s.ekf_w_hz = ekf ? (float)((double)eh.w / TWO_PI) : NAN;
+        s.ekf_divergences = ekf ? sat24(eh.divergences) : 0;
+        break;
     }
     plumb_can_frame f = {.id = plumb_proto_id(PLUMB_ID_STATUS, n->node)};
     f.dlc = (uint8_t)plumb_can_status_pack(f.data, &s, sizeof f.data);
     plumb_node_send(n, &f);
-    n->status_page = (uint8_t)((n->status_page + 1u) % STATUS_PAGES);
+    n->status_page = (uint8_t)((n->status_page + 1u) % PLUMB_NODE_STATUS_PAGES);
 }
 
 static void send_heartbeat(plumb_node *n, uint32_t now_ms)

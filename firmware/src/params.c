@@ -7,7 +7,8 @@
 
 static const char *const names[PLUMB_P_COUNT] = {
     "estimator", "omega_hz", "sigma", "window", "xi", "equilibrium", "kf_form",
-    "q_r", "q_v", "mu", "scale", "null", "lsb_rad", "telemetry_divider"};
+    "q_r", "q_v", "mu", "scale", "null", "lsb_rad", "telemetry_divider", "q_w",
+    "step_threshold"};
 
 void plumb_params_default(plumb_params *p)
 {
@@ -26,6 +27,8 @@ void plumb_params_default(plumb_params *p)
     v[PLUMB_P_NULL] = 0.0;
     v[PLUMB_P_LSB_RAD] = 1e-8;
     v[PLUMB_P_TELEMETRY_DIVIDER] = 1;
+    v[PLUMB_P_Q_W] = -1.0;
+    v[PLUMB_P_STEP_THRESHOLD] = -1.0;
 }
 
 const char *plumb_param_name(unsigned index)
@@ -55,6 +58,8 @@ plumb_status plumb_param_check(unsigned index, double v)
     case PLUMB_P_NULL: ok = 1; break;
     case PLUMB_P_LSB_RAD: ok = v > 0.0; break;
     case PLUMB_P_TELEMETRY_DIVIDER: ok = whole(v, 1, 65535); break;
+    case PLUMB_P_Q_W:
+    case PLUMB_P_STEP_THRESHOLD: ok = v >= 0.0 || v == -1.0; break;
     case PLUMB_P_COUNT: break;
     }
     return ok ? PLUMB_OK : PLUMB_ERR_VALUE;
@@ -63,16 +68,24 @@ plumb_status plumb_param_check(unsigned index, double v)
 int plumb_param_redesigns(unsigned index)
 {
     /* lsb_rad too: the fixed-point estimators' constants are in codes */
-    return (index >= PLUMB_P_OMEGA_HZ && index <= PLUMB_P_MU) || index == PLUMB_P_LSB_RAD;
+    return (index >= PLUMB_P_OMEGA_HZ && index <= PLUMB_P_MU) || index == PLUMB_P_LSB_RAD ||
+           index == PLUMB_P_Q_W || index == PLUMB_P_STEP_THRESHOLD;
+}
+
+uint32_t plumb_params_period(const plumb_params *p, double dt_s)
+{
+    const double f = p->v[PLUMB_P_OMEGA_HZ];
+    double k = (f > 0.0 && dt_s > 0.0) ? floor(1.0 / (f * dt_s) + 0.5) : 4.0;
+    if (!(k >= 4.0)) k = 4.0; /* also NaN */
+    if (k > (double)(UINT32_MAX / 16u)) k = (double)(UINT32_MAX / 16u);
+    return (uint32_t)k;
 }
 
 uint32_t plumb_params_window(const plumb_params *p, double dt_s)
 {
     double k = p->v[PLUMB_P_WINDOW];
     if (k == 0.0) {
-        const double f = p->v[PLUMB_P_OMEGA_HZ];
-        k = (f > 0.0 && dt_s > 0.0) ? floor(1.0 / (f * dt_s) + 0.5) : 4.0;
-        if (!(k >= 4.0)) k = 4.0;
+        k = (double)plumb_params_period(p, dt_s);
         if (k > PLUMB_MAX_WINDOW) k = PLUMB_MAX_WINDOW;
     }
     return (uint32_t)k;
@@ -92,7 +105,9 @@ void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
     const plumb_kf_form form = v[PLUMB_P_KF_FORM] == 2.0 ? PLUMB_KF_FORM_ODE
                                                          : PLUMB_KF_FORM_QUADRATURE;
     cfg->estimator = (plumb_estimator_id)(int)v[PLUMB_P_ESTIMATOR];
-    plumb_kf_config_default(&cfg->kf, &m, form, sigma, k);
+    /* the field choice: a memory of 16 periods, whatever the window */
+    const uint32_t memory = PLUMB_PARAMS_KF_MEMORY_PERIODS * plumb_params_period(p, dt_s);
+    plumb_kf_config_default(&cfg->kf, &m, form, sigma, memory);
     if (v[PLUMB_P_Q_R] >= 0.0) cfg->kf.q[0] = v[PLUMB_P_Q_R];
     if (v[PLUMB_P_Q_V] >= 0.0) {
         const double w1 = plumb_model_validate(&m) == PLUMB_OK ? plumb_model_w1(&m) : 1.0;
@@ -103,6 +118,12 @@ void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
     cfg->lsq.window = k;
     plumb_adaline_config_default(&cfg->adaline, &m, k, sigma);
     cfg->adaline.mu = v[PLUMB_P_MU];
+    plumb_ekf_config_default(&cfg->ekf, &m, sigma);
+    if (v[PLUMB_P_Q_W] >= 0.0) {
+        const double sd = v[PLUMB_P_Q_W] * m.omega_rad_s; /* relative sd -> rad/s */
+        cfg->ekf.q_w = sd * sd;
+    }
+    if (v[PLUMB_P_STEP_THRESHOLD] >= 0.0) cfg->ekf.step_threshold = v[PLUMB_P_STEP_THRESHOLD];
     cfg->scale_mps2_per_rad = v[PLUMB_P_SCALE];
     cfg->null_rad = v[PLUMB_P_NULL];
     cfg->lsb_rad = v[PLUMB_P_LSB_RAD];

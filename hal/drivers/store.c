@@ -160,8 +160,9 @@ int store_save_start(store *s, const void *data, uint32_t len)
         return -1;
     }
     const uint32_t pw = payload_words(len);
-    if (pw > 0u) s->cfg.buf[pw - 1u] = 0u; /* zero padding */
-    memcpy(s->cfg.buf, data, len);
+    /* the payload may already be in the copy buffer (encoded there in place) */
+    if (len > 0u && (const void *)s->cfg.buf != data) memcpy(s->cfg.buf, data, len);
+    for (uint32_t i = len; i < pw * 4u; i++) ((uint8_t *)s->cfg.buf)[i] = 0u; /* zero padding */
     s->len = len;
     s->seq = s->newest >= 0 ? s->newest_seq + 1u : 1u;
     s->target = s->newest == 0 ? 1u : 0u; /* never the slot holding the newest record */

@@ -2,9 +2,11 @@
  * Two-slot configuration store over a flash device (target independent,
  * compiled for the board and for the host tests).
  *
- * Medium: two erase sectors of a NOR flash (on the board: internal flash
- * sectors 1 and 2, 16 KiB each at 0x08004000 and 0x08008000), one record
- * per slot. Record layout, in 32-bit little-endian words from the start of
+ * Medium: two erase sectors of a NOR flash, one record per slot; one store
+ * per stored object (on the board, flash_layout.h: the configuration in
+ * sectors 1 and 2, 16 KiB each at 0x08004000 and 0x08008000; the trained
+ * ADALINE weights in sectors 10 and 11, 128 KiB each at 0x080C0000 and
+ * 0x080E0000). Record layout, in 32-bit little-endian words from the start of
  * the slot:
  *
  *   word 0        magic    STORE_MAGIC ("PLCF")
@@ -142,7 +144,8 @@ uint32_t store_crc32(uint32_t crc, const void *data, uint32_t len);
  *  bounded by two slot sizes). 0, or -1 on a bad configuration. */
 int store_open(store *s, const store_config *cfg);
 
-/** Begin a save of `len` bytes (copied): 0, or -1 (busy, too large). */
+/** Begin a save of `len` bytes (copied; `data` may be cfg.buf itself, filled
+ *  in place by the caller: then nothing is copied): 0, or -1 (busy, too large). */
 int store_save_start(store *s, const void *data, uint32_t len);
 
 /** Advance the running save by at most cfg.ops_per_poll device calls:

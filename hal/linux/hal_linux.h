@@ -25,6 +25,10 @@ void hal_linux_isr_busy_hook(void (*hook)(int on));
 
 /** File for SAVE_CONFIG / LOAD_CONFIG ("" or NULL: none, commands fail). */
 void hal_linux_config_path(const char *path);
+/** File for the trained weights image (hal_weights_*; "" or NULL: none,
+ *  capacity 0). Written atomically (temporary file, fsync, rename, fsync of
+ *  the directory); read at boot by the node. */
+void hal_linux_weights_path(const char *path);
 /** Where hal_can_send goes (the SocketCAN writer); NULL: the test outbox. */
 void hal_linux_can_set_sender(int (*send)(const hal_can_frame *));
 /** Next frame from the test outbox: 1, or 0 when empty. */

@@ -1,9 +1,10 @@
 /*
- * Linux target: clock, ISR masking, configuration file, and the CAN
+ * Linux target: clock, ISR masking, configuration and weights files, and the CAN
  * transmit hook. Without a bus (hal_linux_can_set_sender not called) frames
  * go to an in-memory outbox that tests read with hal_linux_can_take().
  */
 #include <errno.h>
+#include <fcntl.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <string.h>
@@ -32,7 +33,39 @@ static pthread_mutex_t isr_mutex = PTHREAD_MUTEX_INITIALIZER;
 void hal_isr_lock(void) { pthread_mutex_lock(&isr_mutex); }
 void hal_isr_unlock(void) { pthread_mutex_unlock(&isr_mutex); }
 
-/* ---- configuration file ---- */
+/* ---- configuration and weights files ---- */
+
+/* Write `len` bytes to `path` atomically: a temporary file beside it,
+ * fsync, rename over the old one, fsync of the directory (so the rename
+ * itself survives a power cut). A crash at any point leaves the old file
+ * or the new one, never a mix. 0, or -1 (the old file is untouched). */
+static int atomic_write(const char *path, const void *data, uint32_t len)
+{
+    char tmp[4200];
+    if ((size_t)snprintf(tmp, sizeof tmp, "%s.tmp", path) >= sizeof tmp) return -1;
+    FILE *f = fopen(tmp, "wb");
+    if (f == NULL) return -1;
+    int ok = fwrite(data, 1, len, f) == len;
+    ok = fflush(f) == 0 && ok;
+    ok = fsync(fileno(f)) == 0 && ok;
+    if (fclose(f) != 0 || !ok || rename(tmp, path) != 0) {
+        unlink(tmp);
+        return -1;
+    }
+    char dir[4200];
+    snprintf(dir, sizeof dir, "%s", path);
+    char *slash = strrchr(dir, '/');
+    if (slash == NULL) snprintf(dir, sizeof dir, ".");
+    else if (slash == dir) slash[1] = '\0';
+    else *slash = '\0';
+    const int fd = open(dir, O_RDONLY | O_DIRECTORY);
+    if (fd >= 0) {
+        (void)fsync(fd); /* best effort: the data is in place either way */
+        close(fd);
+    }
+    return 0;
+}
+
 static char config_path[4096];
 
 void hal_linux_config_path(const char *path)
@@ -40,29 +73,13 @@ void hal_linux_config_path(const char *path)
     snprintf(config_path, sizeof config_path, "%s", path ? path : "");
 }
 
-/* Written at once, atomically (temporary file, fsync, rename): the answer
- * waits for the next hal_config_poll. */
+/* Written at once, atomically: the answer waits for the next hal_config_poll. */
 static int save_result = -2; /* -2: no save started */
 
 int hal_config_save_start(const void *data, uint32_t len)
 {
     if (config_path[0] == '\0' || save_result != -2) return -1;
-    char tmp[4200];
-    snprintf(tmp, sizeof tmp, "%s.tmp", config_path);
-    FILE *f = fopen(tmp, "wb");
-    if (f == NULL) {
-        save_result = -1;
-        return 0;
-    }
-    int ok = fwrite(data, 1, len, f) == len;
-    ok = fflush(f) == 0 && ok;
-    ok = fsync(fileno(f)) == 0 && ok;
-    if (fclose(f) != 0 || !ok || rename(tmp, config_path) != 0) {
-        unlink(tmp);
-        save_result = -1;
-    } else {
-        save_result = 0;
-    }
+    save_result = atomic_write(config_path, data, len);
     return 0;
 }
 
@@ -81,6 +98,48 @@ int hal_config_load(void *data, uint32_t len)
     const int ok = fread(data, 1, len, f) == len;
     fclose(f);
     return ok ? 0 : -1;
+}
+
+/* The weights image: its own file, the same atomic write. The capacity
+ * covers any window the estimators allow (K <= 2^16). */
+#define WEIGHTS_CAPACITY (128u + 12u * 65536u)
+static char weights_path[4096];
+static uint32_t weights_buf[WEIGHTS_CAPACITY / 4u];
+static int weights_result = -2; /* -2: no save started */
+
+void hal_linux_weights_path(const char *path)
+{
+    snprintf(weights_path, sizeof weights_path, "%s", path ? path : "");
+}
+
+uint32_t hal_weights_capacity(void) { return weights_path[0] == '\0' ? 0u : WEIGHTS_CAPACITY; }
+
+void *hal_weights_buffer(void) { return weights_path[0] == '\0' ? NULL : weights_buf; }
+
+int hal_weights_save_start(const void *data, uint32_t len)
+{
+    if (weights_path[0] == '\0' || weights_result != -2 || len > WEIGHTS_CAPACITY) return -1;
+    weights_result = atomic_write(weights_path, data, len);
+    return 0;
+}
+
+int hal_weights_poll(void)
+{
+    const int r = weights_result == -2 ? -1 : weights_result;
+    weights_result = -2;
+    return r;
+}
+
+int32_t hal_weights_load(void *data, uint32_t cap)
+{
+    if (weights_path[0] == '\0' || weights_result != -2) return -1;
+    FILE *f = fopen(weights_path, "rb");
+    if (f == NULL) return -1;
+    const size_t n = fread(data, 1, cap, f);
+    const int more = fgetc(f) != EOF; /* longer than cap: refused */
+    const int err = ferror(f);
+    fclose(f);
+    return more || err || n > (size_t)INT32_MAX ? -1 : (int32_t)n;
 }
 
 /* ---- counters, reset cause ---- */

@@ -1,9 +1,13 @@
 /* STM32F405/407: 1 MiB flash in one bank, 128 KiB SRAM (+64 KiB CCM, data only).
  *
  * Flash sectors (RM0090 table 5): 0-3 16 KiB, 4 64 KiB, 5-11 128 KiB.
- *   sector 0      0x08000000  vector table + startup (Reset_Handler, faults)
- *   sectors 1, 2  0x08004000  the two configuration slots (hal/stm32f4/flash.c)
- *   sectors 3..   0x0800C000  code, constants, and the load images of .ramfunc and .data
+ *   sector 0        0x08000000  vector table + startup (Reset_Handler, faults)
+ *   sectors 1, 2    0x08004000  the two configuration slots (hal/stm32f4/flash.c)
+ *   sectors 3..9    0x0800C000  code, constants, and the load images of .ramfunc and .data
+ *   sectors 10, 11  0x080C0000  the two slots of the trained ADALINE weights
+ * (hal/drivers/flash_layout.h; the FLASH region ends where the weights
+ * begin, so no image can ever overlap them, and flashing an image leaves
+ * them alone.)
  *
  * One bank: while a sector is erased or a word programmed, every flash read
  * stalls. So everything that must keep running meanwhile is linked into
@@ -19,7 +23,8 @@ MEMORY
 {
   VECTORS (rx) : ORIGIN = 0x08000000, LENGTH = 16K
   CONFIG (r)   : ORIGIN = 0x08004000, LENGTH = 32K
-  FLASH (rx)   : ORIGIN = 0x0800C000, LENGTH = 976K
+  FLASH (rx)   : ORIGIN = 0x0800C000, LENGTH = 720K
+  WEIGHTS (r)  : ORIGIN = 0x080C0000, LENGTH = 256K
   RAM (rwx)    : ORIGIN = 0x20000000, LENGTH = 128K
   CCM (rw)     : ORIGIN = 0x10000000, LENGTH = 64K
 }
@@ -29,6 +34,8 @@ __config_start = ORIGIN(CONFIG);
 __config_size = LENGTH(CONFIG);
 __config_slot0 = ORIGIN(CONFIG);
 __config_slot1 = ORIGIN(CONFIG) + 16K;
+__weights_slot0 = ORIGIN(WEIGHTS);
+__weights_slot1 = ORIGIN(WEIGHTS) + 128K;
 _min_stack = 4K;
 PROVIDE(end = _ebss);
 
@@ -48,6 +55,7 @@ SECTIONS
     *libplumb_estimators.a:*_f32.c.obj(.text .text.* .rodata .rodata.*)
     *libplumb_estimators.a:*_q31.c.obj(.text .text.* .rodata .rodata.*)
     *libplumb_estimators.a:osc.c.obj(.text .text.* .rodata .rodata.*)
+    *libplumb_estimators.a:ekf_core.c.obj(.text .text.* .rodata .rodata.*)
     *libplumb_estimators.a:fixed.c.obj(.text .text.* .rodata .rodata.*)
     *libplumb_estimators.a:spsc.c.obj(.text .text.* .rodata .rodata.*)
     *libplumb_estimators.a:types.c.obj(.text .text.* .rodata .rodata.*)

@@ -22,12 +22,14 @@
 #define EXIT_USAGE 2
 #define EXIT_INPUT 3
 #define EXIT_OUTPUT 4
+#define TWO_PI 6.283185307179586476925286766559
 
 static const char offline_usage[] =
     "usage: plumb-hostsim offline --input REC.csv --output EST.csv\n"
     "           --estimator E --omega-hz F --sigma S\n"
     "           [--window K] [--xi X] [--kf-form 1|2] [--equilibrium stable|unstable]\n"
     "           [--q-r QR --q-v QV] [--x0 R,X2,X3] [--p0 PR,P2,P3]\n"
+           "           [--q-w R] [--step-threshold T]\n"
     "           [--mu M] [--eps E] [--tol T] [--hold N] [--train]\n"
     "           [--scale S --null A0] [--rate-hz R] [--stats]\n"
     "\n"
@@ -51,7 +53,12 @@ static const char offline_usage[] =
     "                      quantise it themselves, with the lsb_rad parameter)\n"
     "  --rate-hz R         take dt = 1/R exactly (as the board does) instead of the\n"
     "                      file's mean t_s spacing, which must agree within 1e-6\n"
-    "  --stats             print throughput (samples/s) to stderr\n"
+    "  --stats             print throughput (samples/s) to stderr, and per estimator:\n"
+    "                      adaline: NLMS updates, stopping rule; ekf, ekf-q31 one line\n"
+    "                      '  ekf: steps N divergences N w_hz F sd_w_hz F nis F\n"
+    "                      acquired 0|1' (step alarms, divergence resets, w/(2 pi)\n"
+    "                      and its sd, the mean NIS, alpha_r re-opened after w\n"
+    "                      converged), at the end of the recording\n"
     "\n"
     "Exit: 0 done, 2 usage error, 3 bad input file, 4 cannot write output.\n"
     "Example:\n"
@@ -235,13 +242,19 @@ int hostsim_offline(int argc, char **argv)
                 "  output write:   %.6f s, %.0f rows/s\n",
                 rec.n, plumb_estimator_name(id), k, t_proc, (double)rec.n / t_proc, t_write,
                 (double)rec.n / t_write);
-        const plumb_est_any *e = &app.active->est;
-        if (id == PLUMB_ESTIMATOR_ADALINE)
-            fprintf(stderr, "  adaline: %u NLMS updates, stopping rule %s\n",
-                    e->adaline.updates, e->adaline.trained ? "met" : "not met");
-        if (id == PLUMB_ESTIMATOR_ADALINE_Q31)
-            fprintf(stderr, "  adaline-q31: %u NLMS updates, stopping rule %s\n",
-                    e->adaline_q31.updates, e->adaline_q31.trained ? "met" : "not met");
+        /* per-estimator lines from the app's accessors (no estimator ids here) */
+        const char *name = plumb_estimator_name(id);
+        uint32_t updates;
+        int trained;
+        if (plumb_app_adaline_info(&app, &updates, &trained) == 0)
+            fprintf(stderr, "  %s: %u NLMS updates, stopping rule %s\n", name, updates,
+                    trained ? "met" : "not met");
+        plumb_ekf_health h;
+        if (plumb_app_ekf_health(&app, &h) == 0) /* one line; the benchmark parses it */
+            fprintf(stderr, "  %s: steps %u divergences %u w_hz %.9g sd_w_hz %.9g nis %.9g "
+                            "acquired %d\n",
+                    name, h.steps, h.divergences, (double)h.w / TWO_PI, (double)h.sd_w / TWO_PI,
+                    (double)h.nis, h.acquired ? 1 : 0);
     }
     free(out);
     recording_free(&rec);

@@ -7,10 +7,13 @@
 #include <stdlib.h>
 #include <string.h>
 
+#define STR_(x) #x
+#define STR(x) STR_(x)
+
 const char est_opts_help[] =
     "Model:\n"
-    "  --estimator E       kf, lsq, adaline (float32) or kf-q31, lsq-q31,\n"
-    "                      adaline-q31 (fixed point, on ADC codes) (required)\n"
+    "  --estimator E       kf, lsq, adaline, ekf (float32) or kf-q31, lsq-q31,\n"
+    "                      adaline-q31, ekf-q31 (fixed point, on ADC codes) (required)\n"
     "  --omega-hz F        natural frequency w/(2 pi), Hz (required)\n"
     "  --sigma S           angle-sensor noise RMS sigma_0, rad (required)\n"
     "  --xi X              damping rate, 1/s (default 0)\n"
@@ -21,11 +24,22 @@ const char est_opts_help[] =
     "  --kf-form 1|2       1 quadrature (default), 2 second-order ODE\n"
     "  --q-r QR            process noise of alpha_r, rad^2 per sample\n"
     "  --q-v QV            process noise of the oscillation, rad^2 per sample\n"
-    "                      (default both: sigma^2 (2/K)^2, a memory of ~K samples;\n"
-    "                      0 is the source method's Q = 0)\n"
+    "                      (default both: sigma^2 (2/M)^2, a memory of M = 16\n"
+    "                      periods of w; 0 is the source method's Q = 0)\n"
     "  --x0 R,X2,X3        initial state (default 0,0,0)\n"
     "  --p0 PR,P2,P3       initial covariance diagonal, rad^2 (default and largest:\n"
     "                      (100 sigma)^2 each; form 2: P3 in (rad/s)^2, times w^2)\n"
+    "Extended Kalman filter (ekf, ekf-q31: tracks w; the defaults are the\n"
+    "field configuration, from --omega-hz, --sigma and --xi alone):\n"
+    "  --q-w R             random walk of w per sample, as a relative sd: the\n"
+    "                      per-sample variance of w is (R w)^2 (default "
+    STR(PLUMB_EKF_QW_FRAC) ";\n"
+    "                      more follows a drifting w, less settles better after\n"
+    "                      large start-up amplitudes and with damping)\n"
+    "  --step-threshold T  step detector of alpha_r: alarm when a sum of\n"
+    "                      normalised innovations over 1..16 periods exceeds T sd\n"
+    "                      (default 5.5; 0 turns the detector off; lower detects\n"
+    "                      smaller steps sooner, with more false alarms)\n"
     "ADALINE:\n"
     "  --mu M              NLMS step, 0 < M < 2 (default 0.02)\n"
     "  --eps E             NLMS regulariser, rad^2 (default K sigma^2 1e-3)\n"
@@ -73,7 +87,7 @@ void est_opts_init(est_opts *o)
 {
     memset(o, 0, sizeof *o);
     o->omega_hz = o->sigma = o->qr = o->qv = o->mu = o->eps = o->tol = NAN;
-    o->hold = o->window = o->lsb = NAN;
+    o->hold = o->window = o->lsb = o->qw = o->step_threshold = NAN;
     o->scale = 1.0;
     o->form = 1;
     o->eq = PLUMB_EQ_STABLE;
@@ -119,6 +133,8 @@ int est_opts_parse(est_opts *o, int c, const char *arg, const char *optname, con
     case 16: dst = &o->scale; break;
     case 17: dst = &o->null_rad; break;
     case 18: dst = &o->lsb; break;
+    case 19: dst = &o->qw; break;
+    case 20: dst = &o->step_threshold; break;
     default: return hostsim_usage_error(cmd, "unknown option '%s'", optname);
     }
     if (!hostsim_parse_double(arg, dst))
@@ -130,14 +146,24 @@ int est_opts_check(const est_opts *o, const char *cmd, plumb_estimator_id *id)
 {
     if (o->estimator == NULL) return hostsim_usage_error(cmd, "%s", "--estimator is required");
     const int e = plumb_estimator_from_name(o->estimator);
-    if (e < 0)
-        return hostsim_usage_error(cmd, "--estimator must be kf, lsq, adaline, kf-q31, lsq-q31 or "
-                                        "adaline-q31, not '%s'", o->estimator);
+    if (e < 0) {
+        char names[256] = "";
+        for (int i = 0; i < PLUMB_ESTIMATOR_COUNT; i++) { /* from the estimator table */
+            const size_t n = strlen(names);
+            const char *sep = i == 0 ? "" : i + 1 < PLUMB_ESTIMATOR_COUNT ? ", " : " or ";
+            snprintf(names + n, sizeof names - n, "%s%s", sep,
+                     plumb_estimator_name((plumb_estimator_id)i));
+        }
+        return hostsim_usage_error(cmd, "--estimator must be %s, not '%s'", names, o->estimator);
+    }
     *id = (plumb_estimator_id)e;
     if (isnan(o->omega_hz)) return hostsim_usage_error(cmd, "%s", "--omega-hz is required");
     if (isnan(o->sigma)) return hostsim_usage_error(cmd, "%s", "--sigma is required");
     if (isnan(o->qr) != isnan(o->qv)) return hostsim_usage_error(cmd, "%s", "--q-r and --q-v go together");
     if (!isnan(o->lsb) && !(o->lsb > 0.0)) return hostsim_usage_error(cmd, "%s", "--lsb-rad must be > 0");
+    if (!isnan(o->qw) && !(o->qw >= 0.0)) return hostsim_usage_error(cmd, "%s", "--q-w must be >= 0");
+    if (!isnan(o->step_threshold) && !(o->step_threshold >= 0.0))
+        return hostsim_usage_error(cmd, "%s", "--step-threshold must be >= 0 (0: no detector)");
     if (o->train && !plumb_estimator_is_adaline(*id))
         return hostsim_usage_error(cmd, "%s", "--train applies to --estimator adaline or adaline-q31 only");
     if (!isnan(o->window) && (o->window != floor(o->window) || o->window < 1 || o->window > 1e9))
@@ -166,6 +192,8 @@ void est_opts_params(const est_opts *o, plumb_estimator_id id, plumb_params *p)
     v[PLUMB_P_SCALE] = o->scale;
     v[PLUMB_P_NULL] = o->null_rad;
     if (!isnan(o->lsb)) v[PLUMB_P_LSB_RAD] = o->lsb;
+    if (!isnan(o->qw)) v[PLUMB_P_Q_W] = o->qw;
+    if (!isnan(o->step_threshold)) v[PLUMB_P_STEP_THRESHOLD] = o->step_threshold;
 }
 
 int est_opts_has_extras(const est_opts *o)

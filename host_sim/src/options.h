@@ -9,6 +9,7 @@
 typedef struct {
     const char *estimator;
     double omega_hz, sigma, xi, qr, qv, mu, eps, tol, scale, null_rad, hold, window, lsb;
+    double qw, step_threshold; /* ekf; NAN: the default */
     double x0[3], p0[3];
     int form, train, have_x0, have_p0;
     plumb_equilibrium eq;
@@ -38,6 +39,8 @@ enum { EST_OPT_FIRST = 300 };
     {"scale", required_argument, 0, EST_OPT_FIRST + 16},                                   \
     {"null", required_argument, 0, EST_OPT_FIRST + 17},                                    \
     {"lsb-rad", required_argument, 0, EST_OPT_FIRST + 18},                                 \
+    {"q-w", required_argument, 0, EST_OPT_FIRST + 19},                                     \
+    {"step-threshold", required_argument, 0, EST_OPT_FIRST + 20},                          \
     {0, 0, 0, 0}
 
 /* Help text of the estimator options. */

@@ -400,7 +400,7 @@ int hostsim_run(int argc, char **argv)
         pthread_join(timer, NULL);
     }
     /* the last status: counters as they end */
-    for (int p = 0; p < 12; p++) {
+    for (unsigned p = 0; p < PLUMB_NODE_STATUS_PAGES; p++) {
         node.next_status_ms = 0;
         plumb_node_poll(&node, hal_millis());
     }

@@ -2,7 +2,8 @@
  * plumb-isr-bench.elf: the whole-ISR rows (isr_bench.h's hook). For every
  * estimator row of isr_bench_main.c (same names, same K = 64, 256, 512 and
  * PLUMB_MAX_WINDOW when larger, same model: 1 kHz, 10 Hz, sigma_0 1e-5 rad,
- * lsb 1e-8 rad, Kalman memory = K, ADALINE hold = infinity) a static
+ * lsb 1e-8 rad, Kalman memory = K, ADALINE hold = infinity, the ekf's field
+ * configuration) a static
  * plumb_app is configured through the user parameters (plumb_params_default,
  * plumb_params_to_config, as the CAN handler does), its window filled (or
  * the Kalman gains run to their fixed point for the +steady rows), then
@@ -67,30 +68,49 @@ static void drain(void)
     while (plumb_app_pop(&app, &r) == 0) {}
 }
 
+/* A row: an estimator (its name from the app's table, plumb_estimator_name)
+ * and a variant: "+train" (an ADALINE training on every call) or "+steady"
+ * (a Kalman filter timed once its gains are steady: `steady` says when). */
 typedef struct {
-    const char *name;
     plumb_estimator_id id;
-    int train, steady;
+    const char *variant;
+    int train;
+    int (*steady)(const plumb_est_any *e);
 } app_row;
 
+static int kf_steady(const plumb_est_any *e) { return (int)(e->kf.steady >> 31); }
+static int kf_q31_steady(const plumb_est_any *e) { return (int)(e->kf_q31.steady >> 31); }
+
 static const app_row rows[] = {
-    {"kf", PLUMB_ESTIMATOR_KF, 0, 0},
-    {"kf+steady", PLUMB_ESTIMATOR_KF, 0, 1},
-    {"lsq", PLUMB_ESTIMATOR_LSQ, 0, 0},
-    {"adaline", PLUMB_ESTIMATOR_ADALINE, 0, 0},
-    {"adaline+train", PLUMB_ESTIMATOR_ADALINE, 1, 0},
-    {"kf-q31", PLUMB_ESTIMATOR_KF_Q31, 0, 0},
-    {"kf-q31+steady", PLUMB_ESTIMATOR_KF_Q31, 0, 1},
-    {"lsq-q31", PLUMB_ESTIMATOR_LSQ_Q31, 0, 0},
-    {"adaline-q31", PLUMB_ESTIMATOR_ADALINE_Q31, 0, 0},
-    {"adaline-q31+train", PLUMB_ESTIMATOR_ADALINE_Q31, 1, 0},
+    {PLUMB_ESTIMATOR_KF, "", 0, NULL},
+    {PLUMB_ESTIMATOR_KF, "+steady", 0, kf_steady},
+    {PLUMB_ESTIMATOR_LSQ, "", 0, NULL},
+    {PLUMB_ESTIMATOR_ADALINE, "", 0, NULL},
+    {PLUMB_ESTIMATOR_ADALINE, "+train", 1, NULL},
+    {PLUMB_ESTIMATOR_EKF, "", 0, NULL},
+    {PLUMB_ESTIMATOR_KF_Q31, "", 0, NULL},
+    {PLUMB_ESTIMATOR_KF_Q31, "+steady", 0, kf_q31_steady},
+    {PLUMB_ESTIMATOR_LSQ_Q31, "", 0, NULL},
+    {PLUMB_ESTIMATOR_ADALINE_Q31, "", 0, NULL},
+    {PLUMB_ESTIMATOR_ADALINE_Q31, "+train", 1, NULL},
+    {PLUMB_ESTIMATOR_EKF_Q31, "", 0, NULL},
 };
 
-static int kf_steady(void)
+/* "kf+steady", "ekf-q31", ...: the estimator rows' names */
+static const char *row_name(const app_row *r)
 {
-    const plumb_app_slot *s = atomic_load(&app.active);
-    const uint32_t st = s->id == PLUMB_ESTIMATOR_KF ? s->est.kf.steady : s->est.kf_q31.steady;
-    return (int)(st >> 31);
+    static char buf[32];
+    const char *n = plumb_estimator_name(r->id);
+    const size_t a = strlen(n), b = strlen(r->variant);
+    if (a + b >= sizeof buf) return n;
+    memcpy(buf, n, a);
+    memcpy(buf + a, r->variant, b + 1u);
+    return buf;
+}
+
+static int kf_steady_now(const app_row *r)
+{
+    return r->steady(&atomic_load(&app.active)->est);
 }
 
 /* Configure the app for the row and bring it to its steady state; returns
@@ -103,6 +123,9 @@ static uint32_t setup(const app_row *r, uint32_t k, const char **why)
     p.v[PLUMB_P_ESTIMATOR] = (double)r->id;
     p.v[PLUMB_P_OMEGA_HZ] = 10.0;
     p.v[PLUMB_P_WINDOW] = (double)k;
+    /* Kalman memory K as in the estimator rows (the default is 16 periods) */
+    const double sigma = p.v[PLUMB_P_SIGMA], m = 2.0 / (double)k;
+    p.v[PLUMB_P_Q_R] = p.v[PLUMB_P_Q_V] = sigma * sigma * m * m;
     plumb_app_config cfg;
     plumb_params_to_config(&p, 1.0 / RATE_HZ, 0.0, &cfg);
     cfg.adaline.hold = 0xFFFFFFFFu; /* never stop: every +train call trains */
@@ -112,12 +135,12 @@ static uint32_t setup(const app_row *r, uint32_t k, const char **why)
         return 0;
     }
     uint32_t n = 0;
-    if (r->steady) {
-        for (; n < 400000u && !kf_steady(); n++) {
+    if (r->steady != NULL) {
+        for (; n < 400000u && !kf_steady_now(r); n++) {
             process(n);
             drain();
         }
-        if (!kf_steady()) *why = "gains not steady within 400000 samples";
+        if (!kf_steady_now(r)) *why = "gains not steady within 400000 samples";
         return n;
     }
     /* fill the window (plus a few): the steady state, not the start-up */
@@ -164,7 +187,7 @@ void isr_bench_app_rows(void)
             const char *why;
             const uint32_t first = setup(r, k, &why);
             if (why != NULL) {
-                bench_printf("BENCH skip isr:%s %lu %s\n", r->name, (unsigned long)k, why);
+                bench_printf("BENCH skip isr:%s %lu %s\n", row_name(r), (unsigned long)k, why);
                 continue;
             }
             const uint32_t n = 2u * k > 256u ? 2u * k : 256u;
@@ -176,14 +199,15 @@ void isr_bench_app_rows(void)
                 c1.targets_used - c0.targets_used != (r->train ? n : 0u)) {
                 bench_printf("BENCH skip isr:%s %lu counters: queue_full %lu nonfinite %lu "
                              "targets used %lu dropped %lu\n",
-                             r->name, (unsigned long)k,
+                             row_name(r), (unsigned long)k,
                              (unsigned long)(c1.queue_full - c0.queue_full),
                              (unsigned long)(c1.nonfinite - c0.nonfinite),
                              (unsigned long)(c1.targets_used - c0.targets_used),
                              (unsigned long)(c1.targets_dropped - c0.targets_dropped));
                 continue;
             }
-            bench_print_isr(r->name, (plumb_cost_est)r->id, k, r->train, &st);
+            /* the cost model's ids are the estimator ids (cost.h) */
+            bench_print_isr(row_name(r), (plumb_cost_est)r->id, k, r->train, &st);
         }
     }
 }

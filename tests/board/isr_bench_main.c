@@ -13,15 +13,19 @@
  *
  * Rows: kf (covariance updating, from the start), kf+steady (after the
  * gains reached their fixed point), lsq, adaline (frozen), adaline+train,
+ * ekf (after K + 8 samples: the acquisition, then its block-end step tests),
  * and the q31 of each, at K = 64, 256, 512 and PLUMB_MAX_WINDOW (when
- * larger). A row times N = max(2 K, 256) consecutive calls (at least two
+ * larger; the Kalman filters have no window: K only moves where the timed
+ * calls start). Each row is one entry of `kinds` (its instance's init, its
+ * call, its hooks): no code here depends on the kind of estimator. A row times N = max(2 K, 256) consecutive calls (at least two
  * windows: two rebases of the window energy, every slot of the delay
  * line) after the window is full, or after the Kalman gains are steady for
  * the +steady rows; ADALINE rows with +train train on every call (hold =
  * infinity, targets off the input so the error never vanishes). The
  * estimators are the bench's own static instances (one at a time, in a
  * union), configured as the board's defaults are: 1 kHz, a 10 Hz pendulum,
- * sigma_0 = 1e-5 rad, lsb 1e-8 rad, Kalman memory = K.
+ * sigma_0 = 1e-5 rad, lsb 1e-8 rad, Kalman memory = K, the ekf's field
+ * configuration (plumb_ekf_config_default).
  *
  * STEP_BOUND is the cost model's bound for the row (plumb_cost_step_cycles,
  * cost.h), CPIx100 its cycles per instruction: plumb-isr-bench fails when
@@ -34,6 +38,7 @@
 #include "nlms_check.h"
 #include "plumb/adaline.h"
 #include "plumb/cost.h"
+#include "plumb/ekf.h"
 #include "plumb/kf.h"
 #include "plumb/lsq.h"
 #include "regs.h"
@@ -125,6 +130,8 @@ static union {
     plumb_lsq_q31 lsqq;
     plumb_adaline_f32 ada;
     plumb_adaline_q31 adaq;
+    plumb_ekf_f32 ekf;
+    plumb_ekf_q31 ekfq;
 } u;
 static plumb_estimate est;
 static plumb_estimate_q31 estq;
@@ -142,25 +149,8 @@ static void call_adaq(void *c, uint32_t i)
 {
     plumb_adaline_q31_step(&u.adaq, bench_code(offset + i), c ? target_q : NULL, &estq);
 }
-
-typedef struct {
-    const char *name;
-    plumb_cost_est est;
-    int train, steady;
-} row_kind;
-
-static const row_kind kinds[] = {
-    {"kf", PLUMB_COST_KF, 0, 0},
-    {"kf+steady", PLUMB_COST_KF, 0, 1},
-    {"lsq", PLUMB_COST_LSQ, 0, 0},
-    {"adaline", PLUMB_COST_ADALINE, 0, 0},
-    {"adaline+train", PLUMB_COST_ADALINE, 1, 0},
-    {"kf-q31", PLUMB_COST_KF_Q31, 0, 0},
-    {"kf-q31+steady", PLUMB_COST_KF_Q31, 0, 1},
-    {"lsq-q31", PLUMB_COST_LSQ_Q31, 0, 0},
-    {"adaline-q31", PLUMB_COST_ADALINE_Q31, 0, 0},
-    {"adaline-q31+train", PLUMB_COST_ADALINE_Q31, 1, 0},
-};
+static void call_ekf(void *c, uint32_t i) { (void)c; plumb_ekf_f32_step(&u.ekf, bench_angle(offset + i), &est); }
+static void call_ekfq(void *c, uint32_t i) { (void)c; plumb_ekf_q31_step(&u.ekfq, bench_code(offset + i), &estq); }
 
 static plumb_model_config model(void)
 {
@@ -168,62 +158,93 @@ static plumb_model_config model(void)
     return m;
 }
 
+/* Each estimator's instance built as the board's defaults build it. */
+static plumb_kf_config kf_cfg(uint32_t k)
+{
+    const plumb_model_config m = model();
+    plumb_kf_config c;
+    plumb_kf_config_default(&c, &m, PLUMB_KF_FORM_QUADRATURE, 1e-5, k);
+    return c;
+}
+static plumb_adaline_config ada_cfg(uint32_t k)
+{
+    const plumb_model_config m = model();
+    plumb_adaline_config c;
+    plumb_adaline_config_default(&c, &m, k, 1e-5);
+    c.hold = 0xFFFFFFFFu; /* never stop: every call trains */
+    return c;
+}
+static plumb_ekf_config ekf_cfg(void)
+{
+    const plumb_model_config m = model();
+    plumb_ekf_config c;
+    plumb_ekf_config_default(&c, &m, 1e-5);
+    return c;
+}
+static plumb_status init_kf(uint32_t k) { const plumb_kf_config c = kf_cfg(k); return plumb_kf_f32_init(&u.kf, &c); }
+static plumb_status init_kfq(uint32_t k) { const plumb_kf_config c = kf_cfg(k); return plumb_kf_q31_init(&u.kfq, &c, LSB_RAD); }
+static plumb_status init_lsq(uint32_t k) { const plumb_lsq_config c = {model(), k}; return plumb_lsq_f32_init(&u.lsq, &c); }
+static plumb_status init_lsqq(uint32_t k) { const plumb_lsq_config c = {model(), k}; return plumb_lsq_q31_init(&u.lsqq, &c); }
+static plumb_status init_ada(uint32_t k) { const plumb_adaline_config c = ada_cfg(k); return plumb_adaline_f32_init(&u.ada, &c); }
+static plumb_status init_adaq(uint32_t k) { const plumb_adaline_config c = ada_cfg(k); return plumb_adaline_q31_init(&u.adaq, &c, LSB_RAD); }
+static plumb_status init_ekf(uint32_t k) { (void)k; const plumb_ekf_config c = ekf_cfg(); return plumb_ekf_f32_init(&u.ekf, &c); }
+static plumb_status init_ekfq(uint32_t k) { (void)k; const plumb_ekf_config c = ekf_cfg(); return plumb_ekf_q31_init(&u.ekfq, &c, LSB_RAD); }
+
+/* the Kalman gains reached their fixed point (kf.h) */
+static int steady_kf(void) { return (int)(u.kf.steady >> 31); }
+static int steady_kfq(void) { return (int)(u.kfq.steady >> 31); }
+static void train_ada(void) { plumb_adaline_f32_train_start(&u.ada); }
+static void train_adaq(void) { plumb_adaline_q31_train_start(&u.adaq); }
+
+typedef struct {
+    const char *name;
+    plumb_cost_est est;
+    plumb_status (*init)(uint32_t k); /* build the row's instance in u */
+    bench_call call;
+    uint32_t warmup;                  /* 0: timed from sample 0; 1: after K + 8 samples */
+    int (*steady)(void);              /* +steady: timed once this says 1 */
+    void (*train)(void);              /* +train: started before, targets on every call */
+} row_kind;
+
+#define FROM_START 0u
+#define AFTER_WINDOW 1u
+static const row_kind kinds[] = {
+    {"kf", PLUMB_COST_KF, init_kf, call_kf, FROM_START, NULL, NULL},
+    {"kf+steady", PLUMB_COST_KF, init_kf, call_kf, FROM_START, steady_kf, NULL},
+    {"lsq", PLUMB_COST_LSQ, init_lsq, call_lsq, AFTER_WINDOW, NULL, NULL},
+    {"adaline", PLUMB_COST_ADALINE, init_ada, call_ada, AFTER_WINDOW, NULL, NULL},
+    {"adaline+train", PLUMB_COST_ADALINE, init_ada, call_ada, AFTER_WINDOW, NULL, train_ada},
+    {"ekf", PLUMB_COST_EKF, init_ekf, call_ekf, AFTER_WINDOW, NULL, NULL},
+    {"kf-q31", PLUMB_COST_KF_Q31, init_kfq, call_kfq, FROM_START, NULL, NULL},
+    {"kf-q31+steady", PLUMB_COST_KF_Q31, init_kfq, call_kfq, FROM_START, steady_kfq, NULL},
+    {"lsq-q31", PLUMB_COST_LSQ_Q31, init_lsqq, call_lsqq, AFTER_WINDOW, NULL, NULL},
+    {"adaline-q31", PLUMB_COST_ADALINE_Q31, init_adaq, call_adaq, AFTER_WINDOW, NULL, NULL},
+    {"adaline-q31+train", PLUMB_COST_ADALINE_Q31, init_adaq, call_adaq, AFTER_WINDOW, NULL,
+     train_adaq},
+    {"ekf-q31", PLUMB_COST_EKF_Q31, init_ekfq, call_ekfq, AFTER_WINDOW, NULL, NULL},
+};
+
 /* Set up u for a row; returns the call, or NULL when the row cannot run. */
 static bench_call setup(const row_kind *r, uint32_t k, void **ctx)
 {
-    const plumb_model_config m = model();
     *ctx = NULL;
     offset = 0;
-    plumb_status st = PLUMB_OK;
-    bench_call fn = NULL;
-    switch (r->est) {
-    case PLUMB_COST_KF:
-    case PLUMB_COST_KF_Q31: {
-        plumb_kf_config c;
-        plumb_kf_config_default(&c, &m, PLUMB_KF_FORM_QUADRATURE, 1e-5, k);
-        const int q = r->est == PLUMB_COST_KF_Q31;
-        st = q ? plumb_kf_q31_init(&u.kfq, &c, LSB_RAD) : plumb_kf_f32_init(&u.kf, &c);
-        fn = q ? call_kfq : call_kf;
-        if (st == PLUMB_OK && r->steady) {
-            /* run until the covariance reached its fixed point (kf.h) */
-            uint32_t i = 0;
-            for (; i < 400000u; i++) {
-                if ((q ? u.kfq.steady : u.kf.steady) >> 31) break;
-                fn(NULL, i);
-            }
-            if (i == 400000u) return NULL;
-            offset = i;
-        }
-        return st == PLUMB_OK ? fn : NULL;
+    if (r->init(k) != PLUMB_OK) return NULL;
+    uint32_t i = 0;
+    if (r->steady != NULL) {
+        /* run until the covariance reached its fixed point (kf.h) */
+        for (; i < 400000u && !r->steady(); i++) r->call(NULL, i);
+        if (!r->steady()) return NULL;
+    } else if (r->warmup == AFTER_WINDOW) {
+        /* fill the window (plus a few): the steady state, not the start-up */
+        for (; i < k + 8u; i++) r->call(NULL, i);
     }
-    case PLUMB_COST_LSQ:
-    case PLUMB_COST_LSQ_Q31: {
-        const plumb_lsq_config c = {m, k};
-        const int q = r->est == PLUMB_COST_LSQ_Q31;
-        st = q ? plumb_lsq_q31_init(&u.lsqq, &c) : plumb_lsq_f32_init(&u.lsq, &c);
-        fn = q ? call_lsqq : call_lsq;
-        break;
-    }
-    default: {
-        plumb_adaline_config c;
-        plumb_adaline_config_default(&c, &m, k, 1e-5);
-        c.hold = 0xFFFFFFFFu; /* never stop: every call trains */
-        const int q = r->est == PLUMB_COST_ADALINE_Q31;
-        st = q ? plumb_adaline_q31_init(&u.adaq, &c, LSB_RAD) : plumb_adaline_f32_init(&u.ada, &c);
-        fn = q ? call_adaq : call_ada;
-        break;
-    }
-    }
-    if (st != PLUMB_OK) return NULL;
-    /* fill the window (plus a few): the steady state, not the start-up */
-    for (uint32_t i = 0; i < k + 8u; i++) fn(NULL, i);
-    offset = k + 8u;
-    if (r->train) {
-        if (r->est == PLUMB_COST_ADALINE_Q31) plumb_adaline_q31_train_start(&u.adaq);
-        else plumb_adaline_f32_train_start(&u.ada);
+    offset = i;
+    if (r->train != NULL) {
+        r->train();
         *ctx = (void *)1; /* with targets */
     }
-    return fn;
+    return r->call;
 }
 
 static void parts(void)
@@ -296,11 +317,12 @@ int main(void)
             }
             const uint32_t n = 2u * k > 256u ? 2u * k : 256u;
             const bench_stats st = bench_measure(fn, ctx, n);
-            const plumb_cost_line *l = plumb_cost_line_of(kinds[r].est, kinds[r].train);
+            const int train = kinds[r].train != NULL;
+            const plumb_cost_line *l = plumb_cost_line_of(kinds[r].est, train);
             bench_printf("BENCH row %s %lu %lu %lu %lu %lu %lu %lu\n", kinds[r].name,
                          (unsigned long)k, (unsigned long)n, x10(st.mean), x10(st.max),
                          (unsigned long)st.max_at,
-                         (unsigned long)plumb_cost_step_cycles(kinds[r].est, k, kinds[r].train),
+                         (unsigned long)plumb_cost_step_cycles(kinds[r].est, k, train),
                          (unsigned long)(l ? l->cpi_x100 : 0u));
         }
     }

@@ -27,7 +27,7 @@ head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2" && pas
 check ok-kf 0 "" -- "$bin" "${run[@]}" --estimator kf --kf-form 2 --q-r 0 --q-v 0
 check ok-adaline-train 0 "NLMS updates" -- "$bin" "${run[@]}" --estimator adaline --window 100 --train --stats
 check missing-estimator 2 "--estimator is required" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5
-check bad-estimator 2 "must be kf, lsq, adaline, kf-q31" -- "$bin" "${run[@]}" --estimator pid
+check bad-estimator 2 "must be kf, lsq, adaline, kf-q31, lsq-q31, adaline-q31, ekf or ekf-q31" -- "$bin" "${run[@]}" --estimator pid
 check bad-number 2 "not a finite number" -- "$bin" "${run[@]}" --estimator lsq --xi abc
 check unknown-option 2 "unknown option" -- "$bin" "${run[@]}" --estimator lsq --frobnicate
 check q-pair 2 "go together" -- "$bin" "${run[@]}" --estimator kf --q-r 0
@@ -43,9 +43,21 @@ check ok-lsq-q31 0 "" -- "$bin" "${run[@]}" --estimator lsq-q31 --window 100 --l
 head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 header"; }
 [ "$(tail -1 est.csv | cut -d, -f7,10)" = "1000.00000000,0" ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 value: $(tail -1 est.csv)"; }
 awk 'BEGIN { print "t_s,code"; for (i = 0; i < 300; i++) printf "%.3f,%d\n", i * 0.001, (i % 2) ? 8388607 : -8388608 }' > codes.csv
-for e in kf-q31 lsq-q31 adaline-q31; do
+for e in kf-q31 lsq-q31 adaline-q31 ekf-q31; do
   check "ok-codes-$e" 0 "" -- "$bin" offline --input codes.csv --output est.csv --estimator $e --omega-hz 2 --sigma 1e-5 --window 50 --lsb-rad 1e-9
 done
+# the ekf: its --stats line (the benchmark parses it), its options
+ekf_line='^  ekf: steps [0-9]+ divergences [0-9]+ w_hz [-+0-9.eE]+ sd_w_hz [-+0-9.eEna]+ nis [-+0-9.eEna]+ acquired [01]$'
+check ok-ekf-stats 0 "$ekf_line" -- "$bin" "${run[@]}" --estimator ekf --stats
+[ "$(grep -cE "$ekf_line" err.txt)" = 1 ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL ekf stats: not one line"; cat err.txt; }
+check ok-ekf-q31-stats 0 "^  ekf-q31: steps [0-9]+ divergences" -- "$bin" "${run[@]}" --estimator ekf-q31 --lsb-rad 1e-6 --stats
+check ok-ekf-options 0 "" -- "$bin" "${run[@]}" --estimator ekf --q-w 1e-6 --step-threshold 0
+check no-ekf-line 0 "estimator loop" -- "$bin" "${run[@]}" --estimator kf --stats
+grep -q "steps" err.txt && { fail=$((fail+1)); echo "FAIL an ekf line for kf"; } || pass=$((pass+1))
+check bad-q-w 2 "--q-w must be >= 0" -- "$bin" "${run[@]}" --estimator ekf --q-w -1
+check bad-step-threshold 2 "--step-threshold must be >= 0" -- "$bin" "${run[@]}" --estimator ekf --step-threshold -2
+check help-ekf 0 "--step-threshold T" -- "$bin" offline --help
+check run-help-ekf 0 "--q-w R" -- "$bin" run --help
 check ok-adaline-q31-train 0 "adaline-q31: .* NLMS updates" -- "$bin" "${run[@]}" --estimator adaline-q31 --window 100 --lsb-rad 1e-6 --train --stats
 sed '6s/,-8388608$/,8388608/' codes.csv > badcode.csv
 check bad-code 3 "badcode.csv:6: code is not an integer in -8388608..8388607" -- "$bin" offline --input badcode.csv --output est.csv --estimator lsq-q31 --omega-hz 2 --sigma 1e-5 --window 50

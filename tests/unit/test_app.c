@@ -1,5 +1,6 @@
 #include "test_common.h"
 
+#include <math.h>
 #include <string.h>
 
 #include "hal_linux.h"
@@ -17,6 +18,7 @@ static plumb_app_config cfg(plumb_estimator_id id)
     c.lsq.model = m;
     c.lsq.window = 500;
     plumb_adaline_config_default(&c.adaline, &m, 500, 1e-5);
+    plumb_ekf_config_default(&c.ekf, &m, 1e-5);
     c.scale_mps2_per_rad = 9.80665;
     c.null_rad = 1e-4;
     c.lsb_rad = 1e-8;
@@ -255,8 +257,11 @@ static void reconfigure_in_bounded_steps(void **st)
         }
         assert_int_equal(rc, PLUMB_OK);
         assert_false(plumb_app_busy(&app));
-        /* a lsq design of K = 400 is >= 2K basis evaluations: >= 100 steps of 8 */
-        if (id != PLUMB_ESTIMATOR_KF && id != PLUMB_ESTIMATOR_KF_Q31) assert_true(steps >= 100);
+        /* a lsq design of K = 400 is >= 2K basis evaluations: >= 100 steps of 8
+         * (the Kalman filters design nothing in steps) */
+        if (id != PLUMB_ESTIMATOR_KF && id != PLUMB_ESTIMATOR_KF_Q31 &&
+            !plumb_estimator_is_ekf((plumb_estimator_id)id))
+            assert_true(steps >= 100);
         assert_int_equal(app.cfg.estimator, id);
         const hal_sample s = {.code = 5, .is_code = 1, .seq = seq};
         plumb_app_process(&app, &s);
@@ -353,6 +358,87 @@ static void nonfinite_is_never_valid(void **st)
     assert_int_equal(app.cnt.nonfinite, 1);
 }
 
+/* The estimator table: every id has its name (ekf = 6, ekf-q31 = 7, the
+ * DBC's numbers), and the kinds the table gives. */
+static void estimator_table(void **st)
+{
+    (void)st;
+    static const char *const names[PLUMB_ESTIMATOR_COUNT] = {
+        "kf", "lsq", "adaline", "kf-q31", "lsq-q31", "adaline-q31", "ekf", "ekf-q31"};
+    for (int id = 0; id < PLUMB_ESTIMATOR_COUNT; id++) {
+        const plumb_estimator_id e = (plumb_estimator_id)id;
+        assert_string_equal(plumb_estimator_name(e), names[id]);
+        assert_int_equal(plumb_estimator_from_name(names[id]), id);
+        assert_int_equal(plumb_estimator_is_fixed(e), id >= PLUMB_ESTIMATOR_KF_Q31 &&
+                                                          id != PLUMB_ESTIMATOR_EKF);
+        assert_int_equal(plumb_estimator_is_adaline(e),
+                         id == PLUMB_ESTIMATOR_ADALINE || id == PLUMB_ESTIMATOR_ADALINE_Q31);
+        assert_int_equal(plumb_estimator_is_ekf(e),
+                         id == PLUMB_ESTIMATOR_EKF || id == PLUMB_ESTIMATOR_EKF_Q31);
+    }
+    assert_int_equal(PLUMB_ESTIMATOR_EKF, 6);
+    assert_int_equal(PLUMB_ESTIMATOR_EKF_Q31, 7);
+    const plumb_estimator_id bad = (plumb_estimator_id)PLUMB_ESTIMATOR_COUNT;
+    assert_false(plumb_estimator_is_fixed(bad) || plumb_estimator_is_adaline(bad) ||
+                 plumb_estimator_is_ekf(bad));
+    assert_int_equal(plumb_estimator_from_name(NULL), -1);
+}
+
+/* ekf and ekf-q31 run from the app (the fixed one on codes, its Q.8 outputs
+ * converted as the other fixed-point ones); the health accessor answers for
+ * an ekf only, with the running instance's figures; the ADALINE hooks
+ * refuse it. */
+static void ekf_runs_and_reports_health(void **st)
+{
+    (void)st;
+    for (int id = PLUMB_ESTIMATOR_EKF; id <= PLUMB_ESTIMATOR_EKF_Q31; id++) {
+        plumb_app_config c = cfg((plumb_estimator_id)id);
+        assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+        plumb_record r = {0};
+        for (uint32_t i = 0; i < 3000; i++) {
+            const double a = 1e-3 + 2e-3 * sin(TWO_PI * 2.0 * i * 1e-3);
+            hal_sample s = {.code = (int32_t)floor(a / 1e-8 + 0.5), .is_code = 1, .seq = i};
+            if (id == PLUMB_ESTIMATOR_EKF) {
+                s.is_code = 0;
+                s.angle_rad = (float)a;
+            }
+            feed(&s);
+            assert_int_equal(plumb_app_pop(&app, &r), 0);
+        }
+        assert_int_equal(r.estimator, id);
+        if (id == PLUMB_ESTIMATOR_EKF_Q31)
+            assert_true(r.est.alpha_r == (float)r.fx[0] * (float)(1e-8 / 256.0));
+        plumb_ekf_health h, d;
+        memset(&h, 0x55, sizeof h);
+        assert_int_equal(plumb_app_ekf_health(&app, &h), 0);
+        if (id == PLUMB_ESTIMATOR_EKF) plumb_ekf_f32_health(&app.active->est.ekf, &d);
+        else plumb_ekf_q31_health(&app.active->est.ekf_q31, &d);
+        assert_true(h.w == d.w && h.sd_w == d.sd_w && h.nis == d.nis);
+        assert_int_equal(h.steps, d.steps);
+        assert_int_equal(h.divergences, d.divergences);
+        assert_int_equal(h.acquired, d.acquired);
+        assert_int_equal(plumb_app_train(&app, 1), PLUMB_ERR_ESTIMATOR);
+        assert_false(plumb_app_training(&app));
+        uint32_t updates = 7;
+        int trained = 7;
+        assert_int_equal(plumb_app_adaline_info(&app, &updates, &trained), -1);
+        assert_true(updates == 7 && trained == 7);
+    }
+    /* another estimator: -1, nothing written */
+    assert_int_equal(select_est(PLUMB_ESTIMATOR_LSQ), PLUMB_OK);
+    plumb_ekf_health h;
+    memset(&h, 0x55, sizeof h);
+    assert_int_equal(plumb_app_ekf_health(&app, &h), -1);
+    const uint8_t *b = (const uint8_t *)&h;
+    for (size_t i = 0; i < sizeof h; i++) assert_int_equal(b[i], 0x55);
+    /* an ADALINE's counters come through the same table */
+    assert_int_equal(select_est(PLUMB_ESTIMATOR_ADALINE), PLUMB_OK);
+    uint32_t updates = 7;
+    int trained = 7;
+    assert_int_equal(plumb_app_adaline_info(&app, &updates, &trained), 0);
+    assert_true(updates == 0 && trained == 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -367,6 +453,8 @@ int main(void)
         cmocka_unit_test(trained_weights_are_kept_apart),
         cmocka_unit_test(nonfinite_is_never_valid),
         cmocka_unit_test(fixed_point_estimators_run_from_the_isr),
+        cmocka_unit_test(estimator_table),
+        cmocka_unit_test(ekf_runs_and_reports_health),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -6,7 +6,10 @@
 #define SYSCLK 168000000u
 
 static const plumb_cost_est all[] = {PLUMB_COST_KF,     PLUMB_COST_LSQ,     PLUMB_COST_ADALINE,
-                                     PLUMB_COST_KF_Q31, PLUMB_COST_LSQ_Q31, PLUMB_COST_ADALINE_Q31};
+                                     PLUMB_COST_KF_Q31, PLUMB_COST_LSQ_Q31, PLUMB_COST_ADALINE_Q31,
+                                     PLUMB_COST_EKF,    PLUMB_COST_EKF_Q31};
+#define NALL (sizeof all / sizeof all[0])
+_Static_assert(NALL == PLUMB_COST_EST_COUNT, "every estimator has a cost line");
 
 static int adaline(plumb_cost_est e) { return e == PLUMB_COST_ADALINE || e == PLUMB_COST_ADALINE_Q31; }
 
@@ -15,7 +18,7 @@ static int adaline(plumb_cost_est e) { return e == PLUMB_COST_ADALINE || e == PL
 static void monotonic_in_k(void **st)
 {
     (void)st;
-    for (unsigned i = 0; i < 6; i++) {
+    for (unsigned i = 0; i < NALL; i++) {
         for (int t = 0; t <= adaline(all[i]); t++) {
             uint32_t prev = 0;
             for (uint32_t k = 4; k <= 65536u; k += k < 1024u ? 1u : 97u) {
@@ -28,8 +31,9 @@ static void monotonic_in_k(void **st)
                 prev = c;
             }
         }
-        /* the Kalman filter has no window */
-        if (all[i] == PLUMB_COST_KF || all[i] == PLUMB_COST_KF_Q31)
+        /* the Kalman filters have no window */
+        if (all[i] == PLUMB_COST_KF || all[i] == PLUMB_COST_KF_Q31 || all[i] == PLUMB_COST_EKF ||
+            all[i] == PLUMB_COST_EKF_Q31)
             assert_int_equal(plumb_cost_step_cycles(all[i], 4, 0),
                              plumb_cost_step_cycles(all[i], 4096, 0));
     }
@@ -48,6 +52,7 @@ static void documented_bounds_at_k512(void **st)
         {PLUMB_COST_ADALINE, 0, 11909, 12959},   {PLUMB_COST_ADALINE, 1, 24776, 25826},
         {PLUMB_COST_KF_Q31, 0, 2964, 4014},      {PLUMB_COST_LSQ_Q31, 0, 9890, 10940},
         {PLUMB_COST_ADALINE_Q31, 0, 10031, 11081}, {PLUMB_COST_ADALINE_Q31, 1, 25768, 26818},
+        {PLUMB_COST_EKF, 0, 1680, 2730},         {PLUMB_COST_EKF_Q31, 0, 2400, 3450},
     };
     for (unsigned i = 0; i < sizeof doc / sizeof doc[0]; i++) {
         assert_int_equal(plumb_cost_step_cycles(doc[i].e, 512, doc[i].train), doc[i].step);
@@ -70,7 +75,7 @@ static void documented_bounds_at_k512(void **st)
 static void refuses_what_does_not_fit(void **st)
 {
     (void)st;
-    for (unsigned i = 0; i < 6; i++) {
+    for (unsigned i = 0; i < NALL; i++) {
         assert_true(plumb_cost_fits(all[i], 512, 0, SYSCLK, 4000));
         assert_true(plumb_cost_fits(all[i], 512, 0, SYSCLK, 1000));
         if (adaline(all[i])) {
@@ -92,11 +97,11 @@ static void refuses_what_does_not_fit(void **st)
     /* a slow clock (HSI, 16 MHz) refuses more */
     assert_false(plumb_cost_fits(PLUMB_COST_LSQ, 512, 0, 16000000u, 1000));
     /* nonsense in, refusal out */
-    assert_false(plumb_cost_fits((plumb_cost_est)6, 64, 0, SYSCLK, 1000));
+    assert_false(plumb_cost_fits((plumb_cost_est)PLUMB_COST_EST_COUNT, 64, 0, SYSCLK, 1000));
     assert_false(plumb_cost_fits(PLUMB_COST_KF, 64, 0, 0, 1000));
     assert_false(plumb_cost_fits(PLUMB_COST_KF, 64, 0, SYSCLK, 0));
     assert_int_equal(plumb_cost_step_cycles((plumb_cost_est)-1, 64, 0), 0);
-    assert_null(plumb_cost_line_of((plumb_cost_est)6, 0));
+    assert_null(plumb_cost_line_of((plumb_cost_est)PLUMB_COST_EST_COUNT, 0));
     /* no overflow at absurd sizes: saturates, refused */
     assert_true(plumb_cost_step_cycles(PLUMB_COST_ADALINE, UINT32_MAX, 1) > 0u);
     assert_false(plumb_cost_fits(PLUMB_COST_ADALINE, UINT32_MAX, 1, UINT32_MAX, 1));

@@ -98,7 +98,7 @@ static void select_estimator(void **st)
     assert_int_equal(r.result, PLUMB_RESULT_OK);
     assert_true(r.value == 0.0f);
     assert_int_equal(app.cfg.estimator, PLUMB_ESTIMATOR_KF);
-    r = cmd(2, PLUMB_OP_SELECT_ESTIMATOR, 0, 7.0f);
+    r = cmd(2, PLUMB_OP_SELECT_ESTIMATOR, 0, (float)PLUMB_ESTIMATOR_COUNT);
     assert_int_equal(r.result, PLUMB_RESULT_OUT_OF_RANGE);
     assert_int_equal(app.cfg.estimator, PLUMB_ESTIMATOR_KF); /* intact */
 }
@@ -230,21 +230,187 @@ static void telemetry_divider_and_status_pages(void **st)
     assert_int_equal(infos, 3);
     /* a sample period without a sample raises stale_sample on the next page 0 */
     hal_linux_sensor_tick();
-    /* status pages 0..11 in turn, then again 0 */
-    for (unsigned page = 0; page < 13; page++) {
+    /* status pages 0..13 in turn, then again 0 */
+    for (unsigned page = 0; page <= PLUMB_NODE_STATUS_PAGES; page++) {
         node.next_status_ms = 0;
         plumb_node_poll(&node, 5000u + page);
         assert_int_equal(hal_linux_can_take(&f), 1);
         assert_int_equal(f.id, PLUMB_ID_STATUS + 3);
         struct plumb_can_status_t s;
         assert_int_equal(plumb_can_status_unpack(&s, f.data, f.dlc), 0);
-        assert_int_equal(s.page, page % 12);
+        assert_int_equal(s.page, page % PLUMB_NODE_STATUS_PAGES);
         if (page == 2) assert_int_equal(s.samples_processed, app.cnt.processed);
         if (page == 0) assert_int_equal(s.telemetry_divider, 4);
         if (page == 0) assert_int_equal(s.stale_sample, page == 0 ? 1 : 0);
         if (page == 0) assert_int_equal(s.sensor_missing, 0);
         while (hal_linux_can_take(&f)) {} /* heartbeat */
     }
+}
+
+/* q_w and step_threshold: -1 (the field configuration) by default, set and
+ * read back, refused out of range, carried into the ekf's configuration,
+ * and through SAVE_CONFIG / LOAD_CONFIG. */
+static void ekf_params_round_trip(void **st)
+{
+    (void)st;
+    plumb_ekf_config def;
+    const plumb_model_config m = app.cfg.lsq.model;
+    plumb_ekf_config_default(&def, &m, app.cfg.kf.sigma0);
+    assert_true(cmd(40, PLUMB_OP_GET_PARAM, PLUMB_P_Q_W, 0.0f).value == -1.0f);
+    assert_true(cmd(41, PLUMB_OP_GET_PARAM, PLUMB_P_STEP_THRESHOLD, 0.0f).value == -1.0f);
+    assert_true(app.cfg.ekf.q_w == def.q_w && app.cfg.ekf.step_threshold == def.step_threshold);
+    assert_int_equal(cmd(42, PLUMB_OP_SELECT_ESTIMATOR, 0, (float)PLUMB_ESTIMATOR_EKF).result,
+                     PLUMB_RESULT_OK);
+    assert_int_equal(app.active->id, PLUMB_ESTIMATOR_EKF);
+    struct plumb_can_response_t r = cmd(43, PLUMB_OP_SET_PARAM, PLUMB_P_Q_W, 1e-6f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 1e-6f);
+    const double sd = (double)1e-6f * m.omega_rad_s;
+    assert_true(app.cfg.ekf.q_w == sd * sd);
+    assert_true(app.active->est.ekf.cfg.q_w == sd * sd); /* redesigned: the running ekf has it */
+    r = cmd(44, PLUMB_OP_SET_PARAM, PLUMB_P_STEP_THRESHOLD, 0.0f); /* the detector off */
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(app.cfg.ekf.step_threshold == 0.0);
+    r = cmd(45, PLUMB_OP_SET_PARAM, PLUMB_P_Q_W, -2.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_true(r.value == 1e-6f);
+    assert_int_equal(cmd(46, PLUMB_OP_SET_PARAM, PLUMB_P_STEP_THRESHOLD, -0.5f).result,
+                     PLUMB_RESULT_OUT_OF_RANGE);
+    /* saved and loaded with the other parameters */
+    char path[] = "/tmp/plumb-test-ekf-XXXXXX";
+    const int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    hal_linux_config_path(path);
+    assert_int_equal(cmd(47, PLUMB_OP_SET_PARAM, PLUMB_P_STEP_THRESHOLD, 4.5f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(48, PLUMB_OP_SAVE_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(49, PLUMB_OP_SET_PARAM, PLUMB_P_Q_W, -1.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(50, PLUMB_OP_SET_PARAM, PLUMB_P_STEP_THRESHOLD, -1.0f).result, PLUMB_RESULT_OK);
+    assert_true(app.cfg.ekf.q_w == def.q_w && app.cfg.ekf.step_threshold == def.step_threshold);
+    assert_int_equal(cmd(51, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_true(cmd(52, PLUMB_OP_GET_PARAM, PLUMB_P_Q_W, 0.0f).value == 1e-6f);
+    assert_true(cmd(53, PLUMB_OP_GET_PARAM, PLUMB_P_STEP_THRESHOLD, 0.0f).value == 4.5f);
+    assert_true(app.cfg.ekf.q_w == sd * sd && app.cfg.ekf.step_threshold == 4.5);
+    unlink(path);
+    hal_linux_config_path(NULL);
+}
+
+/* The next STATUS page, decoded. */
+static struct plumb_can_status_t status_page(uint32_t now)
+{
+    node.next_status_ms = 0;
+    node.next_heartbeat_ms = 0x7FFFFFFFu;
+    plumb_node_poll(&node, now);
+    hal_can_frame f;
+    struct plumb_can_status_t s;
+    for (;;) {
+        assert_int_equal(hal_linux_can_take(&f), 1);
+        if (f.id == PLUMB_ID_STATUS + 3) break; /* telemetry skipped */
+    }
+    assert_int_equal(plumb_can_status_unpack(&s, f.data, f.dlc), 0);
+    return s;
+}
+
+/* Feed samples through the app directly (records dropped). */
+static void feed_ekf(uint32_t from, uint32_t n, double noise)
+{
+    test_rng g = {0x9E3779B97F4A7C15ull + from};
+    plumb_record r;
+    for (uint32_t i = from; i < from + n; i++) {
+        const double t = i * 1e-3;
+        const hal_sample s = {.angle_rad = (float)(1e-3 + 2e-3 * sin(TWO_PI * 2.0 * t) +
+                                                   noise * test_gauss(&g)),
+                              .seq = i};
+        plumb_app_process(&app, &s);
+        while (plumb_app_pop(&app, &r) == 0) {}
+    }
+}
+
+/* STATUS pages 12 and 13 carry the running ekf's health (NaN and 0 for
+ * another estimator); page 0's diverged flag is raised once for the
+ * divergence resets since the previous page 0. */
+static void status_pages_carry_the_ekf(void **st)
+{
+    (void)st;
+    /* not an ekf: NaN floats, zero counters, no diverged flag */
+    drain();
+    while (node.status_page != 0) (void)status_page(1000u);
+    struct plumb_can_status_t s = status_page(1000u);
+    assert_int_equal(s.diverged, 0);
+    while (node.status_page != 12) (void)status_page(1000u);
+    s = status_page(1000u);
+    assert_int_equal(s.page, 12);
+    assert_true(isnan(s.ekf_nis) && s.ekf_steps == 0);
+    s = status_page(1000u);
+    assert_int_equal(s.page, 13);
+    assert_true(isnan(s.ekf_w_hz) && s.ekf_divergences == 0);
+
+    assert_int_equal(cmd(60, PLUMB_OP_SELECT_ESTIMATOR, 0, (float)PLUMB_ESTIMATOR_EKF).result,
+                     PLUMB_RESULT_OK);
+    feed_ekf(0, 6000, 1e-5);
+    drain();
+    plumb_ekf_health h;
+    assert_int_equal(plumb_app_ekf_health(&app, &h), 0);
+    while (node.status_page != 12) (void)status_page(2000u);
+    s = status_page(2000u);
+    assert_true(s.ekf_nis == h.nis);
+    assert_int_equal(s.ekf_steps, h.steps);
+    s = status_page(2000u);
+    assert_true(s.ekf_w_hz == (float)((double)h.w / TWO_PI));
+    assert_int_equal(s.ekf_divergences, h.divergences);
+    s = status_page(2000u); /* page 0 */
+    assert_int_equal(s.page, 0);
+    assert_int_equal(s.estimator, PLUMB_ESTIMATOR_EKF);
+    assert_int_equal(s.diverged, 0);
+
+    /* noise a hundred times sigma: the NIS stays far above its limit until
+     * the filter declares divergence (waited for, up to 100 periods) */
+    uint32_t at = 6000;
+    while (plumb_app_ekf_health(&app, &h) == 0 && h.divergences == 0 && at < 56000u) {
+        feed_ekf(at, 500, 1e-3);
+        at += 500;
+    }
+    assert_true(h.divergences > 0);
+    drain();
+    while (node.status_page != 0) (void)status_page(3000u);
+    s = status_page(3000u);
+    assert_int_equal(s.diverged, 1);
+    while (node.status_page != 0) (void)status_page(3000u);
+    s = status_page(3000u); /* no new divergence since: cleared */
+    assert_int_equal(s.diverged, 0);
+    assert_int_equal(plumb_app_ekf_health(&app, &h), 0);
+    while (node.status_page != 13) (void)status_page(3000u);
+    s = status_page(3000u);
+    assert_int_equal(s.ekf_divergences, h.divergences);
+}
+
+/* The Kalman filter's default memory is 16 periods whatever the window
+ * (q = sigma^2 (2/M)^2, M = 16 x 500 samples at 2 Hz and 1 kHz); explicit
+ * q_r, q_v still win. */
+static void kf_default_memory_is_16_periods(void **st)
+{
+    (void)st;
+    plumb_params p;
+    plumb_params_default(&p);
+    p.v[PLUMB_P_OMEGA_HZ] = 2.0;
+    plumb_app_config c;
+    for (int w = 0; w < 2; w++) {
+        p.v[PLUMB_P_WINDOW] = w ? 100.0 : 0.0;
+        plumb_params_to_config(&p, 1e-3, 0.0, &c);
+        const double m = 2.0 / (16.0 * 500.0), q = 1e-10 * m * m;
+        for (int i = 0; i < 3; i++) assert_near(c.kf.q[i], q, q * 1e-12);
+    }
+    assert_int_equal(plumb_params_period(&p, 1e-3), 500);
+    p.v[PLUMB_P_Q_R] = 0.0;
+    p.v[PLUMB_P_Q_V] = 1e-14;
+    plumb_params_to_config(&p, 1e-3, 0.0, &c);
+    assert_true(c.kf.q[0] == 0.0 && c.kf.q[1] == 1e-14);
+    /* the period's edges: at least 4 samples, no overflow of 16 periods */
+    p.v[PLUMB_P_OMEGA_HZ] = 1e-12;
+    assert_int_equal(plumb_params_period(&p, 1e-3), UINT32_MAX / 16u);
+    p.v[PLUMB_P_OMEGA_HZ] = 400.0;
+    assert_int_equal(plumb_params_period(&p, 1e-3), 4);
+    assert_int_equal(plumb_params_period(&p, 0.0), 4);
 }
 
 static void training_targets_assemble_per_sample(void **st)
@@ -369,6 +535,9 @@ int main(void)
         cmocka_unit_test_setup(redesign_is_deferred_and_bounded, setup),
         cmocka_unit_test_setup(refused_set_param_changes_nothing, setup),
         cmocka_unit_test_setup(too_costly_is_refused, setup),
+        cmocka_unit_test_setup(ekf_params_round_trip, setup),
+        cmocka_unit_test(kf_default_memory_is_16_periods),
+        cmocka_unit_test_setup(status_pages_carry_the_ekf, setup),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -18,6 +18,7 @@
 
 #include <cmocka.h>
 
+#include "flash_layout.h"
 #include "flash_model.h"
 #include "store.h"
 
@@ -553,6 +554,331 @@ static void bounded_work_per_poll(void **unused)
     assert_int_equal(store_save_start(&st, &x, 1), -1);
 }
 
+/* ---- the weights object (board layout, flash_layout.h) ----------------- */
+/*
+ * The whole F4 chip (sectors 0..11) with both objects where the board keeps
+ * them: the configuration in sectors 1-2, the weights image in sectors
+ * 10-11. The device is driven as hal/stm32f4/flash.c drives the real
+ * controller: every operation runs to its end inside its start call, and
+ * each store has its own context for the flags of its last operation, so
+ * that the two stores can run at the same time.
+ */
+#define CHIP_WORDS ((4u * 16384u + 65536u + 7u * 131072u) / 4u)
+#define W_MAX FLASH_WEIGHTS_MAX_PAYLOAD(1024u) /* 12 KiB + header: K = 1024 */
+static uint32_t chip[CHIP_WORDS], chip_snap[CHIP_WORDS];
+static flash_model chipm;
+typedef struct {
+    flash_model *m;
+    uint32_t last_sr;
+} sync_dev;
+static sync_dev cdev = {&chipm, 0}, wdev = {&chipm, 0};
+static uint32_t ccopy[FLASH_CONFIG_MAX_PAYLOAD / 4u], wcopy[W_MAX / 4u];
+static store cst, wst;
+static uint32_t w_commit_call, w_commit_addr; /* as commit_call, for the weights store */
+
+/* The wait of flash.c's ram_wait: the status polled until BSY clears (each
+ * poll a device call, so a power cut can fall anywhere in an erase). */
+static uint32_t sync_wait(flash_model *m)
+{
+    uint32_t sr;
+    while ((sr = flash_model_status(m)) & STORE_DEV_BSY) flash_model_advance(m, 1000u);
+    return sr & (STORE_DEV_ERRORS | STORE_DEV_OFF);
+}
+static int s_erase(void *d, uint32_t a)
+{
+    sync_dev *x = d;
+    if (flash_model_erase_start(x->m, a) != 0) {
+        x->last_sr = flash_model_status(x->m) & (STORE_DEV_ERRORS | STORE_DEV_OFF);
+        return -1;
+    }
+    x->last_sr = sync_wait(x->m);
+    return 0;
+}
+static int s_program(void *d, uint32_t a, uint32_t w)
+{
+    sync_dev *x = d;
+    if (x == &wdev && a == w_commit_addr && w == STORE_COMMIT && w_commit_call == 0u)
+        w_commit_call = x->m->calls + 1u;
+    if (flash_model_program_start(x->m, a, w) != 0) {
+        x->last_sr = flash_model_status(x->m) & (STORE_DEV_ERRORS | STORE_DEV_OFF);
+        return -1;
+    }
+    x->last_sr = sync_wait(x->m);
+    return 0;
+}
+static uint32_t s_status(void *d)
+{
+    sync_dev *x = d;
+    const uint32_t r = x->m->off ? STORE_DEV_OFF : x->last_sr;
+    x->last_sr = 0;
+    return r;
+}
+static int s_read(void *d, uint32_t a, void *b, uint32_t n) { return flash_model_read(((sync_dev *)d)->m, a, b, n); }
+static const store_flash_ops sync_ops = {s_erase, s_program, s_status, s_read};
+
+static void open_board_stores(void)
+{
+    store_config c;
+    memset(&c, 0, sizeof c);
+    c.ops = &sync_ops;
+    c.dev = &cdev;
+    c.slot_addr[0] = FLASH_CONFIG_SLOT0;
+    c.slot_addr[1] = FLASH_CONFIG_SLOT1;
+    c.slot_size = FLASH_CONFIG_SLOT_SIZE;
+    c.version = FLASH_CONFIG_VERSION;
+    c.max_payload = FLASH_CONFIG_MAX_PAYLOAD;
+    c.buf = ccopy;
+    c.ops_per_poll = 16u;
+    c.max_busy_polls = 4u;
+    assert_int_equal(store_open(&cst, &c), 0);
+    c.dev = &wdev;
+    c.slot_addr[0] = FLASH_WEIGHTS_SLOT0;
+    c.slot_addr[1] = FLASH_WEIGHTS_SLOT1;
+    c.slot_size = FLASH_WEIGHTS_SLOT_SIZE;
+    c.version = FLASH_WEIGHTS_VERSION;
+    c.max_payload = W_MAX;
+    c.buf = wcopy;
+    assert_int_equal(store_open(&wst, &c), 0);
+}
+
+static void new_board_chip(uint32_t seed)
+{
+    flash_model_config c;
+    flash_model_f4_geometry(&c, 0, 12, 0, chip);
+    assert_int_equal(flash_model_words(&c), CHIP_WORDS);
+    flash_model_init(&chipm, &c, seed);
+    flash_model_format(&chipm);
+    open_board_stores();
+}
+
+/* Poll the running saves (either or both), one pass each in turn, to their
+ * ends or a power cut: SAVE_CUT, or the worst result. */
+static int run_board(void)
+{
+    int rc = STORE_OK;
+    for (uint32_t i = 0; i < 100000u; i++) {
+        const int cb = store_busy(&cst), wb = store_busy(&wst);
+        if (!cb && !wb) return rc;
+        if (cb) {
+            const store_result r = store_poll(&cst);
+            if (chipm.off) return SAVE_CUT;
+            if (r == STORE_ERROR) rc = STORE_ERROR;
+        }
+        if (wb) {
+            const store_result r = store_poll(&wst);
+            if (chipm.off) return SAVE_CUT;
+            if (r == STORE_ERROR) rc = STORE_ERROR;
+        }
+    }
+    fail_msg("saves never ended");
+    return STORE_ERROR;
+}
+
+static int wsave_start(const void *p, uint32_t len)
+{
+    w_commit_call = 0;
+    w_commit_addr = (wst.newest == 0 ? FLASH_WEIGHTS_SLOT1 : FLASH_WEIGHTS_SLOT0) +
+                    4u * (store_record_words(len) - 1u);
+    return store_save_start(&wst, p, len);
+}
+
+static int wsave(const void *p, uint32_t len)
+{
+    if (wsave_start(p, len) != 0) return STORE_ERROR;
+    return run_board();
+}
+
+static void expect_wload(const void *want, uint32_t len)
+{
+    static uint8_t got[W_MAX];
+    assert_int_equal(store_load(&wst, got, sizeof got), (int32_t)len);
+    assert_memory_equal(got, want, len);
+}
+
+static void expect_cload(const void *want, uint32_t len)
+{
+    uint8_t got[FLASH_CONFIG_MAX_PAYLOAD];
+    assert_int_equal(store_load(&cst, got, sizeof got), (int32_t)len);
+    assert_memory_equal(got, want, len);
+}
+
+/* Everything outside the weights' two sectors as it was in chip_snap; the
+ * configuration's sectors too when `cfg_too`. */
+static void expect_rest_untouched(int cfg_too)
+{
+    const uint32_t c0 = (FLASH_CONFIG_SLOT0 - 0x08000000u) / 4u;
+    const uint32_t c_end = (FLASH_CONFIG_SLOT1 + FLASH_CONFIG_SLOT_SIZE - 0x08000000u) / 4u;
+    const uint32_t w0 = (FLASH_WEIGHTS_SLOT0 - 0x08000000u) / 4u;
+    assert_memory_equal(chip, chip_snap, 4u * c0);
+    if (cfg_too) assert_memory_equal(&chip[c0], &chip_snap[c0], 4u * (c_end - c0));
+    assert_memory_equal(&chip[c_end], &chip_snap[c_end], 4u * (w0 - c_end));
+}
+
+static void weights_board_layout_round_trip(void **unused)
+{
+    (void)unused;
+    assert_int_equal(FLASH_WEIGHTS_SLOT1 - FLASH_WEIGHTS_SLOT0, FLASH_WEIGHTS_SLOT_SIZE);
+    assert_int_equal(FLASH_WEIGHTS_SLOT1 + FLASH_WEIGHTS_SLOT_SIZE, 0x08100000u); /* the chip's end */
+    new_board_chip(5);
+    static uint8_t p[W_MAX];
+    uint8_t c[200];
+    payload(c, sizeof c, 3);
+    assert_int_equal(store_save_start(&cst, c, sizeof c), 0);
+    assert_int_equal(run_board(), STORE_OK);
+    memcpy(chip_snap, chip, sizeof chip);
+    static const uint32_t lens[] = {1, 116u + 12u * 4u, 116u + 12u * 98u, 116u + 12u * 512u, W_MAX - 1u, W_MAX};
+    for (uint32_t i = 0; i < sizeof lens / sizeof lens[0]; i++) {
+        payload(p, lens[i], 100u + i);
+        const uint32_t e0 = chipm.erases[10] + chipm.erases[11];
+        assert_int_equal(wsave(p, lens[i]), STORE_OK);
+        assert_int_equal(chipm.erases[10] + chipm.erases[11], e0 + 1u); /* one 128 KiB erase per save */
+        expect_wload(p, lens[i]);
+        flash_model_reboot(&chipm);
+        open_board_stores();
+        expect_wload(p, lens[i]);
+        expect_cload(c, sizeof c); /* the configuration never moves */
+        expect_rest_untouched(1);
+    }
+    /* too large for the object: refused, nothing started */
+    assert_int_equal(store_save_start(&wst, p, W_MAX + 1u), -1);
+    assert_int_equal(wst.last_error, STORE_E_TOO_LARGE);
+    /* a configuration record is never taken for a weights record (another
+     * layout version), even at the same place */
+    assert_int_equal(wst.newest, 1);
+    memcpy(flash_model_word(&chipm, FLASH_WEIGHTS_SLOT0), flash_model_word(&chipm, cst.newest == 0 ? FLASH_CONFIG_SLOT0 : FLASH_CONFIG_SLOT1), 256u);
+    flash_model_reboot(&chipm);
+    open_board_stores();
+    expect_wload(p, W_MAX); /* the other slot still holds the newest: unchanged */
+}
+
+/* Both objects saved at the same time, passes interleaved: both land. */
+static void weights_and_config_together(void **unused)
+{
+    (void)unused;
+    new_board_chip(6);
+    static uint8_t w[W_MAX];
+    uint8_t c[128];
+    for (uint32_t round = 0; round < 4u; round++) {
+        payload(w, 116u + 12u * 300u + round, 200u + round);
+        payload(c, sizeof c, 300u + round);
+        assert_int_equal(wsave_start(w, 116u + 12u * 300u + round), 0);
+        assert_int_equal(store_save_start(&cst, c, sizeof c), 0);
+        assert_int_equal(run_board(), STORE_OK);
+        flash_model_reboot(&chipm);
+        open_board_stores();
+        expect_wload(w, 116u + 12u * 300u + round);
+        expect_cload(c, sizeof c);
+    }
+    assert_int_equal(chipm.read_while_busy, 0);
+}
+
+/* A power cut during a weights save (alone, or beside a configuration
+ * save), from no image, one and two images: after the reboot the new
+ * image only when its commit word was completely programmed, else the
+ * previous one, never garbage, never nothing when one existed; the
+ * configuration record is the one it was (or, with a configuration save
+ * beside it, the previous or the new one, whole); the next save works.
+ * Every device call of the save's start (the erase) and end (last words,
+ * read-back, commit) is cut, and one in 61 in between, three tear patterns
+ * each; the erase's status polls are device calls, so cuts fall inside
+ * the 1 s erase too. */
+static void weights_power_cut(void **unused)
+{
+    (void)unused;
+    static uint8_t n[W_MAX], prior[W_MAX];
+    const uint32_t nlen = 116u + 12u * 98u, plen0 = 116u + 12u * 64u;
+    uint8_t c_old[128], c_new[128];
+    payload(n, nlen, 77);
+    payload(c_old, sizeof c_old, 78);
+    payload(c_new, sizeof c_new, 79);
+    uint32_t cuts = 0, got_new = 0, got_old = 0, got_none = 0, c_new_seen = 0, kinds[8] = {0};
+    for (int beside = 0; beside <= 1; beside++) {
+        for (int pr = PRIOR_EMPTY; pr <= PRIOR_BOTH; pr++) {
+            new_board_chip(2000u + (uint32_t)pr);
+            assert_int_equal(store_save_start(&cst, c_old, sizeof c_old), 0);
+            assert_int_equal(run_board(), STORE_OK);
+            uint32_t plen = 0;
+            for (int i = 0; i < pr; i++) {
+                plen = plen0 + 12u * (uint32_t)i;
+                payload(prior, plen, 90u + (uint32_t)i);
+                assert_int_equal(wsave(prior, plen), STORE_OK);
+            }
+            memcpy(chip_snap, chip, sizeof chip);
+            /* the uninterrupted save: its number of device calls */
+            const uint32_t c0 = chipm.calls;
+            assert_int_equal(wsave_start(n, nlen), 0);
+            if (beside) assert_int_equal(store_save_start(&cst, c_new, sizeof c_new), 0);
+            assert_int_equal(run_board(), STORE_OK);
+            const uint32_t calls = chipm.calls - c0;
+            for (uint32_t cut = 1; cut <= calls + 1u; cut++) {
+                if (cut > 40u && cut + 80u < calls && cut % 61u != 0u) continue;
+                for (uint32_t seed = 0; seed < 3u; seed++) {
+                    memcpy(chip, chip_snap, sizeof chip);
+                    flash_model_config mc = chipm.cfg;
+                    flash_model_init(&chipm, &mc, 7919u * cut + 104729u * seed + 3u);
+                    open_board_stores();
+                    const uint32_t target = wst.newest == 0 ? FLASH_WEIGHTS_SLOT1 : FLASH_WEIGHTS_SLOT0;
+                    const uint32_t cut_call = chipm.calls + cut;
+                    flash_model_cut_at(&chipm, cut);
+                    assert_int_equal(wsave_start(n, nlen), 0);
+                    if (beside) assert_int_equal(store_save_start(&cst, c_new, sizeof c_new), 0);
+                    const int r = run_board();
+                    if (cut <= calls) {
+                        assert_int_equal(r, SAVE_CUT);
+                        cuts++;
+                        kinds[chipm.cut_kind & 7u]++;
+                    } else {
+                        assert_int_equal(r, STORE_OK);
+                    }
+                    flash_model_reboot(&chipm);
+                    open_board_stores();
+                    const uint32_t cw = *flash_model_word(&chipm, target + 4u * (store_record_words(nlen) - 1u));
+                    const int committed = w_commit_call != 0u && cut_call >= w_commit_call && cw == STORE_COMMIT;
+                    static uint8_t got[W_MAX];
+                    const int32_t len = store_load(&wst, got, sizeof got);
+                    if (committed) {
+                        assert_int_equal(len, (int32_t)nlen);
+                        assert_memory_equal(got, n, nlen);
+                        got_new++;
+                    } else if (plen > 0u) {
+                        assert_int_equal(len, (int32_t)plen);
+                        assert_memory_equal(got, prior, plen);
+                        got_old++;
+                    } else {
+                        assert_int_equal(len, -1);
+                        assert_int_equal(wst.last_error, STORE_E_EMPTY);
+                        got_none++;
+                    }
+                    /* the configuration: the old record, or (saved beside) the new one, whole */
+                    uint8_t cg[FLASH_CONFIG_MAX_PAYLOAD];
+                    assert_int_equal(store_load(&cst, cg, sizeof cg), (int32_t)sizeof c_old);
+                    if (memcmp(cg, c_new, sizeof c_new) == 0) {
+                        assert_true(beside);
+                        c_new_seen++;
+                    } else {
+                        assert_memory_equal(cg, c_old, sizeof c_old);
+                    }
+                    if (!beside) expect_rest_untouched(1);
+                    else expect_rest_untouched(0);
+                    /* the store recovers */
+                    assert_int_equal(wsave(prior, plen0), STORE_OK);
+                    flash_model_reboot(&chipm);
+                    open_board_stores();
+                    expect_wload(prior, plen0);
+                }
+            }
+        }
+    }
+    print_message("weights power cuts: %u (new %u, previous %u, none %u; configuration saved beside "
+                  "and committed %u); torn erase prefix %u bits %u stray %u none %u, torn program %u, "
+                  "idle %u\n", cuts, got_new, got_old, got_none, c_new_seen, kinds[FM_CUT_ERASE_PREFIX],
+                  kinds[FM_CUT_ERASE_BITS], kinds[FM_CUT_ERASE_STRAY], kinds[FM_CUT_ERASE_NONE],
+                  kinds[FM_CUT_PROGRAM], kinds[FM_CUT_IDLE]);
+    assert_true(got_new > 0u && got_old > 0u && got_none > 0u && c_new_seen > 0u);
+    for (int k = FM_CUT_IDLE; k <= FM_CUT_PROGRAM; k++) assert_true(kinds[k] > 0u);
+    for (int k = FM_CUT_IDLE; k <= FM_CUT_PROGRAM; k++) assert_true(kinds[k] > 0u);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -565,6 +891,9 @@ int main(void)
         cmocka_unit_test(error_flags_keep_previous),
         cmocka_unit_test(power_cut_every_step),
         cmocka_unit_test(bounded_work_per_poll),
+        cmocka_unit_test(weights_board_layout_round_trip),
+        cmocka_unit_test(weights_and_config_together),
+        cmocka_unit_test(weights_power_cut),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -27,10 +27,10 @@ from scipy import signal as sps
 from scipy import stats
 
 from .hostsim import ROOT, find_hostsim, run_offline
-from .model import (SignalParams, crb_alpha_r, crb_alpha_r_4p, effective_sigma, from_amplitudes,
-                    generate, lsq_coefficients, w1_of)
+from .model import (SignalParams, crb_alpha_r, crb_alpha_r_4p, crb_alpha_r_4p_span,
+                    effective_sigma, from_amplitudes, generate, lsq_coefficients, w1_of)
 from .recording import Recording, read_estimates, write_recording
-from .refs import kf64, lsq64, nlms64
+from .refs import EKF_QW_FRAC, ekf64, kf64, lsq64, nlms64
 
 RATE = 1000.0
 F0 = 2.0          # Hz: K = 500 samples is one period
@@ -99,7 +99,7 @@ def estimator_cmd(name: str):
 
 def run_one(hostsim, rec_path, out_path, name, sc: Scenario, sigma):
     est, opts = estimator_cmd(name)
-    opts = {**opts, **sc.est_opts, "window": sc.window}  # the KF: its default memory
+    opts = {**opts, **sc.est_opts, "window": sc.window}  # the KF: its default memory (16 periods)
     stderr = run_offline(hostsim, rec_path, out_path, est, F0, sigma, stats=True, **opts)
     m = re.search(r"adaline: (\d+) NLMS updates", stderr)
     return read_estimates(out_path), (int(m.group(1)) if m else None)
@@ -131,8 +131,7 @@ def numerical_error(name, sc, p, x32, truth, est, updates, sigma, limit):
         ref = nlms64(x, truth[:n], sc.window, 1 / RATE, w, sigma, 0.02,
                      sc.window * sigma * sigma * 1e-3, updates or 0, xi, eq)
     else:
-        memory = sc.window
-        qv = 0.0 if name == "kf-q0" else sigma * sigma * (2.0 / memory) ** 2
+        qv = 0.0 if name == "kf-q0" else sigma * sigma * (2.0 / KF_MEMORY) ** 2  # the kf default
         p0 = 1e4 * sigma * sigma
         ref = kf64(x, 1 / RATE, w, sigma, (qv, qv, qv), (p0, p0, p0), xi=xi, eq=eq)
     v = (est["valid"][:n] > 0) & np.isfinite(ref)
@@ -199,7 +198,8 @@ def bench_scenario(hostsim, sc: Scenario, work, seeds_scale=1.0, num_limit=20000
             row.update(rms=float(np.sqrt(ms)), eff=np.sqrt(ms) / bound, eff_lo=lo / bound,
                        eff_hi=hi / bound, n=len(e))
             if n == "kf":
-                row["note"] = ("default Q (memory about K samples): its errors at window ends are "
+                row["note"] = (f"default Q (memory about {KF_MEMORY // PERIOD} periods, longer than "
+                               "the window the bound is for): its errors at window ends are "
                                "correlated, so its interval is only indicative")
             if n == "adaline-trained":
                 row["note"] = "NLMS on the truth until the stopping rule; scored after"
@@ -300,6 +300,471 @@ def throughput(hostsim, work, samples=300_000, reps=7, log=print):
     log(f"  throughput: lsq {out['lsq']['median']:.3g}/s, lfilter {out['lfilter']['median']:.3g}/s")
     return out
 
+# ---------------------------------------------------------------------------
+# Frequency tracking (issue 10): every estimator against the bound of the
+# samples it uses, with w unknown (four-parameter model, model.crb_alpha_r_4p_span).
+
+TRACK_K = 1000            # lsq / adaline window in these scenarios: two periods
+TRACK_S = 20.0            # record length, s
+TRACK_SEEDS = 200         # full run (--quick: a tenth)
+CHECKPOINTS_S = (2.5, 5.0, 10.0, 20.0)   # 5, 10, 20, 40 periods
+STEP_EVAL_PERIODS = (10, 20)
+TRACK_LSB = 1e-8          # ADC LSB of the fixed-point rows (the firmware's default)
+PERIOD = int(round(RATE / F0))           # 500 samples
+GROWING = ("ekf", "ekf-q31", "kf-q0")    # memory of every sample seen (since a restart)
+TRACK_ROWS = ("ekf", "ekf-q31", "kf", "kf-q0", "lsq", "adaline")
+NUM_ROWS = ("kf-q31", "lsq-q31")         # fixed-point variants checked against float64 only
+VERDICT_FROM_S = 5.0      # growing memory: PASS/MISS from 10 periods on (as after the step);
+                          # the 5-period figure (acquisition) is shown, not judged
+FALSE_ALARM_TARGET = 1.0                 # per 1e5 samples
+
+
+def kf_memory_periods() -> int:
+    """PLUMB_PARAMS_KF_MEMORY_PERIODS (the kf default's memory) from params.h."""
+    try:
+        with open(os.path.join(ROOT, "firmware", "include", "plumb", "params.h")) as f:
+            m = re.search(r"#define PLUMB_PARAMS_KF_MEMORY_PERIODS (\d+)u?", f.read())
+        return int(m.group(1)) if m else 0
+    except OSError:
+        return 0
+
+
+KF_MEMORY = (kf_memory_periods() or 16) * PERIOD   # samples
+
+
+def _drift_pct_per_s(lo_pct, hi_pct, seconds):
+    """model.SignalParams drift (relative to the offset w) for lo -> hi."""
+    return ((1 + hi_pct / 100) / (1 + lo_pct / 100) - 1) / seconds * 100
+
+
+QW_DEFAULT = EKF_QW_FRAC                   # PLUMB_EKF_QW_FRAC
+QW_ROWS = ("ekf-qw*10", "ekf-qw/10")       # the random walk of w, 10x up and down
+
+
+@dataclass
+class Track:
+    name: str
+    what: str
+    params: dict = field(default_factory=dict)
+    est_opts: dict = field(default_factory=dict)
+    target: float | None = None   # for ekf and ekf-q31
+    step: bool = False
+    extra: tuple = ()             # extra rows (the q_w trade-off)
+
+
+TRACKS = [
+    Track("track-ideal", "ideal model", target=1.1),
+    Track("track-w0.5", "true w 0.5 % above nominal (unknown to the estimators)",
+          {"omega_offset_pct": 0.5}, target=1.2),
+    Track("track-w2", "true w 2 % above nominal", {"omega_offset_pct": 2.0}, target=1.2),
+    Track("track-w5", "true w 5 % above nominal", {"omega_offset_pct": 5.0}, target=1.2),
+    Track("track-w-drift", "true w from -1.5 % to +1.5 % of nominal, linear over the record",
+          {"omega_offset_pct": -1.5, "omega_drift_pct_per_s": _drift_pct_per_s(-1.5, 1.5, TRACK_S)},
+          target=1.3, extra=QW_ROWS),
+    Track("track-damped-sin", "xi = 0.2 1/s (modelled), sin(alpha_v) ODE, A = 0.05 rad",
+          {"xi": 0.2, "nonlinear": True, "amp": 0.05}, {"xi": 0.2}, target=1.4, extra=QW_ROWS),
+    Track("track-step", "alpha_r step of 20x the all-samples bound, at 10 s + U(0, 1 period)",
+          step=True, target=1.4),
+]
+STEP_BASE_S = 10.0
+CAL_NAME = "adaline-cal"
+CAL_W_PCT = 2.0                         # the instrument's w, % above nominal
+CAL_DRIFTS = (0.0, 0.25, 0.5, 1.0, 2.0)  # w of the test recording against the training one, %
+CAL_TRAIN_S, CAL_TEST_S = 20.0, 10.0
+CAL_SEEDS = 40
+CAL_ENOUGH = 1.2                         # "enough": efficiency within 20 % of the bound
+
+EKF_STATS = re.compile(r"^\s*(ekf|ekf-q31): steps (\d+) divergences (\d+) w_hz (\S+) sd_w_hz (\S+) "
+                       r"nis (\S+) acquired ([01])", re.M)
+
+
+def track_cmd(name):
+    """(hostsim estimator, options) of a tracking row."""
+    if name.startswith("ekf-qw"):
+        return "ekf", {"q_w": QW_DEFAULT * (10 if "*" in name else 0.1)}
+    return {"ekf": ("ekf", {}), "ekf-q31": ("ekf-q31", {"lsb_rad": TRACK_LSB}),
+            "kf": ("kf", {}), "kf-q0": ("kf", {"q_r": 0, "q_v": 0}),
+            "lsq": ("lsq", {"window": TRACK_K}), "adaline": ("adaline", {"window": TRACK_K}),
+            "adaline-trained": ("adaline", {"window": TRACK_K, "train": True}),
+            "kf-q31": ("kf-q31", {"lsb_rad": TRACK_LSB}),
+            "lsq-q31": ("lsq-q31", {"window": TRACK_K, "lsb_rad": TRACK_LSB})}[name]
+
+
+def memory_of(name):
+    """Samples an estimate of this row rests on (None: all since the start or restart)."""
+    if name in GROWING or name.startswith("ekf"):
+        return None
+    return KF_MEMORY if name in ("kf", "kf-q31") else TRACK_K
+
+
+def bound_kind(name, step=False):
+    if name in GROWING or name.startswith("ekf"):
+        return "all samples since the step" if step else "all samples seen"
+    if name in ("kf", "kf-q31"):
+        return f"its memory, {KF_MEMORY} samples"
+    return f"window K = {TRACK_K}"
+
+
+def probe(hostsim, work, names, log=print):
+    """The estimator names this plumb-hostsim accepts (others are skipped)."""
+    p = replace(BASE, duration_s=1.2, seed=1)
+    t, angle, truth = generate(p)
+    path = os.path.join(work, "probe.csv")
+    write_recording(path, Recording(t, angle, truth))
+    ok = set()
+    for n in names:
+        est, opts = track_cmd(n)
+        try:
+            run_offline(hostsim, path, path + ".out", est, F0, SIGMA, stats=True, **opts)
+            ok.add(n)
+        except RuntimeError as e:
+            log(f"  {n}: skipped, plumb-hostsim refuses it ({str(e).splitlines()[-1][:120]})")
+    return ok
+
+
+def run_track(hostsim, path, name, sigma, est_opts):
+    est, opts = track_cmd(name)
+    out = path + "." + re.sub(r"[^A-Za-z0-9.-]", "_", name) + ".out"
+    err = run_offline(hostsim, path, out, est, F0, sigma, stats=True, **{**opts, **est_opts})
+    e = read_estimates(out)
+    os.unlink(out)
+    m = EKF_STATS.search(err)
+    st = None
+    if m:
+        st = {"steps": int(m.group(2)), "divergences": int(m.group(3)), "w_hz": float(m.group(4)),
+              "sd_w_hz": float(m.group(5)), "nis": float(m.group(6)), "acquired": int(m.group(7))}
+    m = re.search(r"adaline: (\d+) NLMS updates", err)
+    return e, st, (int(m.group(1)) if m else None)
+
+
+def track_params(tr: Track):
+    return replace(BASE, duration_s=TRACK_S + (1.0 if tr.step else 0.0), **tr.params)
+
+
+def true_w(p: SignalParams, t_mid: float):
+    w = 2 * np.pi * p.omega_hz * (1 + p.omega_offset_pct / 100)
+    return w * (1 + p.omega_drift_pct_per_s / 100 * t_mid)
+
+
+def bound_span(p: SignalParams, sigma, first, last):
+    """Four-parameter bound of alpha_r from samples first..last (inclusive)."""
+    t = np.arange(first, last + 1) / RATE
+    phi = np.deg2rad(p.phase_deg)
+    return crb_alpha_r_4p_span(sigma, t, true_w(p, 0.5 * (t[0] + t[-1])), np.sin(phi), np.cos(phi),
+                               p.xi)
+
+
+def first_sample(name, i_eval, i_start):
+    mem = memory_of(name)
+    return i_start if mem is None else max(i_start, i_eval + 1 - mem)
+
+
+def step_size(p, sigma):
+    return 20.0 * bound_span(p, sigma, 0, int(STEP_BASE_S * RATE) - 1)
+
+
+def fixed_input(angle):
+    """What a fixed-point row sees, in rad: the hostsim's ADC codes times the LSB."""
+    return np.floor(angle / TRACK_LSB + 0.5) * TRACK_LSB
+
+
+def track_numerics(name, est, angle, sc_xi, sigma, p, first_eval):
+    """RMS and max of alpha_r(firmware) - alpha_r(float64 twin) over the samples
+    both mark valid from the first evaluation on, in bounds of the strictest
+    bound the row is judged against (at the end of the record)."""
+    w = 2 * np.pi * F0
+    n = len(angle)
+    if name == "ekf":
+        ref = ekf64(angle.astype(np.float32).astype(np.float64), 1 / RATE, w, sigma, xi=sc_xi)
+        rv, ra = ref["valid"], ref["alpha_r"]
+    elif name == "ekf-q31":
+        ref = ekf64(fixed_input(angle), 1 / RATE, w, sigma, xi=sc_xi)
+        rv, ra = ref["valid"], ref["alpha_r"]
+    elif name in ("kf", "kf-q31"):
+        qv = sigma * sigma * (2.0 / KF_MEMORY) ** 2
+        p0 = 1e4 * sigma * sigma
+        x = fixed_input(angle) if name == "kf-q31" else angle.astype(np.float32).astype(np.float64)
+        ra = kf64(x, 1 / RATE, w, sigma, (qv, qv, qv), (p0, p0, p0), xi=sc_xi)
+        rv = np.ones(n, dtype=bool)
+    elif name == "lsq-q31":
+        ra = lsq64(fixed_input(angle), TRACK_K, 1 / RATE, w, sc_xi)[:, 0]
+        rv = np.isfinite(ra)
+    else:
+        return None
+    sel = (est["valid"] > 0) & rv & np.isfinite(ra)
+    sel[:first_eval] = False
+    if not sel.any():
+        return None
+    d = est["alpha_r"][sel] - ra[sel]
+    b = bound_span(p, sigma, first_sample(name, n - 1, 0), n - 1)
+    late = sel.copy()
+    late[:n // 2] = False          # the second half alone: away from the start-up
+    dl = est["alpha_r"][late] - ra[late]
+    return {"num_rms": float(np.sqrt(np.mean(d * d))), "num_max": float(np.max(np.abs(d))),
+            "num_ratio": float(np.sqrt(np.mean(d * d)) / b), "num_bound": b,
+            "num_ratio_late": float(np.sqrt(np.mean(dl * dl)) / b) if late.any() else None,
+            "num_samples": int(sel.sum()),
+            "ref_steps": ref["steps"] if name.startswith("ekf") else None}
+
+
+def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
+    """Rows of one tracking scenario, and the ekf alarm counts."""
+    p0 = track_params(tr)
+    sigma = effective_sigma(p0)
+    n = int(round(p0.duration_s * RATE))
+    names = [r for r in TRACK_ROWS if r in avail] + [r for r in tr.extra if "ekf" in avail]
+    if tr.step:
+        step = step_size(p0, sigma)
+        labels = [f"+{k} T" for k in STEP_EVAL_PERIODS]
+    else:
+        step = 0.0
+        evals = [int(round(c * RATE)) - 1 for c in CHECKPOINTS_S]
+        labels = [f"{c:g} s" for c in CHECKPOINTS_S]
+        # the bound does not depend on the seed here: once per row
+        bounds = {r: [bound_span(p0, sigma, first_sample(r, i, 0), i) for i in evals] for r in names}
+
+    def one_seed(seed):
+        p = replace(p0, seed=7000 + seed)
+        i_step = 0
+        if tr.step:
+            i_step = int(STEP_BASE_S * RATE) + int(np.random.default_rng(90000 + seed).integers(PERIOD))
+            p = replace(p, step_at_s=i_step / RATE, step_rad=step)
+        t, angle, truth = generate(p)
+        path = os.path.join(work, f"{tr.name}-{seed}.csv")
+        write_recording(path, Recording(t, angle, truth))
+        res = {}
+        for r in names:
+            res[r] = run_track(hostsim, path, r, sigma, tr.est_opts)
+        if seed == 0:
+            for r in NUM_ROWS:
+                if r in avail:
+                    res[r] = run_track(hostsim, path, r, sigma, tr.est_opts)
+        os.unlink(path)
+        ev = [i_step + k * PERIOD for k in STEP_EVAL_PERIODS] if tr.step else evals
+        out = {}
+        for r, (est, st, _) in res.items():
+            err = est["alpha_r"] - truth[:, 0]
+            if r in names:
+                b = ([bound_span(p, sigma, first_sample(r, i, i_step), i) for i in ev] if tr.step
+                     else bounds[r])
+                z = [err[i] / bb for i, bb in zip(ev, b)]
+                delay = None
+                if tr.step and r in ("ekf", "ekf-q31"):
+                    # the alarm drops valid for one period: the first drop after the step
+                    drop = np.nonzero((est["valid"][i_step:] == 0))[0]
+                    delay = float(drop[0]) / PERIOD if len(drop) else None
+                fv = np.nonzero(est["valid"] > 0)[0]
+                out[r] = {"z": z, "valid": [int(est["valid"][i] > 0) for i in ev], "stats": st,
+                          "bounds": b, "delay": delay,
+                          "first_valid_s": float(fv[0]) / RATE if len(fv) else None}
+            if seed == 0:
+                num = track_numerics(r, est, angle, tr.est_opts.get("xi", 0.0), sigma, p,
+                                     i_step if tr.step else ev[0])
+                if num:
+                    out.setdefault(r, {})["num"] = num
+        return out
+
+    acc = {r: [] for r in list(names) + list(NUM_ROWS)}
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for out in pool.map(one_seed, range(nseeds)):
+            for r, v in out.items():
+                acc[r].append(v)
+
+    rows = []
+    alarms = {}
+    for r in names + [r for r in NUM_ROWS if r in avail]:
+        res = acc[r]
+        row = {"scenario": tr.name, "what": tr.what, "estimator": r, "family": "track",
+               "bound_kind": bound_kind(r, tr.step), "eval_labels": labels,
+               "target": tr.target if r in ("ekf", "ekf-q31") else None}
+        num = next((v["num"] for v in res if "num" in v), None)
+        if num:
+            row.update(num)
+        if r in names:
+            z = np.array([v["z"] for v in res])                 # seeds x evals
+            ms = np.mean(z * z, axis=0)
+            per = []
+            for e, m in enumerate(ms):
+                lo, hi = chi2_interval(float(m), z.shape[0])
+                per.append({"at": labels[e], "eff": float(np.sqrt(m)), "lo": lo, "hi": hi,
+                            "bound": float(np.mean([v["bounds"][e] for v in res]))})
+            if memory_of(r) is None:   # every evaluation time must meet the target: the worst
+                judged = [q for q, t in zip(per, labels) if tr.step or float(t[:-2]) >= VERDICT_FROM_S]
+                worst = max(judged, key=lambda q: q["eff"])
+                row.update(eff=worst["eff"], eff_lo=worst["lo"], eff_hi=worst["hi"], n=z.shape[0],
+                           bound=worst["bound"], worst_at=worst["at"])
+            else:                # windows apart: independent, pooled
+                m = float(np.mean(z * z))
+                lo, hi = chi2_interval(m, z.size)
+                row.update(eff=float(np.sqrt(m)), eff_lo=lo, eff_hi=hi, n=int(z.size),
+                           bound=float(np.mean([q["bound"] for q in per])))
+            row["per_eval"] = per
+            row["bias"] = float(np.mean(z))
+            row["valid_frac"] = float(np.mean([v["valid"] for v in res]))
+            fvs = [v["first_valid_s"] for v in res if v.get("first_valid_s") is not None]
+            row["first_valid_s_median"] = float(np.median(fvs)) if fvs else None
+            row["rms"] = row["eff"] * row["bound"]
+            if row["target"] is not None:
+                row["pass"] = bool(row["eff"] <= row["target"])
+            sts = [v["stats"] for v in res if v.get("stats")]
+            if sts:
+                row["steps_total"] = int(sum(s["steps"] for s in sts))
+                row["divergences_total"] = int(sum(s["divergences"] for s in sts))
+                row["acquired_frac"] = float(np.mean([s["acquired"] for s in sts]))
+                alarms[r] = {"alarms": row["steps_total"], "samples": n * len(sts),
+                             "runs": len(sts), "divergences": row["divergences_total"]}
+                if tr.step:
+                    d = [v["delay"] for v in res if v.get("delay") is not None]
+                    row["detected_frac"] = len(d) / len(res)
+                    row["delay_periods_median"] = float(np.median(d)) if d else None
+                    row["alarms_per_run"] = row["steps_total"] / len(sts)
+            if r == "kf":
+                row["note"] = (f"default: q_r = q_v = sigma^2 (2/M)^2, M = {KF_MEMORY // PERIOD} "
+                               f"periods = {KF_MEMORY} samples; bound of min(M, samples seen)")
+            if r == "kf-q0":
+                row["note"] = "Q = 0, w fixed at nominal; bound of all samples seen (w unknown)"
+            if r.startswith("ekf-qw"):
+                row["note"] = (f"ekf with q_w = ({QW_DEFAULT * (10 if '*' in r else 0.1):g} w0)^2 "
+                               f"per sample (the default: {QW_DEFAULT:g})")
+        else:
+            row.update(eff=None, n=0, bound=num["num_bound"] if num else None)
+        rows.append(row)
+        if row.get("eff") is not None:
+            log(f"  {tr.name:18s} {r:10s} eff {row['eff']:.3f} [{row['eff_lo']:.3f}, {row['eff_hi']:.3f}]"
+                + (f" target {row['target']:.2f} {'PASS' if row['pass'] else 'MISS'}"
+                   if row["target"] else "")
+                + "  (" + ", ".join(f"{q['at']}: {q['eff']:.3f}" for q in row["per_eval"]) + ")")
+        if num:
+            log(f"  {tr.name:18s} {r:10s} numerical error {num['num_ratio']:.2e} of the bound")
+    return rows, (alarms if not tr.step else {}), step
+
+
+def poisson_interval(k, level=0.95):
+    a = (1 - level) / 2
+    lo = 0.0 if k == 0 else stats.chi2.ppf(a, 2 * k) / 2
+    hi = stats.chi2.ppf(1 - a, 2 * k + 2) / 2
+    return lo, hi
+
+
+def false_alarms(all_alarms):
+    """Per row: alarms per 1e5 step-free samples, 95 % Poisson interval."""
+    out = []
+    for r in ("ekf", "ekf-q31"):
+        a = [v[r] for v in all_alarms if r in v]
+        if not a:
+            continue
+        k = sum(x["alarms"] for x in a)
+        ns = sum(x["samples"] for x in a)
+        lo, hi = poisson_interval(k)
+        rate = k / ns * 1e5
+        out.append({"estimator": r, "alarms": k, "samples": ns, "per_1e5": rate,
+                    "lo": lo / ns * 1e5, "hi": hi / ns * 1e5,
+                    "divergences": sum(x["divergences"] for x in a), "target": FALSE_ALARM_TARGET,
+                    "pass": rate <= FALSE_ALARM_TARGET})
+    return out
+
+
+def bench_cal(hostsim, work, nseeds, avail, log=print):
+    """ADALINE calibration: NLMS on the truth over a calibration recording of
+    the instrument (true w CAL_W_PCT % above nominal), weights frozen by the
+    stopping rule, then a second recording of the same instrument with w
+    drifted by d %. plumb-hostsim offline cannot load trained weights, so the
+    two recordings run as one file (calibration first); the test part is
+    scored from its K-th sample on (the window then holds test samples only).
+    Untrained adaline and ekf run on the test recording alone."""
+    n_tr, n_te = int(CAL_TRAIN_S * RATE), int(CAL_TEST_S * RATE)
+    sigma = SIGMA
+    rows_avail = [r for r in ("adaline-trained", "adaline", "ekf") if r == "adaline-trained" or r in avail]
+    w_test = {d: (1 + CAL_W_PCT / 100) * (1 + d / 100) for d in CAL_DRIFTS}
+    ends = np.arange(TRACK_K - 1, n_te, TRACK_K)
+    ekf_ev = [int(round(c * RATE)) - 1 for c in CHECKPOINTS_S if VERDICT_FROM_S <= c <= CAL_TEST_S]
+
+    def one_seed(seed):
+        ptr = replace(BASE, duration_s=CAL_TRAIN_S, omega_offset_pct=CAL_W_PCT, seed=31000 + seed)
+        t1, a1, tr1 = generate(ptr)
+        res = {}
+        for d in CAL_DRIFTS:
+            pte = replace(BASE, duration_s=CAL_TEST_S, omega_offset_pct=(w_test[d] - 1) * 100,
+                          phase_deg=110.0, alpha_r=1.2e-3, seed=51000 + seed)
+            t2, a2, tr2 = generate(pte)
+            both = os.path.join(work, f"cal-{seed}-{d}.csv")
+            write_recording(both, Recording(np.arange(n_tr + n_te) / RATE, np.concatenate([a1, a2]),
+                                            np.vstack([tr1, tr2])))
+            test = os.path.join(work, f"cal-{seed}-{d}-test.csv")
+            write_recording(test, Recording(t2, a2, tr2))
+            out = {}
+            for r in rows_avail:
+                est, st, upd = run_track(hostsim, both if r == "adaline-trained" else test, r, sigma, {})
+                if r == "adaline-trained":
+                    err = est["alpha_r"][n_tr:] - tr2[:, 0]
+                    out[r] = {"z": (err[ends] / np.array([bound_span(pte, sigma, i - TRACK_K + 1, i)
+                                                          for i in ends])).tolist(),
+                              "updates": upd, "stopped_in_cal": upd is not None and
+                              upd + TRACK_K - 1 < n_tr}
+                elif r == "adaline":
+                    err = est["alpha_r"] - tr2[:, 0]
+                    out[r] = {"z": (err[ends] / np.array([bound_span(pte, sigma, i - TRACK_K + 1, i)
+                                                          for i in ends])).tolist()}
+                else:
+                    err = est["alpha_r"] - tr2[:, 0]
+                    out[r] = {"z": [err[i] / bound_span(pte, sigma, 0, i) for i in ekf_ev]}
+            os.unlink(both)
+            os.unlink(test)
+            res[d] = out
+        return res
+
+    acc = {d: {r: [] for r in rows_avail} for d in CAL_DRIFTS}
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for res in pool.map(one_seed, range(nseeds)):
+            for d, out in res.items():
+                for r, v in out.items():
+                    acc[d][r].append(v)
+    rows = []
+    for d in CAL_DRIFTS:
+        for r in rows_avail:
+            res = acc[d][r]
+            z = np.array([v["z"] for v in res])
+            if r == "ekf":
+                ms = np.mean(z * z, axis=0)
+                e = int(np.argmax(ms))
+                m, nn = float(ms[e]), z.shape[0]
+            else:
+                m, nn = float(np.mean(z * z)), z.size
+            lo, hi = chi2_interval(m, nn)
+            row = {"scenario": CAL_NAME, "family": "cal", "drift_pct": d, "estimator": r,
+                   "what": f"test w {d:g} % from the calibration's ({CAL_W_PCT:g} % above nominal)",
+                   "eff": float(np.sqrt(m)), "eff_lo": lo, "eff_hi": hi, "n": nn,
+                   "bias": float(np.mean(z)), "target": None,
+                   "bound_kind": "all samples seen (test recording)" if r == "ekf" else f"window K = {TRACK_K}"}
+            if r == "adaline-trained":
+                row["updates_median"] = float(np.median([v["updates"] or 0 for v in res]))
+                row["stopped_in_cal_frac"] = float(np.mean([v["stopped_in_cal"] for v in res]))
+            rows.append(row)
+            log(f"  {CAL_NAME} drift {d:4g} % {r:16s} eff {row['eff']:.3f} [{lo:.3f}, {hi:.3f}]")
+    return rows
+
+
+def cal_verdict(rows):
+    tr = {r["drift_pct"]: r for r in rows if r["estimator"] == "adaline-trained"}
+    un = {r["drift_pct"]: r for r in rows if r["estimator"] == "adaline"}
+    ok = [d for d in CAL_DRIFTS if d in tr and tr[d]["eff"] <= CAL_ENOUGH]
+    lines = []
+    if not tr:
+        return ""
+    if 0.0 not in ok:
+        lines.append(f"Frozen trained weights are not enough even on a fresh recording at the "
+                     f"calibration's own w: efficiency {tr[0.0]['eff']:.2f} > {CAL_ENOUGH} "
+                     f"(untrained: {un[0.0]['eff']:.2f}).")
+    else:
+        bad = [d for d in CAL_DRIFTS if d not in ok and d > 0]
+        last = max(d for d in ok)
+        lines.append(f"Frozen trained weights stay within {CAL_ENOUGH} of the bound up to a w drift of "
+                     f"{last:g} % since calibration (efficiency {tr[last]['eff']:.2f})" +
+                     (f"; at {bad[0]:g} % they reach {tr[bad[0]]['eff']:.2f}, at {CAL_DRIFTS[-1]:g} % "
+                      f"{tr[CAL_DRIFTS[-1]]['eff']:.2f} (untrained there: {un[CAL_DRIFTS[-1]]['eff']:.2f})"
+                      if bad else "") + ".")
+    return " ".join(lines)
+
 
 def fmt(v, f=".3f"):
     return "-" if v is None else format(v, f)
@@ -350,29 +815,143 @@ def markdown(rows, tp, meta):
     return "\n".join(lines) + "\n"
 
 
-def plot(path, rows):
+def markdown_track(rows, fa, cal, meta):
+    """The tracking section (issue 10): efficiency against the target per row,
+    false alarms, numerical error against the float64 twins, calibration."""
+    if not rows and not cal:
+        return ""
+    lines = [
+        "## Frequency tracking (issue 10)", "",
+        f"{TRACK_S:g} s records ({TRACK_S + 1:g} s for the step), {meta.get('track_seeds')} seeds "
+        f"per scenario; lsq and adaline K = {TRACK_K} (two periods); kf default: q_r = q_v = "
+        f"sigma^2 (2/M)^2, M = {KF_MEMORY // PERIOD} periods = {KF_MEMORY} samples; ekf, ekf-q31: "
+        "plumb_ekf_config_default. Bound: the Cramer-Rao bound of alpha_r with w unknown "
+        "(four-parameter model at the true w) of the samples the estimator rests on: growing memory "
+        "(ekf, ekf-q31, kf-q0): all samples seen, after the step all samples since the step; lsq, "
+        f"adaline: the window; kf: min(M, samples seen). The error is measured over time, once "
+        f"per run, at t = {', '.join(f'{c:g}' for c in CHECKPOINTS_S)} s (the step: "
+        f"{' and '.join(str(k) for k in STEP_EVAL_PERIODS)} periods after it); efficiency = RMS over "
+        "the runs / bound. Growing memory: the worst of the times from "
+        f"{VERDICT_FROM_S:g} s (10 periods) on, as after the step; the figure at 2.5 s (5 periods, "
+        "still acquiring w) is shown but not judged; windowed: pooled over all times "
+        "(independent). 95 % chi-square interval. PASS: efficiency <= target (the issue's "
+        "targets, given for ekf; ekf-q31 is held to the same); * marks a time above the target.",
+        "",
+        "| scenario | estimator | bound: samples | efficiency at each time | efficiency [95 %] | "
+        "target | | bias / bound | valid at the times | valid from (median) |",
+        "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r.get("eff") is None:
+            continue
+        per = " / ".join(f"{q['eff']:.2f}" + ("*" if r.get("target") and q["eff"] > r["target"] else "")
+                         for q in r["per_eval"])
+        at = "/".join(q["at"].replace(" s", "") for q in r["per_eval"])
+        at = at + (" s" if "T" not in at else "")
+        tgt = f"<= {r['target']:.2f}" if r.get("target") else "-"
+        ok = ("PASS" if r["pass"] else "MISS") if "pass" in r else ""
+        lines.append(f"| {r['scenario']} | {r['estimator']} | {r['bound_kind']} | {per} (at {at}) | "
+                     f"{r['eff']:.3f} [{r['eff_lo']:.3f}, {r['eff_hi']:.3f}] | {tgt} | {ok} | "
+                     f"{r['bias']:+.2f} | {100 * r['valid_frac']:.0f} % | "
+                     f"{fmt(r.get('first_valid_s_median'), '.2f')} s |")
+    lines += ["", "Scenarios: " + "; ".join(f"**{t.name}**: {t.what}" for t in TRACKS) + "."]
+    notes = sorted({f"{r['estimator']}: {r['note']}" for r in rows if r.get("note")})
+    if notes:
+        lines += ["", "Notes: " + "; ".join(notes) + "."]
+    st = [r for r in rows if r["scenario"] == "track-step" and r.get("detected_frac") is not None]
+    for r in st:
+        lines.append(f"Step ({meta.get('step_rad', 0):.3g} rad), {r['estimator']}: alarms per run "
+                     f"{r['alarms_per_run']:.2f}, valid dropped after the step in "
+                     f"{100 * r['detected_frac']:.0f} % of runs, median "
+                     f"{fmt(r['delay_periods_median'], '.1f')} periods after it.")
+    if fa:
+        lines += ["", "### False alarms of the step detector (step-free scenarios above)", "",
+                  "| estimator | alarms | samples | per 1e5 samples [95 %] | target | | divergences |",
+                  "|---|---|---|---|---|---|---|"]
+        for f in fa:
+            lines.append(f"| {f['estimator']} | {f['alarms']} | {f['samples']} | {f['per_1e5']:.3f} "
+                         f"[{f['lo']:.3f}, {f['hi']:.3f}] | <= {f['target']:g} | "
+                         f"{'PASS' if f['pass'] else 'MISS'} | {f['divergences']} |")
+        lines += ["", "Counted from `plumb-hostsim offline --stats` (`steps`, `divergences`)."]
+    num = [r for r in rows if r.get("num_ratio") is not None]
+    if num:
+        lines += ["", "### Numerical error against the float64 twins (first seed)", "",
+                  "Firmware alpha_r minus its float64 twin on the same input (float32-rounded "
+                  "samples; fixed point: the same ADC codes, LSB 1e-8 rad) over the samples both mark "
+                  "valid from the first evaluation time on; RMS over the bound the row is judged "
+                  "against at the end of the record (the strictest). Twins: refs.ekf64 (ekf, "
+                  "ekf-q31), refs.kf64 (kf, kf-q31), refs.lsq64 (lsq-q31).", "",
+                  "| scenario | estimator | RMS diff / bound | second half only | max diff, rad | "
+                  "target | | alarms (twin) |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in num:
+            ok = "PASS" if r["num_ratio"] <= NUM_TARGET else "MISS"
+            lines.append(f"| {r['scenario']} | {r['estimator']} | {r['num_ratio']:.2e} | "
+                         f"{fmt(r.get('num_ratio_late'), '.2e')} | "
+                         f"{r['num_max']:.2e} | <= {NUM_TARGET} | {ok} | "
+                         f"{'-' if r.get('ref_steps') is None else r['ref_steps']} |")
+    if cal:
+        lines += ["", "### ADALINE calibration (trained once, weights frozen)", "",
+                  f"The instrument's w is {CAL_W_PCT:g} % above the nominal the estimators are given. "
+                  f"Training: `--train` (NLMS on the truth, mu 0.02) over a {CAL_TRAIN_S:g} s "
+                  "calibration recording until the stopping rule freezes the weights; test: a second "
+                  f"{CAL_TEST_S:g} s recording of the same instrument (other noise, phase, alpha_r) "
+                  "with w drifted by d % since. plumb-hostsim offline has no way to load weights, so "
+                  "both recordings run as one file (calibration first) and the test part is scored from "
+                  "its K-th sample on; untrained adaline and ekf run on the test recording alone. "
+                  f"adaline: window bound (K = {TRACK_K}), disjoint windows; ekf: all samples of the "
+                  f"test recording, worst of the times from {VERDICT_FROM_S:g} s on.", "",
+                  "| w drift since calibration | adaline-trained [95 %] | adaline untrained | ekf |",
+                  "|---|---|---|---|"]
+        by = {}
+        for r in cal:
+            by.setdefault(r["drift_pct"], {})[r["estimator"]] = r
+        for d, rr in by.items():
+            cell = lambda k: (f"{rr[k]['eff']:.2f} [{rr[k]['eff_lo']:.2f}, {rr[k]['eff_hi']:.2f}]"  # noqa: E731
+                              if k in rr else "-")
+            lines.append(f"| {d:g} % | {cell('adaline-trained')} | {cell('adaline')} | {cell('ekf')} |")
+        tr = [r for r in cal if r["estimator"] == "adaline-trained"]
+        if tr:
+            lines += ["", f"NLMS updates before the stopping rule (median): "
+                          f"{tr[0]['updates_median']:.0f}; stopped inside the calibration recording in "
+                          f"{100 * min(r['stopped_in_cal_frac'] for r in tr):.0f} % of runs. "
+                      + cal_verdict(cal)]
+    return "\n".join(lines) + "\n"
+
+
+def plot(path, rows, title=None):
+    """Efficiency (with its interval and target, when one is set) and the
+    numerical error of every row, one bar each."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 1, figsize=(12, 8))
-    labels = [f"{r['scenario']}\n{r['estimator']}" for r in rows]
-    x = np.arange(len(rows))
-    eff = np.array([r["eff"] for r in rows])
-    lo = eff - np.array([r["eff_lo"] for r in rows])
-    hi = np.array([r["eff_hi"] for r in rows]) - eff
-    colors = [{"lsq": "C0", "adaline": "C1", "kf": "C2", "kf-q0": "C3"}.get(r["estimator"], "C4")
+    rows = [r for r in rows if r.get("eff") is not None or r.get("num_ratio") is not None]
+    nan = float("nan")
+    fig, ax = plt.subplots(2, 1, figsize=(12 if len(rows) > 12 else 8, 8))
+    labels = [f"{r['scenario']}\n{r['estimator']}" + (f" {r['drift_pct']:g} %" if "drift_pct" in r else "")
               for r in rows]
+    x = np.arange(len(rows))
+    eff = np.array([nan if r.get("eff") is None else r["eff"] for r in rows])
+    lo = np.nan_to_num(eff - np.array([r.get("eff_lo", nan) for r in rows]))
+    hi = np.nan_to_num(np.array([r.get("eff_hi", nan) for r in rows]) - eff)
+    colors = [{"lsq": "C0", "adaline": "C1", "kf": "C2", "kf-q0": "C3", "ekf": "C5",
+               "ekf-q31": "C6"}.get(r["estimator"], "C4") for r in rows]
     ax[0].bar(x, eff, yerr=[lo, hi], color=colors, capsize=2)
     ax[0].axhline(1.0, color="k", lw=0.8)
+    tx = [i for i, r in enumerate(rows) if r.get("target")]
+    if tx:
+        ax[0].hlines([rows[i]["target"] for i in tx], np.array(tx) - 0.45, np.array(tx) + 0.45,
+                     colors="r", lw=1.5, label="target")
+        ax[0].legend()
     ax[0].set_yscale("log")
     ax[0].set_ylabel("efficiency (RMS / CRB)")
     ax[0].set_xticks(x, labels, rotation=90, fontsize=6)
-    ax[0].set_title("alpha_r efficiency against the Cramer-Rao bound (1 = the limit)")
+    ax[0].set_title(title or "alpha_r efficiency against the Cramer-Rao bound (1 = the limit)")
     num = np.array([r.get("num_ratio") or np.nan for r in rows])
     ax[1].bar(x, num, color=colors)
     ax[1].axhline(NUM_TARGET, color="r", lw=0.8, ls="--", label="target 0.1")
-    ax[1].set_yscale("log")
-    ax[1].set_ylabel("float32 error / bound")
+    if np.isfinite(num).any():
+        ax[1].set_yscale("log")
+    ax[1].set_ylabel("numerical error / bound")
     ax[1].set_xticks(x, labels, rotation=90, fontsize=6)
     ax[1].legend()
     fig.tight_layout()
@@ -385,17 +964,25 @@ def main(argv=None) -> int:
         prog="plumb-bench",
         description="Accuracy benchmark: efficiency of every estimator against the "
                     "Cramer-Rao bound in every scenario, float32 numerical error, settling "
-                    "time, and throughput against scipy.signal.lfilter. Writes bench.md, "
-                    "bench.json and bench.png to --out and prints the table.",
-        epilog="examples:\n  plumb-bench                       # full run (a few minutes)\n"
-               "  plumb-bench --quick --no-throughput   # smoke run",
+                    "time, throughput against scipy.signal.lfilter, and the frequency-tracking "
+                    "scenarios (ekf: w off, drifting, damped + sin, a step, false alarms, "
+                    "fixed point against its float64 twin, ADALINE calibration). Writes "
+                    "bench.md, bench.json, bench.png (and bench-<scenario>.png per tracking "
+                    "scenario) to --out and prints the tables.",
+        epilog="examples:\n  plumb-bench                       # full run (tens of minutes)\n"
+               "  plumb-bench --quick --no-throughput   # smoke run\n"
+               "  plumb-bench --scenarios track-w2,track-step --track-seeds 50",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=os.path.join(ROOT, "build", "bench"), help="output folder")
     ap.add_argument("--hostsim", help="plumb-hostsim binary (default: the Release build)")
     ap.add_argument("--quick", action="store_true",
-                    help="a tenth of the seeds (intervals wider than +-5 %%)")
-    ap.add_argument("--scenarios", help="comma-separated subset of: " +
-                    ", ".join(s.name for s in SCENARIOS))
+                    help="a tenth of the seeds (intervals wider than +-5 %%; tracking: +-30 %%)")
+    names = [s.name for s in SCENARIOS] + [t.name for t in TRACKS] + [CAL_NAME]
+    ap.add_argument("--scenarios", help="comma-separated subset of: " + ", ".join(names))
+    ap.add_argument("--track-seeds", type=int,
+                    help=f"runs per tracking scenario (default {TRACK_SEEDS}, --quick a tenth)")
+    ap.add_argument("--cal-seeds", type=int,
+                    help=f"runs of the ADALINE calibration (default {CAL_SEEDS}, --quick a tenth)")
     ap.add_argument("--no-throughput", action="store_true", help="skip the throughput part")
     a = ap.parse_args(argv)
     try:
@@ -403,40 +990,82 @@ def main(argv=None) -> int:
     except FileNotFoundError as e:
         print(f"plumb-bench: {e}", file=sys.stderr)
         return 1
-    chosen = SCENARIOS
+    chosen, tracks, cal = SCENARIOS, TRACKS, True
     if a.scenarios:
         want = a.scenarios.split(",")
-        unknown = [w for w in want if w not in {s.name for s in SCENARIOS}]
+        unknown = [w for w in want if w not in names]
         if unknown:
             ap.error(f"unknown scenario(s): {', '.join(unknown)}")
         chosen = [s for s in SCENARIOS if s.name in want]
+        tracks = [t for t in TRACKS if t.name in want]
+        cal = CAL_NAME in want
+    scale = 0.1 if a.quick else 1.0
+    track_seeds = a.track_seeds or max(3, int(round(TRACK_SEEDS * scale)))
+    cal_seeds = a.cal_seeds or max(2, int(round(CAL_SEEDS * scale)))
     os.makedirs(a.out, exist_ok=True)
-    rows = []
+    rows, trows, crows, alarms = [], [], [], []
     tp = None
+    step_rad = None
+    t_start = time.perf_counter()
     log = lambda s: print(s, file=sys.stderr, flush=True)  # noqa: E731
     with tempfile.TemporaryDirectory(prefix="plumb-bench-") as work:
         try:
             for sc in chosen:
                 log(f"scenario {sc.name} ...")
-                rows += bench_scenario(hostsim, sc, work, 0.1 if a.quick else 1.0, log=log)
+                rows += bench_scenario(hostsim, sc, work, scale, log=log)
                 if sc.name == "ideal":
                     rows.append(bench_kf_q0(hostsim, work, 100 if a.quick else 1000, log=log))
+            avail = set()
+            if tracks or cal:
+                log("tracking estimators available ...")
+                avail = probe(hostsim, work, ("ekf", "ekf-q31", "kf-q31", "lsq-q31", "adaline"), log=log)
+                avail |= {"kf", "kf-q0", "lsq"}
+            for tr in tracks:
+                log(f"scenario {tr.name} ({track_seeds} runs) ...")
+                r, al, st = bench_track(hostsim, tr, work, track_seeds, avail, log=log)
+                trows += r
+                if al:
+                    alarms.append(al)
+                if tr.step:
+                    step_rad = st
+            if cal:
+                log(f"scenario {CAL_NAME} ({cal_seeds} runs per drift) ...")
+                crows = bench_cal(hostsim, work, cal_seeds, avail, log=log)
             if not a.no_throughput:
                 log("throughput ...")
                 tp = throughput(hostsim, work, 100_000 if a.quick else 300_000, log=log)
         except (RuntimeError, OSError) as e:
             print(f"plumb-bench: {e}", file=sys.stderr)
             return 1
+    elapsed = time.perf_counter() - t_start
+    fa = false_alarms(alarms)
     meta = {"when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "rate": RATE,
-            "hostsim": hostsim, "quick": a.quick}
-    md = markdown(rows, tp, meta)
+            "hostsim": hostsim, "quick": a.quick, "track_seeds": track_seeds,
+            "cal_seeds": cal_seeds, "step_rad": step_rad, "duration_s": elapsed}
+    md = markdown(rows, tp, meta) if rows or tp else "# plumb accuracy benchmark\n"
+    md += "\n" + markdown_track(trows, fa, crows, meta) if (trows or crows) else ""
+    md += f"\nRun time: {elapsed:.0f} s ({'quick' if a.quick else 'full'}).\n"
     with open(os.path.join(a.out, "bench.md"), "w") as f:
         f.write(md)
     with open(os.path.join(a.out, "bench.json"), "w") as f:
-        json.dump({"meta": meta, "rows": rows, "throughput": tp}, f, indent=2, default=float)
-    plot(os.path.join(a.out, "bench.png"), rows)
+        json.dump({"meta": meta, "rows": rows, "track_rows": trows, "false_alarms": fa,
+                   "calibration": crows, "throughput": tp}, f, indent=2, default=float)
+    pngs = []
+    if rows:
+        plot(os.path.join(a.out, "bench.png"), rows)
+        pngs.append("bench.png")
+    for tr in tracks:
+        sel = [r for r in trows if r["scenario"] == tr.name]
+        if sel:
+            plot(os.path.join(a.out, f"bench-{tr.name}.png"), sel,
+                 f"{tr.name}: {tr.what} (efficiency against the bound of the samples used)")
+            pngs.append(f"bench-{tr.name}.png")
+    if crows:
+        plot(os.path.join(a.out, f"bench-{CAL_NAME}.png"), crows,
+             "ADALINE trained once, tested on a recording with w drifted by d %")
+        pngs.append(f"bench-{CAL_NAME}.png")
     print(md)
-    print(f"written: {a.out}/bench.md, bench.json, bench.png")
+    print(f"written: {a.out}/bench.md, bench.json, " + ", ".join(pngs))
     return 0
 
 

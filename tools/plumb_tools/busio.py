@@ -25,7 +25,7 @@ NODE_MAX = 15
 EXIT_OK, EXIT_BUS, EXIT_USAGE, EXIT_SILENT, EXIT_MISMATCH = 0, 1, 2, 3, 4
 # STATUS page 0 flags, in words by replacing '_' with ' '
 HEALTH_FLAGS = ["stale_sample", "sensor_missing", "queue_overflow", "tx_overflow", "bus_error",
-                "error_passive", "bus_off", "config_error", "clock_fault", "can_down"]
+                "error_passive", "bus_off", "config_error", "clock_fault", "can_down", "diverged"]
 
 # SCB->CFSR bits (ARMv7-M: MMFSR 0..7, BFSR 8..15, UFSR 16..31), for RESET_REPORT
 CFSR_BITS = {0: "IACCVIOL", 1: "DACCVIOL", 3: "MUNSTKERR", 4: "MSTKERR", 5: "MLSPERR",

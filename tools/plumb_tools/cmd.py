@@ -16,6 +16,14 @@ from .busio import (EXIT_SILENT, EXIT_USAGE, Protocol, ToolError, add_bus_args, 
                     dbc_protocol, fmt32, load_dbc, open_bus)
 
 RESULT_EXIT_BASE = 10  # exit code of a refusal = 10 + the RESPONSE result code
+EXIT_NOT_TRAINED, EXIT_STILL_TRAINING = 5, 6  # train status --wait
+
+# What the calibration verbs need from the DBC beyond protocol 1.1 (the
+# firmware hooks of docs/calibration.md); looked up by name, so these verbs
+# say which hook is missing instead of sending an opcode the node does not know.
+TRAIN_TEACHER = {"bus": 0, "ekf": 1}  # TRAIN_START value: where alpha_c, alpha_s come from
+MODE_TRAINING = 2
+WEIGHTS_STATE = {0: "none", 1: "loaded at boot", 2: "trained, not saved", 3: "saved"}
 
 EPILOG = """verbs:
   ping [VALUE]             the node echoes VALUE
@@ -28,9 +36,27 @@ EPILOG = """verbs:
                            TRAINING_TARGET frames (plumb-replay --targets)
   save, load               store / recall the configuration
 
+calibration (docs/calibration.md):
+  train start [ekf|bus]    start training: alpha_r from TRAINING_TARGET frames
+                           (plumb-replay --targets alpha_r), alpha_c and alpha_s
+                           from the ekf running beside it (ekf, the default), or
+                           all three from the bus (bus: plumb-replay --targets)
+  train stop               freeze the weights where they are
+  train abort              stop and go back to the weights from before the start
+  train status [--wait S]  progress: NLMS steps, samples within the stopping
+                           tolerance, the current errors against it; --wait: until
+                           training ends (exit 0 trained, 5 stopped untrained,
+                           6 still training after S seconds)
+  train save               store the frozen weights (the node's weights store)
+  weights info [FILE]      version and checksum of the node's weights, or of a
+                           weights image FILE (the simulator's --weights file)
+  weights load             reload the stored weights
+
 exit status: 0 done; 1 bus error (interface missing or down, port absent);
-2 usage; 3 node silent (no RESPONSE within --timeout); 4 protocol mismatch
-(the firmware's protocol major version differs from the DBC's); 10 + the
+2 usage (also: a calibration verb whose opcode or STATUS page this DBC does
+not have); 3 node silent (no RESPONSE within --timeout); 4 protocol mismatch
+(the firmware's protocol major version differs from the DBC's); 5, 6 train
+status --wait (above); 10 + the
 RESPONSE result on a refusal: 11 UNKNOWN_OPCODE, 12 BAD_INDEX,
 13 OUT_OF_RANGE, 14 BAD_DLC, 15 REJECTED, 16 STORAGE_ERROR.
 
@@ -77,6 +103,34 @@ class Node:
         major, minor = int(value) // 256, int(value) % 256
         return {"result": res, "proto": (major, minor), "fw": self.fw}
 
+    def op(self, name: str, verb: str) -> str:
+        """`name` if the DBC has that opcode, else a usage error naming the hook."""
+        if name not in self.ops:
+            raise ToolError(f"{verb}: this DBC has no opcode {name} (the node's calibration "
+                            f"hooks, docs/calibration.md, are not in this protocol version)",
+                            EXIT_USAGE)
+        return name
+
+    def status(self, seconds: float) -> dict:
+        """Listen `seconds` to STATUS (every page seen: its signals merged) and
+        ESTIMATE_INFO (the last one's flags, under 'info')."""
+        sid, iid = self.p.id("STATUS"), self.p.id("ESTIMATE_INFO")
+        got: dict = {"pages": set()}
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            m = self.bus.recv(min(left, 0.1))
+            if m is None or m.arbitration_id not in (sid, iid):
+                continue
+            d = self.p.decode(m)
+            if d is None:
+                continue
+            if m.arbitration_id == iid:
+                got["info"] = d.signals
+            else:
+                got["pages"].add(int(d.signals.get("page", -1)))
+                got.update({k: v for k, v in d.signals.items() if k != "page"})
+        return got
+
     def param_index(self, name: str) -> int:
         if name not in self.params:
             raise ToolError(f"unknown parameter {name!r}; parameters: {', '.join(self.params)}",
@@ -101,12 +155,16 @@ def run(a) -> int:
     verb, rest = a.verb, a.args
     nargs = {"ping": (0, 1), "version": (0, 0), "select": (1, 1), "get": (1, 1), "set": (2, 2),
              "reset": (0, 0), "train-start": (0, 0), "train-stop": (0, 0), "save": (0, 0),
-             "load": (0, 0)}
+             "load": (0, 0), "train": (1, 3), "weights": (1, 2)}
     if verb not in nargs:
         raise ToolError(f"unknown verb {verb!r} (plumb-cmd --help lists them)", EXIT_USAGE)
     lo, hi = nargs[verb]
     if not lo <= len(rest) <= hi:
         raise ToolError(f"{verb}: wrong number of arguments (plumb-cmd --help)", EXIT_USAGE)
+    if verb == "weights" and rest[0] == "info" and len(rest) == 2:
+        return _weights_file(rest[1])
+    if verb in ("train", "weights"):
+        _check_calibration_args(verb, rest)
     bus = open_bus(a)
     try:
         node = Node(bus, proto, a.timeout)
@@ -119,6 +177,8 @@ def run(a) -> int:
             print(f"node {a.node}: firmware {fws}, protocol {v['proto'][0]}.{v['proto'][1]} "
                   f"(DBC: {want})")
             return 0
+        if verb in ("train", "weights"):
+            return _calibration(a, node, proto, verb, rest)
         if verb == "ping":
             value = float(rest[0]) if rest else 1.0
             res, got = node.command("PING", 0, value)
@@ -165,6 +225,154 @@ def run(a) -> int:
         bus.shutdown()
 
 
+# ---- calibration verbs -------------------------------------------------------
+
+_CALIB = {"train": {"start": (0, 1), "stop": (0, 0), "abort": (0, 0), "status": (0, 2),
+                    "save": (0, 0)},
+          "weights": {"info": (0, 1), "load": (0, 0)}}
+
+
+def _check_calibration_args(verb: str, rest: list[str]) -> None:
+    sub = rest[0]
+    if sub not in _CALIB[verb]:
+        raise ToolError(f"{verb}: unknown {verb} verb {sub!r}; {verb} verbs: "
+                        f"{', '.join(_CALIB[verb])}", EXIT_USAGE)
+    lo, hi = _CALIB[verb][sub]
+    if not lo <= len(rest) - 1 <= hi:
+        raise ToolError(f"{verb} {sub}: wrong number of arguments (plumb-cmd --help)", EXIT_USAGE)
+    if verb == "train" and sub == "start" and len(rest) == 2 and rest[1] not in TRAIN_TEACHER:
+        raise ToolError(f"train start: teacher {rest[1]!r}; teachers: {', '.join(TRAIN_TEACHER)}",
+                        EXIT_USAGE)
+    if verb == "train" and sub == "status" and len(rest) > 1:
+        if rest[1] != "--wait" or len(rest) != 3 or not _is_number(rest[2]) or float(rest[2]) <= 0:
+            raise ToolError("train status: the only option is --wait SECONDS (> 0)", EXIT_USAGE)
+
+
+def _weights_file(path: str) -> int:
+    from .weights import WeightsError, read
+    try:
+        w = read(path)
+    except OSError as e:
+        raise ToolError(f"{path}: {e.strerror}", EXIT_USAGE) from e
+    except WeightsError as e:
+        print(f"plumb-cmd: refused: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"{path}: {w.describe()}")
+    return 0
+
+
+_STATUS_TIME = None  # --status-time
+
+
+def _status_seconds(proto: Protocol) -> float:
+    """--status-time, or long enough for one and a half cycles of STATUS pages
+    (100 ms each)."""
+    if _STATUS_TIME is not None:
+        return _STATUS_TIME
+    return 0.1 * max(len(proto.choices("STATUS", "page")), 12) * 1.5 + 0.3
+
+
+def _need_signals(proto: Protocol, what: str, names: list[str]) -> None:
+    have = {sig.name for sig in proto.db.get_message_by_name("STATUS").signals}
+    missing = [n for n in names if n not in have]
+    if missing:
+        raise ToolError(f"{what}: this DBC's STATUS has no {', '.join(missing)} (the node's "
+                        f"calibration hooks, docs/calibration.md, are not in this protocol "
+                        f"version)", EXIT_USAGE)
+
+
+TRAIN_SIGNALS = ["train_updates", "train_within", "train_err_r", "train_err_c", "train_err_s"]
+WEIGHTS_SIGNALS = ["weights_version", "weights_state", "weights_crc"]
+
+
+def _train_words(node: Node, st: dict, tol, hold) -> str:
+    mode = node.p.choices("STATUS", "mode").get(int(st.get("mode", -1)), "?")
+    est = node.p.choices("ESTIMATE_INFO", "estimator")
+    info = st.get("info") or {}
+    s = f"mode {mode}"
+    if info:
+        s += f", estimator {est.get(int(info['estimator']), '?')}"
+        s += ", trained" if info.get("trained") else ""
+    if "train_updates" in st:
+        s += f"; {int(st['train_updates'])} steps"
+        s += f", {int(st['train_within'])}" + (f"/{int(hold)}" if hold else "") + \
+            " samples within tolerance"
+        s += "; |error| alpha_r {}, alpha_c {}, alpha_s {} rad".format(
+            *(fmt32(st[f"train_err_{c}"]) for c in "rcs"))
+        if tol is not None:
+            s += f" (stops at <= {fmt32(tol)} for {int(hold)} samples)" if hold else \
+                f" (tolerance {fmt32(tol)})"
+    return s
+
+
+def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> int:
+    sub = rest[0]
+    if verb == "train" and sub in ("start", "stop", "abort", "save"):
+        op = {"start": "TRAIN_START", "stop": "TRAIN_STOP", "abort": "TRAIN_ABORT",
+              "save": "SAVE_WEIGHTS"}[sub]
+        teacher = rest[1] if len(rest) > 1 else "ekf"
+        value = float(TRAIN_TEACHER[teacher]) if sub == "start" else 0.0
+        res, _ = node.command(node.op(op, f"train {sub}"), 0, value)
+        desc = f"train {sub}" + (f" (teacher {teacher})" if sub == "start" else "")
+    elif verb == "weights" and sub == "load":
+        res, _ = node.command(node.op("LOAD_WEIGHTS", "weights load"))
+        desc = "weights load"
+    elif verb == "weights":  # info, from the node
+        _need_signals(proto, "weights info", WEIGHTS_SIGNALS)
+        st = node.status(_status_seconds(proto))
+        if not all(k in st for k in WEIGHTS_SIGNALS):
+            raise ToolError(f"node {a.node} sent no weights STATUS pages within "
+                            f"{_status_seconds(proto):.1f} s", EXIT_SILENT)
+        state = WEIGHTS_STATE.get(int(st["weights_state"]), f"state {int(st['weights_state'])}")
+        if int(st["weights_state"]) == 0:
+            print(f"node {a.node}: weights: none (the least-squares design)")
+        else:
+            print(f"node {a.node}: weights: version {int(st['weights_version'])}, "
+                  f"crc 0x{int(st['weights_crc']):08X} ({state})")
+        return 0
+    else:  # train status
+        _need_signals(proto, "train status", TRAIN_SIGNALS)
+        tol = hold = None
+        for name in ("train_tol", "train_hold"):
+            if name in node.params:
+                r, v = node.command("GET_PARAM", node.params[name])
+                if r == 0:
+                    tol, hold = (v, hold) if name == "train_tol" else (tol, v)
+        wait = float(rest[2]) if len(rest) == 3 else None
+        end = time.monotonic() + (wait or 0.0)
+        seen_training = False
+        while True:
+            st = node.status(_status_seconds(proto))
+            if "mode" not in st and "train_updates" not in st:
+                raise ToolError(f"node {a.node} sent no STATUS within "
+                                f"{_status_seconds(proto):.1f} s", EXIT_SILENT)
+            training = int(st.get("mode", -1)) == MODE_TRAINING
+            seen_training |= training
+            if wait is None:
+                print(f"node {a.node}: {_train_words(node, st, tol, hold)}")
+                return 0
+            if not training:
+                trained = bool((st.get("info") or {}).get("trained")) or \
+                    int(st.get("weights_state", 0)) == 2
+                print(f"node {a.node}: training ended: {_train_words(node, st, tol, hold)}")
+                if trained:
+                    return 0
+                print(f"node {a.node}: stopped before the stopping rule was met"
+                      + ("" if seen_training else " (it was not training)"), file=sys.stderr)
+                return EXIT_NOT_TRAINED
+            if time.monotonic() >= end:
+                print(f"node {a.node}: still training after {wait:g} s: "
+                      f"{_train_words(node, st, tol, hold)}", file=sys.stderr)
+                return EXIT_STILL_TRAINING
+            print(f"node {a.node}: {_train_words(node, st, tol, hold)}", flush=True)
+    if res == 0:
+        print(f"node {a.node}: ok: {desc}")
+        return 0
+    why = node.results.get(res, f"result {res}")
+    print(f"node {a.node}: refused: {desc}: {why}", file=sys.stderr)
+    return RESULT_EXIT_BASE + res
+
+
 def _is_number(s: str) -> bool:
     try:
         float(s)
@@ -184,9 +392,14 @@ def main(argv=None) -> int:
                                  epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_bus_args(ap, log=False)
     ap.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a RESPONSE")
+    ap.add_argument("--status-time", type=float, default=None, metavar="S",
+                    help="train status, weights info: seconds to listen to STATUS (default: "
+                         "one and a half cycles of its pages)")
     ap.add_argument("verb", help="see below")
     ap.add_argument("args", nargs=argparse.REMAINDER)
     a = ap.parse_args(argv)
+    global _STATUS_TIME
+    _STATUS_TIME = a.status_time
     try:
         return run(a)
     except ToolError as e:

@@ -16,7 +16,9 @@ CPI of the variant's dominant code (cost.h: Cortex-M4 TRM timings).
 
 Fails (exit 1) when any row's maximum exceeds 1.25 x its mean (a
 once-per-window spike), or when max x CPI exceeds the cost model's bound for
-the row (the model went stale: refit firmware/src/cost.c). Exit 3: the bench
+the row (the model went stale: refit firmware/src/cost.c). The rows with a
+worst-case target (TARGETS: ekf 700, ekf-q31 1000 instructions) show it in a
+last column, with "over" when the measured maximum exceeds it. Exit 3: the bench
 could not run (no QEMU, no image, a fault, a timeout); 2: usage.
 """
 from __future__ import annotations
@@ -42,6 +44,11 @@ SPIKE = 1.25  # largest allowed max / mean
 # CMSIS-DSP's single-output NLMS, 64 taps, block size 1, -O2, counted the
 # same way (figures given in issue 4, not measured here).
 CMSIS = {"arm_lms_norm_f32": 867, "arm_lms_norm_q31": 1690, "arm_lms_norm_q15": 920}
+# Worst-case instructions per `_step` call the implementation aims at (issue 10;
+# cost.c holds the same figures as the rows' model lines until they are fitted
+# to measurements). Printed beside the measured maximum; the failure is the
+# cost model's bound, as for every row.
+TARGETS = {"ekf": 700, "ekf-q31": 1000}
 
 
 @dataclass
@@ -194,8 +201,10 @@ def _pct(cycles: float, rate: int) -> str:
 def table(b: Bench) -> str:
     half = {r: SYSCLK_HZ / r / 2 for r in RATES_HZ}
     has_isr = bool(b.isr)
+    has_target = any(r.name in TARGETS for r in b.rows)
     head = ("| estimator | K | mean | max | max/mean | M4 cycles | % of 1 kHz | % of 4 kHz "
-            "| model bound | fits 4 kHz |" + (" ISR mean | ISR max |" if has_isr else ""))
+            "| model bound | fits 4 kHz |" + (" ISR mean | ISR max |" if has_isr else "")
+            + (" target (max) |" if has_target else ""))
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     isr = {(r.name, r.k): r for r in b.isr}
     for r in b.rows:
@@ -206,6 +215,9 @@ def table(b: Bench) -> str:
         if has_isr:
             i = isr.get((r.name, r.k))
             line += f" {i.mean:.0f} | {i.max:.0f} |" if i else " - | - |"
+        if has_target:
+            t = TARGETS.get(r.name)
+            line += (f" {t}{' over' if r.max > t else ''} |" if t else " - |")
         lines.append(line)
     cpis = sorted({(r.cpi, r.name.split("+")[0]) for r in b.rows})
     by_cpi: dict = {}
@@ -221,6 +233,12 @@ def table(b: Bench) -> str:
         f"{b.safety:g} included); 'fits 4 kHz': bound + {b.overhead} cycles of ISR overhead "
         f"<= half the 4 kHz period ({half[4000]:.0f} cycles), what the parameter check "
         f"asks. Every row: max <= {SPIKE} x mean and max x CPI <= bound."]
+    if has_target:
+        over = [f"{r.name} K={r.k} {r.max:.0f}" for r in b.rows
+                if r.name in TARGETS and r.max > TARGETS[r.name]]
+        lines.append("Targets (worst-case instructions per call): "
+                     + ", ".join(f"{n} <= {t}" for n, t in TARGETS.items())
+                     + (f"; over: {', '.join(over)}." if over else "; every row within."))
     for name, k, why in b.skipped:
         lines.append(f"Not measured: {name} at K = {k}{(' (' + why + ')') if why else ''}.")
     lines += ["Reference (issue 4, CMSIS-DSP, single output, 64 taps): "

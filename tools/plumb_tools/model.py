@@ -185,3 +185,26 @@ def crb_alpha_r_4p(sigma, k, dt, w, ac, as_, t_end=0.0):
     dw = t * (-ac * s + as_ * c)
     j = np.column_stack([np.ones(k), c, s, dw])
     return float(sigma * np.sqrt(np.linalg.inv(j.T @ j)[0, 0]))
+
+
+def crb_alpha_r_4p_span(sigma, t, w, ac, as_, xi=0.0):
+    """Bound (std) of alpha_r with w unknown (four-parameter model) from the
+    samples at times t (any span: all samples seen, a window, the samples
+    since a step), stable equilibrium, damping xi known:
+
+        alpha(t) = r + e^{-xi t} (ac cos(w1 t) + as sin(w1 t)),  w1 = sqrt(w^2 - xi^2)
+
+    Fisher information of (r, ac, as, w); the w column is
+    e^{-xi t} t (w / w1) (-ac sin(w1 t) + as cos(w1 t)). For xi = 0 and a
+    window this is crb_alpha_r_4p. The bound does not depend on the
+    amplitude's size (scaling the w column leaves [I^-1]_rr unchanged) nor
+    on where t = 0 is put for the same signal (that adds multiples of the
+    cos, sin columns to the w column); it depends a little on the phase.
+    """
+    t = np.asarray(t, dtype=float)
+    w1 = float(np.sqrt(w * w - xi * xi))
+    d = np.exp(-xi * t)
+    c, s = d * np.cos(w1 * t), d * np.sin(w1 * t)
+    dw = t * (w / w1) * (-ac * s + as_ * c)
+    j = np.column_stack([np.ones_like(t), c, s, dw])
+    return float(sigma * np.sqrt(np.linalg.inv(j.T @ j)[0, 0]))

@@ -2,7 +2,8 @@
 link or a candump log.
 
 Shows per node the latest alpha_r, acceleration, oscillation amplitude and
-phase, estimator and mode, health flags in words, counters and frames/s per
+phase, estimator and mode, health flags in words, the running ekf's w
+estimate, NIS, step alarms and divergence resets (STATUS pages 12, 13), counters and frames/s per
 message, the last reset's cause in words (RESET_REPORT), ISR load, the age of the last frame, and a sparkline of the
 acceleration. Keys: p pause, r reset counters, n next node, q quit.
 Frames that are not plumb frames are counted, never fatal.
@@ -145,6 +146,9 @@ class MonitorState:
             flags = [w for w in ("valid", "training", "trained", "no_target") if g(w)]
             out.append(("estimate", f"seq {int(g('ESTIMATE_INFO.seq', 0))}, "
                         f"{', '.join(flags) or 'not valid yet'}, innovation {g('innovation'):.3g} rad"))
+        ekf = self.ekf_text(v.values)
+        if ekf:
+            out.append(("ekf", ekf))
         health = [h.replace("_", " ") for h in HEALTH_FLAGS if g(h)]
         if "mode" in v.values:
             out.append(("health", ", ".join(health) if health else "ok"))
@@ -169,6 +173,24 @@ class MonitorState:
         if v.last_t is not None:
             out.append(("last frame", f"{max(0.0, now - v.last_t):.1f} s ago"))
         return out
+
+    @staticmethod
+    def ekf_text(values: dict) -> str | None:
+        """The ekf's figures (STATUS pages 12, 13), None when the running
+        estimator is no ekf (its floats then come as NaN) or none came yet."""
+        w, nis = values.get("ekf_w_hz"), values.get("ekf_nis")
+        parts = []
+        if w is not None and math.isfinite(w):
+            parts.append(f"w {w:.7g} Hz")
+        if nis is not None and math.isfinite(nis):
+            parts.append(f"NIS {nis:.3g}")
+        if not parts:
+            return None
+        if "ekf_steps" in values:
+            parts.append(f"{int(values['ekf_steps'])} step alarms")
+        if "ekf_divergences" in values:
+            parts.append(f"{int(values['ekf_divergences'])} divergence resets")
+        return ", ".join(parts)
 
     def text(self, now: float) -> str:
         lines = []

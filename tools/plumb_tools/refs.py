@@ -90,3 +90,180 @@ def nlms64(x: np.ndarray, truth: np.ndarray, k: int, dt: float, w: float, sigma:
     if i < n:
         out[i:] = np.convolve(x, wts[0][::-1], mode="valid")[i - k + 1:]
     return out
+
+
+
+EKF_QW_FRAC = 3e-6   # PLUMB_EKF_QW_FRAC (ekf.h)
+EKF_ARM_BLOCKS = 4   # blocks after the re-open before the step test arms (ekf_core.c)
+EKF_VALID_AFTER = 16  # PLUMB_EKF_VALID_AFTER: valid from B + this many samples after a (re)start
+STEP_WINDOWS = (1, 2, 4, 8, 16)  # blocks (periods); PLUMB_EKF_STEP_BLOCKS = 16 kept
+
+
+def ekf_default_config(w0: float, dt: float, sigma: float) -> dict:
+    """plumb_ekf_config_default (firmware/src/ekf_core.c), as a dict."""
+    per = 2.0 * math.pi / (w0 * dt)
+    return {"x0": (0.0, 0.0, 0.0), "p0": (1e4 * sigma * sigma,) * 3, "p0_w": (0.05 * w0) ** 2,
+            "q_r": 0.0, "q_v": 0.0, "q_w": (EKF_QW_FRAC * w0) ** 2, "reopen_frac": 0.1,
+            "step_threshold": 5.5, "nis_limit": 10.0, "nis_window": max(1, int(16.0 * per + 0.5)),
+            "alpha_v_max": 0.2, "valid_std": sigma}
+
+
+def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **cfg):
+    """The extended Kalman filter of ekf.h in float64, stable equilibrium:
+    state [alpha_r, u, v, w]; the warm-up (w held for one block), the
+    re-open once w has converged, the step detector, the NIS health monitor
+    and the range check. Keyword arguments override ekf_default_config
+    (q_w in (rad/s)^2 per sample, as in the C config).
+
+    Independent of the firmware's numerics: the transition is built from
+    cos/sin of w1 dt directly (no Phi0 R(delta) factoring, no Taylor
+    series), the covariance is the plain matrix product F P F^T + Q and the
+    Joseph form, alpha_r is one float64 (no compensated pair, no y_ref), the
+    window sums are plain sums of the stored blocks (no cumulative sums).
+    The decisions and their timing follow ekf.h and firmware/src/ekf_core.c:
+    a block's sums are stored the sample after it ends, then one window
+    (1, 2, 4, 8, 16 blocks) is tested per sample, then two candidate change
+    points per sample, then the restart from the mean since the change
+    (the partial block since the block end included).
+
+    Returns a dict: alpha_r, valid (per sample), steps, divergences, w (final),
+    step_at (sample indices of the restarts), acquired_at (of the re-opens).
+    """
+    c = {**ekf_default_config(w0, dt, sigma), **cfg}
+    L = sigma * sigma
+    n = len(x)
+    B = max(8, int(2.0 * math.pi / (w0 * dt) + 0.5))   # one nominal period
+    T = B * dt
+    reopen_var = (c["reopen_frac"] * sigma / T) ** 2    # P_ww (u^2 + v^2) T^2 <= (frac sigma)^2
+    thr2B = c["step_threshold"] ** 2 * B
+    nis_a = 1.0 / c["nis_window"]
+    H = np.array([1.0, 1.0, 0.0, 0.0])
+    eye = np.eye(4)
+    d = math.exp(-xi * dt)
+
+    out = np.empty(n)
+    valid = np.zeros(n, dtype=bool)
+    res = {"steps": 0, "divergences": 0, "step_at": [], "acquired_at": []}
+    st = {}
+
+    def start():
+        """x0, P0 with w held (P_ww = 0) for the warm-up of one block."""
+        st.update(x=np.array([*c["x0"], w0], dtype=float), P=np.diag([*c["p0"], 0.0]), warm=B,
+                  nis=1.0, over=0, acquired=False, since=0, in_block=0, pww_last=0.0,
+                  blocks=[], nblocks=0, cur_e=0.0, cur_y=0.0, arm=0,
+                  stored=None, test_n=0, best_n=0, best_s2=0.0, loc_k=0)
+
+    def detector_unit():
+        """One sample's share of the detector; True when alpha_r restarts."""
+        if st["stored"] is not None:                # store the block that ended
+            block, st["stored"] = st["stored"], None
+            if st["arm"]:                           # still settling: no test, no history
+                st["arm"] -= 1
+                return False
+            st["blocks"] = (st["blocks"] + [block])[-16:]
+            st["nblocks"] += 1
+            st.update(test_n=1, best_n=0, best_s2=0.0)
+            return False
+        if st["test_n"]:                            # one window per sample
+            m = st["test_n"]
+            s = sum(b[0] for b in st["blocks"][-m:])
+            if s * s > thr2B * m and (st["best_n"] == 0 or s * s / m > st["best_s2"] / st["best_n"]):
+                st["best_s2"], st["best_n"] = s * s, m
+            st["test_n"] = 2 * m
+            if st["test_n"] > 16 or st["test_n"] > st["nblocks"]:
+                st["test_n"] = 0
+                if st["best_n"]:
+                    st.update(loc_k=1, loc_sa=0.0, loc_sy=0.0, loc_v=-1.0, loc_best=1, loc_y=0.0)
+            return False
+        for _ in range(2):                          # two candidate change points per sample
+            k = st["loc_k"]
+            if k > st["best_n"]:
+                break
+            st["loc_sa"] += st["blocks"][-k][0]
+            st["loc_sy"] += st["blocks"][-k][1]
+            if st["loc_v"] < 0.0 or st["loc_sa"] ** 2 / k > st["loc_v"] / st["loc_best"]:
+                st["loc_v"], st["loc_best"], st["loc_y"] = st["loc_sa"] ** 2, k, st["loc_sy"]
+            st["loc_k"] = k + 1
+        if st["loc_k"] <= st["best_n"]:
+            return False
+        st["loc_k"] = 0
+        return True
+
+    start()
+    for i in range(n):
+        z = float(x[i])
+        r, u, v, w = st["x"]
+        P = st["P"]
+        warm = st["warm"] > 0
+        w1 = math.sqrt(w * w - xi * xi)
+        cs, sn = math.cos(w1 * dt), math.sin(w1 * dt)
+        up = d * (cs * u + sn * v)
+        vp = d * (-sn * u + cs * v)
+        g = 0.0 if warm else dt * w / w1      # no w column while w is held
+        F = np.array([[1.0, 0.0, 0.0, 0.0],
+                      [0.0, d * cs, d * sn, g * vp],
+                      [0.0, -d * sn, d * cs, -g * up],
+                      [0.0, 0.0, 0.0, 1.0]])
+        P = F @ P @ F.T + np.diag([c["q_r"], c["q_v"], c["q_v"], 0.0 if warm else c["q_w"]])
+        ph = P @ H
+        S = H @ ph + L
+        K = ph / S
+        nu = z - (r + up)
+        y = z - up                       # what a restart averages
+        xs = np.array([r, up, vp, w]) + K * nu
+        xs[3] = min(max(xs[3], 0.5 * w0), 1.5 * w0)   # w clamped to +-50 % of w0
+        A = eye - np.outer(K, H)
+        P = A @ P @ A.T + L * np.outer(K, K)
+        st["x"], st["P"] = xs, P
+
+        # health: exponential mean of the NIS (each clipped at 100), judged once acquired
+        st["nis"] += nis_a * (min(nu * nu / S, 100.0) - st["nis"])
+        if st["nis"] > c["nis_limit"] and st["acquired"]:
+            st["over"] += 1
+            if st["over"] >= c["nis_window"]:
+                res["divergences"] += 1
+                start()
+                out[i] = st["x"][0]
+                continue
+        else:
+            st["over"] = 0
+        st["since"] += 1
+        if st["warm"]:
+            st["warm"] -= 1
+            if st["warm"] == 0:
+                P[3, 3] = c["p0_w"]          # now w is free
+        if not st["acquired"]:
+            settled = False
+            if not st["warm"]:
+                settled = P[3, 3] * (xs[1] ** 2 + xs[2] ** 2) <= reopen_var
+                st["in_block"] += 1
+                if st["in_block"] >= B:      # or var(w) fell by less than 3 % in a period
+                    st["in_block"] = 0
+                    if st["pww_last"] > 0.0 and P[3, 3] >= 0.97 * st["pww_last"]:
+                        settled = True
+                    st["pww_last"] = P[3, 3]
+            if settled:                      # forget the leak of the w error
+                P[0, 0] = c["p0"][0]
+                P[0, 1:] = P[1:, 0] = 0.0
+                st.update(acquired=True, since=0, blocks=[], nblocks=0, in_block=0, cur_e=0.0,
+                          cur_y=0.0, arm=EKF_ARM_BLOCKS)
+                res["acquired_at"].append(i)
+        elif c["step_threshold"] > 0.0:
+            st["cur_e"] += nu / math.sqrt(S)
+            st["cur_y"] += y
+            st["in_block"] += 1
+            if st["in_block"] == B:          # handed over, stored by the next sample
+                st["stored"] = (st["cur_e"], st["cur_y"])
+                st.update(cur_e=0.0, cur_y=0.0, in_block=0)
+            elif (st["stored"] is not None or st["test_n"] or st["loc_k"]) and detector_unit():
+                m = st["loc_best"] * B + st["in_block"]   # since the change, this partial block too
+                xs[0] = (st["loc_y"] + st["cur_y"]) / m
+                P[0, 0] = L / m
+                P[0, 1:] = P[1:, 0] = 0.0
+                res["steps"] += 1
+                res["step_at"].append(i)
+                st.update(since=0, blocks=[], nblocks=0, in_block=0, cur_e=0.0, cur_y=0.0)
+        valid[i] = (st["acquired"] and st["since"] >= B + EKF_VALID_AFTER
+                    and P[0, 0] <= c["valid_std"] ** 2 and abs(xs[1]) <= c["alpha_v_max"])
+        out[i] = xs[0]
+    return {"alpha_r": out, "valid": valid, "w": float(st["x"][3]), **res}

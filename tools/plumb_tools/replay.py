@@ -6,6 +6,14 @@ and `plumb-hostsim offline --lsb-rad`), sent as SENSOR_SAMPLE with the
 row's sequence number (mod 65536) at the recording's pace, or `--speed`
 times faster. With `--to-candump FILE` the same traffic is written as a
 candump -L log instead, which `canplayer -I FILE` replays.
+
+Training targets (docs/calibration.md): `--targets` sends, before each
+sample, TRAINING_TARGET frames with the same sequence number from the
+recording's truth columns: all three components (`--targets`, `--targets
+all`), or only alpha_r (`--targets alpha_r`: the reference of a
+calibration stand, alpha_c and alpha_s coming from the board's own ekf
+teacher); `--reference-rad A` sends the stand's known alpha_r A for every
+sample instead of the column.
 """
 from __future__ import annotations
 
@@ -36,18 +44,26 @@ def sample_frame(node: int, seq: int, code: int) -> tuple[int, bytes]:
     return ID_SENSOR_SAMPLE + node, data
 
 
-def target_frames(node: int, seq: int, truth) -> list[tuple[int, bytes]]:
+def target_frames(node: int, seq: int, truth, components=(0, 1, 2)) -> list[tuple[int, bytes]]:
     import struct
     out = []
-    for comp in range(3):
+    for comp in components:
         data = bytes([comp]) + (seq & 0xFFFF).to_bytes(2, "little") + b"\0" + \
             struct.pack("<f", float(truth[comp]))
         out.append((ID_TRAINING_TARGET + node, data))
     return out
 
 
-def frames(rec, node: int, lsb: float, targets: bool, loops: int | None):
-    """(time offset s, id, data) for every frame, looping `loops` times (None: forever)."""
+def frames(rec, node: int, lsb: float, targets, loops: int | None,
+           reference: float | None = None):
+    """(time offset s, id, data) for every frame, looping `loops` times (None: forever).
+    targets: None/False (none), True or "all" (the three truth columns), "alpha_r"
+    (component 0 only: the truth column, or `reference` for every sample)."""
+    if targets is True:
+        targets = "all"
+    comps = (0, 1, 2) if targets == "all" else (0,)
+    if reference is not None and targets != "alpha_r":
+        raise ValueError("a reference alpha_r goes with targets alpha_r only")
     n = len(rec.t)
     period = (rec.t[-1] - rec.t[0]) + rec.dt
     lap = 0
@@ -55,8 +71,9 @@ def frames(rec, node: int, lsb: float, targets: bool, loops: int | None):
     while loops is None or lap < loops:
         for i in range(n):
             t = rec.t[i] - rec.t[0] + lap * period
-            if targets and rec.truth is not None:
-                for fid, data in target_frames(node, seq, rec.truth[i]):
+            if targets and (rec.truth is not None or reference is not None):
+                truth = (reference, 0.0, 0.0) if reference is not None else rec.truth[i]
+                for fid, data in target_frames(node, seq, truth, comps):
                     yield t, fid, data
             code, _ = quantise(float(rec.angle[i]), lsb)
             fid, data = sample_frame(node, seq, code)
@@ -98,8 +115,14 @@ def main(argv=None) -> int:
     ap.add_argument("--speed", type=float, default=1.0,
                     help="play X times faster than recorded (default 1)")
     ap.add_argument("--loop", action="store_true", help="repeat until interrupted")
-    ap.add_argument("--targets", action="store_true",
-                    help="also send TRAINING_TARGET frames from the truth columns")
+    ap.add_argument("--targets", nargs="?", const="all", choices=["all", "alpha_r"],
+                    default=None,
+                    help="also send TRAINING_TARGET frames before each sample: all three truth "
+                         "columns (all, the default), or alpha_r only (the calibration stand's "
+                         "reference; the board's ekf teaches alpha_c, alpha_s)")
+    ap.add_argument("--reference-rad", type=float, default=None, metavar="A",
+                    help="with --targets alpha_r: send A (the stand's known alpha_r, rad) for "
+                         "every sample instead of the true_alpha_r column")
     ap.add_argument("--wait-ack", action="store_true",
                     help="after each sample, wait for the simulator's ESTIMATE_INFO with its "
                          "sequence number (lock-step flow control; telemetry_divider 1)")
@@ -113,10 +136,19 @@ def main(argv=None) -> int:
         ap.error("--speed must be > 0")
     if not a.lsb_rad > 0:
         ap.error("--lsb-rad must be > 0")
+    if a.reference_rad is not None:
+        if a.targets is None:
+            a.targets = "alpha_r"
+        if a.targets != "alpha_r" or not math.isfinite(a.reference_rad):
+            ap.error("--reference-rad goes with --targets alpha_r and must be finite")
     try:
         rec = read_recording(a.recording)
     except (OSError, ValueError) as e:
         print(f"plumb-replay: {e}", file=sys.stderr)
+        return 2
+    if a.targets and rec.truth is None and a.reference_rad is None:
+        print(f"plumb-replay: {a.recording}: --targets needs the true_alpha_r, true_alpha_c, "
+              f"true_alpha_s columns (or --targets alpha_r --reference-rad A)", file=sys.stderr)
         return 2
     sat = sum(quantise(float(x), a.lsb_rad)[1] for x in rec.angle)
     if sat:
@@ -126,8 +158,8 @@ def main(argv=None) -> int:
     if a.to_candump:
         if a.loop:
             ap.error("--loop cannot write a file")
-        n = write_candump(a.to_candump, frames(rec, a.node, a.lsb_rad, a.targets, 1),
-                          a.channel, a.speed)
+        n = write_candump(a.to_candump, frames(rec, a.node, a.lsb_rad, a.targets, 1,
+                                               a.reference_rad), a.channel, a.speed)
         print(f"plumb-replay: {n} frames written to {a.to_candump}", file=sys.stderr)
         return 0
     return send(a, rec, loops)
@@ -150,7 +182,7 @@ def send(a, rec, loops) -> int:
     sent = 0
     t0 = time.perf_counter()
     try:
-        for t, fid, data in frames(rec, a.node, a.lsb_rad, a.targets, loops):
+        for t, fid, data in frames(rec, a.node, a.lsb_rad, a.targets, loops, a.reference_rad):
             delay = t0 + t / a.speed - time.perf_counter()
             if delay > 0 and not a.wait_ack:
                 time.sleep(delay)

@@ -32,8 +32,11 @@ pytestmark = pytest.mark.skipif(not HAVE, reason="needs qemu-system-arm and buil
 
 # values exactly representable in float32 (SET_PARAM carries binary32)
 OMEGA_HZ, SIGMA, WINDOW, LSB = 2.0, 2.0**-16, 200, 2.0**-26
-KF_WINDOW = 40  # the Kalman filter's memory: short, so that it reaches its steady gains
-N = 2000  # the Kalman filters reach their steady gains after ~1100
+# the Kalman filter's q_r = q_v for a memory of 32 samples (sigma^2 (2/32)^2 = 2^-40,
+# exact in binary32): short, so that it reaches its steady gains (the default
+# memory, 16 periods, is 7800 samples here)
+KF_Q = SIGMA**2 * (2 / 32) ** 2
+N = 2000  # the Kalman filters reach their steady gains within this
 FS = 2.0**23 * LSB  # rad
 DB = cantools.database.load_file(os.path.join(ROOT, "tools", "plumb.dbc"))
 
@@ -57,9 +60,9 @@ def recording(path, rate_hz):
     return code, truth
 
 
-def configure(bus, estimator, window):
+def configure(bus, estimator, window, **more):
     for name, value in (("lsb_rad", LSB), ("sigma", SIGMA), ("omega_hz", OMEGA_HZ),
-                        ("window", window)):
+                        ("window", window), *more.items()):
         res, now = command(bus, "SET_PARAM", PARAMS.index(name), value)
         assert res == 0 and now == value, (name, res, now)
     res, _ = command(bus, "SELECT_ESTIMATOR", 0, ESTIMATORS.index(estimator))
@@ -123,7 +126,7 @@ def test_hsi_keeps_can_off_and_says_why(board):
 
 
 @pytest.mark.parametrize("estimator", ["lsq-q31", "kf-q31", "adaline-q31", "adaline-q31+train",
-                                       "lsq", "kf"])
+                                       "ekf-q31", "lsq", "kf", "ekf"])
 def test_board_matches_offline(board, tmp_path, estimator):
     train = estimator.endswith("+train")
     estimator = estimator.removesuffix("+train")
@@ -131,11 +134,12 @@ def test_board_matches_offline(board, tmp_path, estimator):
     rate_hz = board.sample_rate_hz()  # the board's dt is its ADC's (976.5625 Hz by default)
     codes, truth = recording(rec, rate_hz)
     est = tmp_path / "est.csv"
-    window = KF_WINDOW if estimator.startswith("kf") else WINDOW
+    window = WINDOW
+    kf = {"q_r": KF_Q, "q_v": KF_Q} if estimator.startswith("kf") else {}
     run_offline(find_hostsim(), str(rec), str(est), estimator, OMEGA_HZ, SIGMA, window=window,
-                lsb_rad=LSB, rate_hz=rate_hz, train=train)
+                lsb_rad=LSB, rate_hz=rate_hz, train=train, **kf)
     ref = read_estimates(str(est))
-    configure(board.bus, estimator, window)
+    configure(board.bus, estimator, window, **kf)
     if train:
         assert command(board.bus, "TRAIN_START")[0] == 0
     t0 = time.monotonic()
@@ -199,7 +203,7 @@ def test_tools_over_slcan(tmp_path):
                                capture_output=True, text=True, timeout=60)
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("version")
-        assert rc == 0 and "firmware 0.1.0, protocol 1.1 (DBC: 1.1)" in out, out
+        assert rc == 0 and "firmware 0.1.0, protocol 1.2 (DBC: 1.2)" in out, out
         assert cmd("set", "window", "321")[0] == 0
         rc, out = cmd("get", "window")
         assert rc == 0 and "window = 321" in out
@@ -210,4 +214,4 @@ def test_tools_over_slcan(tmp_path):
         r = subprocess.run([os.path.join(bindir, "plumb-monitor"), "--slcan", url, "--headless",
                             "--duration-s", "2.5"], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
-        assert "protocol  1.1 (DBC 1.1)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout
+        assert "protocol  1.2 (DBC 1.2)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout

@@ -9,8 +9,11 @@ import can
 import pytest
 
 from plumb_tools import cmd
+from plumb_tools.busio import dbc_protocol, load_dbc
 
-VERSION = (1, 1)
+VERSION = dbc_protocol(load_dbc())  # the firmware speaks the DBC's version
+V = f"{VERSION[0]}.{VERSION[1]}"
+N_PARAMS = len(load_dbc().get_message_by_name("COMMAND").get_signal_by_name("index").choices)
 
 
 class FakeNode(threading.Thread):
@@ -38,7 +41,7 @@ class FakeNode(threading.Thread):
             elif op == 10:
                 out = value
             elif op == 5:
-                res, out = (0, self.params.get(idx, 0.0)) if idx < 14 else (2, 0.0)
+                res, out = (0, self.params.get(idx, 0.0)) if idx < N_PARAMS else (2, 0.0)
             elif op == 6:
                 if idx == 3 and value < 4:
                     res, out = 5, self.params[3]
@@ -77,7 +80,7 @@ def run(capsys, *argv):
 
 def test_version_ping_get_set_select(node, capsys):
     rc, out = run(capsys, "--can", node, "version")
-    assert rc == 0 and "protocol 1.1 (DBC: 1.1)" in out
+    assert rc == 0 and f"protocol {V} (DBC: {V})" in out
     rc, out = run(capsys, "--can", node, "ping", "42")
     assert rc == 0 and "ping 42 -> 42" in out
     rc, out = run(capsys, "--can", node, "set", "window", "500")
@@ -112,7 +115,7 @@ def test_silent_node_and_mismatch(monkeypatch, capsys):
     n = FakeNode("old-firmware", proto=(2, 3))
     try:
         rc, out = run(capsys, "--can", "old-firmware", "ping")
-        assert rc == 4 and "firmware speaks 2.3, the DBC describes 1.1" in out
+        assert rc == 4 and f"firmware speaks 2.3, the DBC describes {V}" in out
     finally:
         n.close()
 

@@ -66,3 +66,44 @@ def test_bench_smoke(tmp_path):
     lsq = next(r for r in rows if r["scenario"] == "ideal" and r["estimator"] == "lsq")
     assert 0.7 < lsq["eff"] < 1.3 and lsq["num_ratio"] < 0.1
     assert next(r for r in rows if r["scenario"] == "step" and r["estimator"] == "lsq")["settle_s"] < 1.0
+
+
+EKF_LINE = (r"^  (ekf|ekf-q31): steps (\d+) divergences (\d+) w_hz (\S+) sd_w_hz (\S+) nis (\S+) "
+            r"acquired ([01])$")
+
+
+@needs
+@pytest.mark.parametrize("estimator", ["ekf", "ekf-q31"])
+def test_ekf_offline_and_its_stats_line(tmp_path, estimator):
+    """--estimator ekf|ekf-q31 with --q-w and --step-threshold; --stats
+    prints exactly one ekf line, in the format the benchmark parses."""
+    import re
+    rec = tmp_path / "i.csv"
+    assert gen.main(["ideal", "-o", str(rec), "--duration-s", "4", "--seed", "3"]) == 0
+    out = tmp_path / "e.csv"
+    opts = {"lsb_rad": 1e-8} if estimator.endswith("-q31") else {}
+    err = run_offline(HOSTSIM, str(rec), str(out), estimator, 2.0, 1e-5, stats=True,
+                      q_w=1e-6, step_threshold=6, **opts)
+    lines = [m for m in (re.match(EKF_LINE, ln) for ln in err.splitlines()) if m]
+    assert len(lines) == 1, err
+    m = lines[0]
+    assert m.group(1) == estimator
+    int(m.group(2)), int(m.group(3))
+    for g in (4, 5, 6):
+        float(m.group(g))
+    e = read_estimates(str(out))
+    assert len(e["valid"]) == len(read_recording(str(rec)).t)
+    # no ekf line for another estimator
+    err = run_offline(HOSTSIM, str(rec), str(out), "kf", 2.0, 1e-5, stats=True)
+    assert not any(re.match(EKF_LINE, ln) for ln in err.splitlines())
+
+
+@needs
+def test_ekf_options_in_help_and_refused_values():
+    for cmd in ("offline", "run"):
+        h = subprocess.run([HOSTSIM, cmd, "--help"], capture_output=True, text=True).stdout
+        assert "--q-w R" in h and "--step-threshold T" in h and "ekf-q31" in h
+    p = subprocess.run([HOSTSIM, "offline", "--input", "x.csv", "--output", "y.csv", "--estimator",
+                        "ekf", "--omega-hz", "2", "--sigma", "1e-5", "--q-w", "-1"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "--q-w must be >= 0" in p.stderr

@@ -63,3 +63,21 @@ def test_nlms_check_compares_digests():
     assert not isr_bench.check_failures(b, {64: "1f8688fe", 512: "236f351a"})
     bad = isr_bench.check_failures(b, {64: "1f8688fe", 512: "00000000"})
     assert len(bad) == 1 and "K=512" in bad[0]
+
+
+def test_ekf_targets_beside_the_figures():
+    """The ekf rows carry their worst-case targets (700 / 1000 instructions):
+    shown in the last column, "over" when the maximum exceeds it; the failure
+    stays the cost model's bound."""
+    console = CONSOLE.replace("BENCH DONE\n", "BENCH row ekf 64 256 6500 6900 17 1680 200\n"
+                              "BENCH row ekf-q31 64 256 9000 10100 3 2400 200\nBENCH DONE\n")
+    b = isr_bench.parse(console)
+    t = isr_bench.table(b)
+    assert "target (max) |" in t.splitlines()[0]
+    ekf = next(ln for ln in t.splitlines() if ln.startswith("| ekf | 64 |"))
+    assert ekf.endswith(" 700 |")
+    q = next(ln for ln in t.splitlines() if ln.startswith("| ekf-q31 | 64 |"))
+    assert q.endswith(" 1000 over |")
+    assert next(ln for ln in t.splitlines() if ln.startswith("| lsq | 512 |")).endswith(" - |")
+    assert "ekf <= 700, ekf-q31 <= 1000; over: ekf-q31 K=64 1010." in t
+    assert not isr_bench.failures(b)  # 1010 x 2.0 <= 2400: within the model

@@ -7,10 +7,11 @@ import asyncio
 import can
 
 from plumb_tools import monitor
-from plumb_tools.busio import load_dbc
+from plumb_tools.busio import dbc_protocol, load_dbc
 from plumb_tools.log import candump_line
 
 DB = load_dbc()
+VERSION = dbc_protocol(DB)
 
 
 def enc(name, node=0, **sig):
@@ -27,8 +28,11 @@ def enc(name, node=0, **sig):
 def write_log(path, node=0):
     lines = []
     t = 1700000000.0
-    fr = [enc("HEARTBEAT", node, uptime_ms=1000, state=1, counter=1, proto_major=1, proto_minor=1),
-          enc("FW_VERSION", node, proto_major=1, proto_minor=1, fw_major=0, fw_minor=1, fw_patch=0),
+    major, minor = VERSION
+    fr = [enc("HEARTBEAT", node, uptime_ms=1000, state=1, counter=1, proto_major=major,
+              proto_minor=minor),
+          enc("FW_VERSION", node, proto_major=major, proto_minor=minor, fw_major=0, fw_minor=1,
+              fw_patch=0),
           enc("STATUS", node, page=0, mode=1, estimator=4, sensor_missing=1, telemetry_divider=1,
               isr_load=12.5, can_down=1),
           enc("STATUS", node, page=2, samples_processed=777),
@@ -48,6 +52,7 @@ def write_log(path, node=0):
 
 
 def test_headless_view_of_a_log(tmp_path, capsys):
+    major, minor = VERSION
     log = tmp_path / "run.log"
     write_log(log, node=3)
     assert monitor.main(["--log", str(log), "--headless", "--fast"]) == 0
@@ -60,8 +65,36 @@ def test_headless_view_of_a_log(tmp_path, capsys):
     assert ("last reset  fault, 3 watchdog/fault resets since power-on; pc 0x08001234, "
             "cfsr 0x02000000 (DIVBYZERO)") in out
     assert "load 12.50 %" in out and "processed 777" in out
-    assert "1 not plumb" in out and "protocol  1.1 (DBC 1.1)" in out
+    assert "1 not plumb" in out and f"protocol  {major}.{minor} (DBC {major}.{minor})" in out
     assert "acceleration, node 3:" in out
+
+
+def test_ekf_pages_and_diverged_flag(tmp_path, capsys):
+    """STATUS pages 12 and 13 (the running ekf's NIS, step alarms, w,
+    divergence resets) and page 0's diverged flag, in words; NaN (no ekf
+    running) shows no ekf row."""
+    log = tmp_path / "ekf.log"
+    fr = [enc("STATUS", 0, page=0, mode=1, estimator=7, diverged=1, telemetry_divider=1),
+          enc("STATUS", 0, page=12, ekf_nis=1.25, ekf_steps=3),
+          enc("STATUS", 0, page=13, ekf_w_hz=2.0078125, ekf_divergences=1)]
+    log.write_text("".join(candump_line(can.Message(timestamp=1700000000.0 + 0.1 * i, arbitration_id=f,
+                                                    data=d, is_extended_id=False), "vcan0")
+                           for i, (f, d) in enumerate(fr)))
+    assert monitor.main(["--log", str(log), "--headless", "--fast"]) == 0
+    out = capsys.readouterr().out
+    assert "ekf-q31 / RUN" in out
+    assert "ekf  w 2.007812 Hz, NIS 1.25, 3 step alarms, 1 divergence resets" in out
+    assert "health  diverged" in out
+    nan = float("nan")
+    log.write_text("".join(candump_line(can.Message(timestamp=1700000000.0 + 0.1 * i, arbitration_id=f,
+                                                    data=d, is_extended_id=False), "vcan0")
+                           for i, (f, d) in enumerate([
+                               enc("STATUS", 0, page=0, mode=1, estimator=1, telemetry_divider=1),
+                               enc("STATUS", 0, page=12, ekf_nis=nan),
+                               enc("STATUS", 0, page=13, ekf_w_hz=nan)])))
+    assert monitor.main(["--log", str(log), "--headless", "--fast"]) == 0
+    out = capsys.readouterr().out
+    assert "lsq / RUN" in out and "\n ekf" not in out and "NIS" not in out
 
 
 def test_errors_are_one_line(tmp_path, capsys):

@@ -71,3 +71,61 @@ def test_cantools_decodes_what_the_c_code_encodes(tmp_path):
                                                      scaling=False)
         for k, v in vals.items():
             assert dec[k] == v, (name, k)
+
+
+def _choices(msg, sig):
+    return {int(k): str(v) for k, v in DB.get_message_by_name(msg).get_signal_by_name(sig).choices.items()}
+
+
+def test_estimators_and_parameters_match_the_firmware():
+    """The DBC's estimator and parameter tables are the firmware's: the
+    estimator table's names in app.c (ids by position), params.c's names,
+    and the version in proto.h."""
+    import re
+    app = open(os.path.join(ROOT, "firmware", "src", "app.c")).read()
+    est = {}
+    for ident, name in re.findall(r"\[PLUMB_ESTIMATOR_(\w+)\] = \{\.name = \"([^\"]+)\"", app):
+        est[name] = ident
+    hdr = open(os.path.join(ROOT, "firmware", "include", "plumb", "app.h")).read()
+    ids = {k: int(v) for k, v in re.findall(r"PLUMB_ESTIMATOR_(\w+) = (\d+)", hdr)}
+    firmware = {ids[ident]: name for name, ident in est.items()}
+    assert firmware[6] == "ekf" and firmware[7] == "ekf-q31"
+    for msg in ("ESTIMATE_INFO", "STATUS"):
+        assert _choices(msg, "estimator") == firmware, msg
+        sig = DB.get_message_by_name(msg).get_signal_by_name("estimator")
+        assert sig.maximum == max(firmware) and 2 ** sig.length > max(firmware)
+    src = open(os.path.join(ROOT, "firmware", "src", "params.c")).read()
+    body = src[src.index("names[PLUMB_P_COUNT] = {"):].split("};")[0]
+    names = re.findall(r"\"(\w+)\"", body)
+    assert names[14:] == ["q_w", "step_threshold"]
+    for msg in ("COMMAND", "RESPONSE"):
+        assert _choices(msg, "index") == dict(enumerate(names)), msg
+    proto = open(os.path.join(ROOT, "firmware", "include", "plumb", "proto.h")).read()
+    major = int(re.search(r"PLUMB_PROTO_MAJOR (\d+)u", proto).group(1))
+    minor = int(re.search(r"PLUMB_PROTO_MINOR (\d+)u", proto).group(1))
+    assert DB.version == f"plumb protocol {major}.{minor}"
+    assert f"# CAN protocol (version {major}.{minor})" in open(os.path.join(ROOT, "docs", "protocol.md")).read()
+
+
+def test_status_pages_are_described():
+    """Every STATUS page has a name and its signals a comment (pages 12, 13:
+    the ekf); the node's page count (node.h) is the DBC's."""
+    import re
+    st = DB.get_message_by_name("STATUS")
+    pages = _choices("STATUS", "page")
+    node_h = open(os.path.join(ROOT, "firmware", "include", "plumb", "node.h")).read()
+    n = int(re.search(r"PLUMB_NODE_STATUS_PAGES (\d+)u", node_h).group(1))
+    assert sorted(pages) == list(range(n)) and st.get_signal_by_name("page").maximum == n - 1
+    assert pages[12] == "ekf_nis" and pages[13] == "ekf_w"
+    by_page = {}
+    for s in st.signals:
+        for p in s.multiplexer_ids or []:
+            by_page.setdefault(p, []).append(s)
+    assert sorted(by_page) == list(range(n))
+    for p in range(1, n):
+        for s in by_page[p]:
+            assert s.comment, (p, s.name)
+    ekf = {s.name: s for p in (12, 13) for s in by_page[p]}
+    assert ekf["ekf_nis"].is_float and ekf["ekf_w_hz"].is_float and ekf["ekf_w_hz"].unit == "Hz"
+    assert ekf["ekf_steps"].length == 24 and ekf["ekf_divergences"].length == 24
+    assert st.get_signal_by_name("diverged").comment

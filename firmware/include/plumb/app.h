@@ -9,8 +9,12 @@
  * (float)code * (float)lsb_rad), computes the acceleration
  * a = S*(alpha_r - alpha_0) and queues one plumb_record for the main loop.
  *
- * Estimators are registered once, in a table (plumb_estimator_desc, app.c):
- * name, id, float or fixed, and its init / reset / step functions. Only the
+ * Estimators are registered once, in one table (plumb_estimator_desc, app.c):
+ * name, id, float or fixed, its init (begin / end), reset and step
+ * functions, and its optional hooks (ADALINE: training, trained weights
+ * kept and given back; ekf: its health). Everything here that depends on
+ * the kind of estimator asks the table, so adding one touches one entry
+ * (and the union below). Only the
  * selected estimator is built: the application holds two slots, each big
  * enough for any estimator (a union), the active one that the sample path
  * runs and a shadow. A reconfiguration (another estimator, a redesigning
@@ -36,6 +40,7 @@
 #define PLUMB_APP_H
 
 #include "plumb/adaline.h"
+#include "plumb/ekf.h"
 #include "plumb/kf.h"
 #include "plumb/lsq.h"
 #include "plumb/spsc.h"
@@ -47,28 +52,31 @@ typedef enum {
     PLUMB_ESTIMATOR_ADALINE = 2,
     PLUMB_ESTIMATOR_KF_Q31 = 3,
     PLUMB_ESTIMATOR_LSQ_Q31 = 4,
-    PLUMB_ESTIMATOR_ADALINE_Q31 = 5
+    PLUMB_ESTIMATOR_ADALINE_Q31 = 5,
+    PLUMB_ESTIMATOR_EKF = 6,
+    PLUMB_ESTIMATOR_EKF_Q31 = 7
 } plumb_estimator_id;
-#define PLUMB_ESTIMATOR_COUNT 6
+#define PLUMB_ESTIMATOR_COUNT 8
 
-/** Name ("kf", "lsq", "adaline", "kf-q31", "lsq-q31", "adaline-q31") of an
- *  estimator id, NULL if unknown (from the estimator table). */
+/** Name ("kf", "lsq", "adaline", "kf-q31", "lsq-q31", "adaline-q31", "ekf",
+ *  "ekf-q31") of an estimator id, NULL if unknown (from the estimator
+ *  table). */
 const char *plumb_estimator_name(plumb_estimator_id id);
 /** The id of a name, or -1 when unknown. */
 int plumb_estimator_from_name(const char *name);
 /** 1 for the fixed-point variants. */
 int plumb_estimator_is_fixed(plumb_estimator_id id);
-/** 1 for adaline and adaline-q31. */
-static inline int plumb_estimator_is_adaline(plumb_estimator_id id)
-{
-    return id == PLUMB_ESTIMATOR_ADALINE || id == PLUMB_ESTIMATOR_ADALINE_Q31;
-}
+/** 1 for adaline and adaline-q31 (the estimators that train). */
+int plumb_estimator_is_adaline(plumb_estimator_id id);
+/** 1 for ekf and ekf-q31 (the estimators with a plumb_ekf_health). */
+int plumb_estimator_is_ekf(plumb_estimator_id id);
 
 typedef struct {
     plumb_estimator_id estimator;
     plumb_kf_config kf;
     plumb_lsq_config lsq;
     plumb_adaline_config adaline;
+    plumb_ekf_config ekf;
     double scale_mps2_per_rad; /**< S */
     double null_rad;           /**< alpha_0 */
     double lsb_rad;            /**< angle of one ADC code, rad (> 0) */
@@ -91,6 +99,8 @@ typedef union {
     plumb_kf_q31 kf_q31;
     plumb_lsq_q31 lsq_q31;
     plumb_adaline_q31 adaline_q31;
+    plumb_ekf_f32 ekf;
+    plumb_ekf_q31 ekf_q31;
 } plumb_est_any;
 
 /** What the sample path reads: one built estimator and its conversions. */
@@ -179,6 +189,13 @@ int plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq);
 plumb_status plumb_app_train(plumb_app *app, int start);
 /** 1 when the selected estimator is an ADALINE in training. */
 int plumb_app_training(const plumb_app *app);
+/** The selected ADALINE's NLMS updates since init and whether its stopping
+ *  rule was met: 0, or -1 (nothing written) when it is not an ADALINE. */
+int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained);
+/** The selected ekf's health and tracking figures (a consistent copy, read
+ *  with the sample level masked): 0, or -1 (nothing written) when the
+ *  selected estimator is not an ekf. Main loop only (STATUS, --stats). */
+int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h);
 /** The per-sample function (a hal_sample_handler when cast; see
  *  plumb_app_sample_handler). */
 void plumb_app_process(plumb_app *app, const hal_sample *s);

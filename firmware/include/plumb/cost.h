@@ -33,6 +33,14 @@
  *     instructions at those timings, every branch taken, gives 1.69
  *     (plumb_kf_f32_step), 1.86 (the covariance step), 1.58
  *     (plumb_kf_q31_step); rounded up.
+ *   Extended Kalman filters (ekf, ekf-q31): 200, as the Kalman filters (the
+ *     same kind of scalar float code: ~150 multiply-adds, one sqrt, two
+ *     divisions per sample, ekf.h; ekf-q31 adds 64 x 32 multiplies at 1).
+ *     Their lines are constants (b = 0): the lead's per-sample targets, not
+ *     yet fitted to measurements, ekf <= 700 and ekf-q31 <= 1000
+ *     instructions for every sample (the step test at a block end, a
+ *     divergence reset included); plumb-isr-bench prints the target beside
+ *     the measured maximum and fails above the bound as for every row.
  *   (The same static count gives 1.5-2.1 for every other function of the
  *   sample path: sincos_q31 1.74, the rotations 1.7, the delay-line pushes
  *   1.7, so the loop figures above are the larger ones.)
@@ -67,6 +75,8 @@
  *   adaline       11909 / 12959   K <= 914
  *   adaline+train 24776 / 25826   K <= 400
  *   kf-q31         2964 /  4014   any K
+ *   ekf            1680 /  2730   any K
+ *   ekf-q31        2400 /  3450   any K
  *   lsq-q31        9890 / 10940   K <= 1102
  *   adaline-q31   10031 / 11081   K <= 1092
  *   adaline-q31+train
@@ -92,9 +102,11 @@ typedef enum {
     PLUMB_COST_ADALINE = 2,
     PLUMB_COST_KF_Q31 = 3,
     PLUMB_COST_LSQ_Q31 = 4,
-    PLUMB_COST_ADALINE_Q31 = 5
+    PLUMB_COST_ADALINE_Q31 = 5,
+    PLUMB_COST_EKF = 6,
+    PLUMB_COST_EKF_Q31 = 7
 } plumb_cost_est;
-#define PLUMB_COST_EST_COUNT 6
+#define PLUMB_COST_EST_COUNT 8
 
 #define PLUMB_COST_SAFETY_X100 120u
 #define PLUMB_COST_ISR_OVERHEAD_CYCLES 1050u

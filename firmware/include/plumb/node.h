@@ -55,6 +55,11 @@ typedef struct {
     uint8_t stale, sensor_missing; /**< STATUS flags over the last page cycle */
 } plumb_node_counters;
 
+/** STATUS pages, sent in turn (0 .. PLUMB_NODE_STATUS_PAGES - 1), one every
+ *  100 ms: 0 state and flags, 1..11 counters, 12 the ekf's NIS and step
+ *  alarms, 13 its w estimate and divergence resets (docs/protocol.md). */
+#define PLUMB_NODE_STATUS_PAGES 14u
+
 /** Default design work per plumb_node_poll (plumb_app_configure_step units:
  *  one basis evaluation, a few thousand Cortex-M4 instructions each). */
 #ifndef PLUMB_NODE_DESIGN_BUDGET
@@ -81,6 +86,7 @@ typedef struct {
     uint8_t have_resp;
     uint32_t next_status_ms, next_heartbeat_ms;
     uint32_t last_late, last_received, last_processed; /* for the STATUS flags */
+    uint32_t last_divergences;  /**< the ekf's count at the previous page 0 */
     plumb_node_counters cnt;
 } plumb_node;
 

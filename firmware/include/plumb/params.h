@@ -26,16 +26,26 @@ typedef enum {
     PLUMB_P_NULL = 11,
     PLUMB_P_LSB_RAD = 12,
     PLUMB_P_TELEMETRY_DIVIDER = 13,
-    PLUMB_P_COUNT = 14
+    PLUMB_P_Q_W = 14,
+    PLUMB_P_STEP_THRESHOLD = 15,
+    PLUMB_P_COUNT = 16
 } plumb_param_index;
+
+/** The Kalman filter's default memory, in periods of w: q_r = q_v =
+ *  sigma^2 (2/M)^2 with M = this many periods of samples (docs/estimators.md:
+ *  the noise of alpha_r against the time it takes to follow a step). */
+#define PLUMB_PARAMS_KF_MEMORY_PERIODS 16u
 
 typedef struct {
     double v[PLUMB_P_COUNT]; /**< by plumb_param_index */
 } plumb_params;
 
 /** Defaults: lsq, 1 Hz, sigma 1e-5 rad, window 0 (= one period), xi 0,
- *  stable, form 1, q_r = q_v = -1 (= the Kalman default for a memory of K
- *  samples), mu 0.02, scale 1, null 0, lsb 1e-8 rad, divider 1. */
+ *  stable, form 1, q_r = q_v = -1 (= the Kalman default for a memory of
+ *  PLUMB_PARAMS_KF_MEMORY_PERIODS periods), mu 0.02, scale 1, null 0, lsb
+ *  1e-8 rad, divider 1, q_w = -1 (= PLUMB_EKF_QW_FRAC), step_threshold = -1
+ *  (= the ekf's default). The user gives omega_hz, sigma and, if known, xi;
+ *  the rest is the field configuration. */
 void plumb_params_default(plumb_params *p);
 
 /** Name of a parameter ("omega_hz"), NULL if the index is unknown. */
@@ -49,11 +59,19 @@ plumb_status plumb_param_check(unsigned index, double value);
 /** 1 when changing this parameter needs the estimators rebuilt. */
 int plumb_param_redesigns(unsigned index);
 
+/** One period of w at dt in samples: round(1 / (omega_hz dt)), at least 4
+ *  (4 when either is not > 0), at most UINT32_MAX / 16. */
+uint32_t plumb_params_period(const plumb_params *p, double dt_s);
+
 /** The window in samples (0 -> one period of w at dt, clamped to 4..MAX). */
 uint32_t plumb_params_window(const plumb_params *p, double dt_s);
 
 /** Build the application configuration for sample period dt_s and time of
- *  the first sample t0_s (validation is left to plumb_app_init). */
+ *  the first sample t0_s (validation is left to plumb_app_init). Every
+ *  estimator's config is filled: kf from plumb_kf_config_default with a
+ *  memory of PLUMB_PARAMS_KF_MEMORY_PERIODS periods (q_r, q_v when >= 0),
+ *  lsq and adaline with the window, ekf from plumb_ekf_config_default(model,
+ *  sigma) with q_w = (q_w * w)^2 and step_threshold when they are >= 0. */
 void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
                             plumb_app_config *cfg);
 

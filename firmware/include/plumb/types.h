@@ -99,7 +99,10 @@ enum {
     PLUMB_EST_TRAINING = 1u << 1,  /**< ADALINE is adapting its weights */
     PLUMB_EST_TRAINED = 1u << 2,   /**< ADALINE stopping rule was met */
     PLUMB_EST_NOTARGET = 1u << 3,  /**< training wanted a target, had none */
-    PLUMB_EST_SATURATED = 1u << 4  /**< fixed point: an input or output clipped */
+    PLUMB_EST_SATURATED = 1u << 4, /**< fixed point: an input or output clipped */
+    PLUMB_EST_DIVERGED = 1u << 5,  /**< ekf: sustained NIS far above 1, filter reset */
+    PLUMB_EST_RANGE = 1u << 6,     /**< ekf: |alpha_v| beyond the linear model's range */
+    PLUMB_EST_STEP = 1u << 7       /**< ekf: a step of alpha_r detected at this sample */
 };
 
 /** One estimate: what every estimator's `_step` produces per sample. */

@@ -956,12 +956,12 @@ double plumb_can_estimate_info_estimator_decode(uint8_t value)
 
 bool plumb_can_estimate_info_estimator_is_in_range(uint8_t value)
 {
-    return (value <= 5u);
+    return (value <= 7u);
 }
 
 bool plumb_can_estimate_info_estimator_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 5.0));
+    return ((value >= 0.0) && (value <= 7.0));
 }
 
 uint8_t plumb_can_estimate_info_valid_encode(double value)
@@ -1069,6 +1069,9 @@ int plumb_can_status_pack(
     const struct plumb_can_status_t *src_p,
     size_t size)
 {
+    uint32_t ekf_nis;
+    uint32_t ekf_w_hz;
+
     if (size < 8u) {
         return (-EINVAL);
     }
@@ -1084,6 +1087,7 @@ int plumb_can_status_pack(
         dst_p[2] |= pack_left_shift_u8(src_p->estimator, 0u, 0x0fu);
         dst_p[2] |= pack_left_shift_u8(src_p->clock_fault, 4u, 0x10u);
         dst_p[2] |= pack_left_shift_u8(src_p->can_down, 5u, 0x20u);
+        dst_p[2] |= pack_left_shift_u8(src_p->diverged, 6u, 0x40u);
         dst_p[3] |= pack_left_shift_u8(src_p->stale_sample, 0u, 0x01u);
         dst_p[3] |= pack_left_shift_u8(src_p->sensor_missing, 1u, 0x02u);
         dst_p[3] |= pack_left_shift_u8(src_p->queue_overflow, 2u, 0x04u);
@@ -1175,6 +1179,28 @@ int plumb_can_status_pack(
         dst_p[4] |= pack_right_shift_u32(src_p->rx_overruns, 24u, 0xffu);
         break;
 
+    case 12:
+        memcpy(&ekf_nis, &src_p->ekf_nis, sizeof(ekf_nis));
+        dst_p[1] |= pack_left_shift_u32(ekf_nis, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(ekf_nis, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(ekf_nis, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(ekf_nis, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u32(src_p->ekf_steps, 0u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->ekf_steps, 8u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->ekf_steps, 16u, 0xffu);
+        break;
+
+    case 13:
+        memcpy(&ekf_w_hz, &src_p->ekf_w_hz, sizeof(ekf_w_hz));
+        dst_p[1] |= pack_left_shift_u32(ekf_w_hz, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(ekf_w_hz, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(ekf_w_hz, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(ekf_w_hz, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u32(src_p->ekf_divergences, 0u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->ekf_divergences, 8u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->ekf_divergences, 16u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -1187,6 +1213,9 @@ int plumb_can_status_unpack(
     const uint8_t *src_p,
     size_t size)
 {
+    uint32_t ekf_nis;
+    uint32_t ekf_w_hz;
+
     if (size < 8u) {
         return (-EINVAL);
     }
@@ -1200,6 +1229,7 @@ int plumb_can_status_unpack(
         dst_p->estimator = unpack_right_shift_u8(src_p[2], 0u, 0x0fu);
         dst_p->clock_fault = unpack_right_shift_u8(src_p[2], 4u, 0x10u);
         dst_p->can_down = unpack_right_shift_u8(src_p[2], 5u, 0x20u);
+        dst_p->diverged = unpack_right_shift_u8(src_p[2], 6u, 0x40u);
         dst_p->stale_sample = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         dst_p->sensor_missing = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
         dst_p->queue_overflow = unpack_right_shift_u8(src_p[3], 2u, 0x04u);
@@ -1291,6 +1321,28 @@ int plumb_can_status_unpack(
         dst_p->rx_overruns |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
         break;
 
+    case 12:
+        ekf_nis = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        ekf_nis |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        ekf_nis |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        ekf_nis |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        memcpy(&dst_p->ekf_nis, &ekf_nis, sizeof(dst_p->ekf_nis));
+        dst_p->ekf_steps = unpack_right_shift_u32(src_p[5], 0u, 0xffu);
+        dst_p->ekf_steps |= unpack_left_shift_u32(src_p[6], 8u, 0xffu);
+        dst_p->ekf_steps |= unpack_left_shift_u32(src_p[7], 16u, 0xffu);
+        break;
+
+    case 13:
+        ekf_w_hz = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        ekf_w_hz |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        ekf_w_hz |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        ekf_w_hz |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        memcpy(&dst_p->ekf_w_hz, &ekf_w_hz, sizeof(dst_p->ekf_w_hz));
+        dst_p->ekf_divergences = unpack_right_shift_u32(src_p[5], 0u, 0xffu);
+        dst_p->ekf_divergences |= unpack_left_shift_u32(src_p[6], 8u, 0xffu);
+        dst_p->ekf_divergences |= unpack_left_shift_u32(src_p[7], 16u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -1319,12 +1371,12 @@ double plumb_can_status_page_decode(uint8_t value)
 
 bool plumb_can_status_page_is_in_range(uint8_t value)
 {
-    return (value <= 11u);
+    return (value <= 13u);
 }
 
 bool plumb_can_status_page_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 11.0));
+    return ((value >= 0.0) && (value <= 13.0));
 }
 
 uint8_t plumb_can_status_mode_encode(double value)
@@ -1589,6 +1641,46 @@ bool plumb_can_status_rx_overruns_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
+float plumb_can_status_ekf_nis_encode(double value)
+{
+    return (float)(value);
+}
+
+double plumb_can_status_ekf_nis_decode(float value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_ekf_nis_is_in_range(float value)
+{
+    return ((value >= -3.4e+38f) && (value <= 3.4e+38f));
+}
+
+bool plumb_can_status_ekf_nis_is_in_phys_range(double value)
+{
+    return ((value >= -3.4e+38) && (value <= 3.4e+38));
+}
+
+float plumb_can_status_ekf_w_hz_encode(double value)
+{
+    return (float)(value);
+}
+
+double plumb_can_status_ekf_w_hz_decode(float value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_ekf_w_hz_is_in_range(float value)
+{
+    return ((value >= -3.4e+38f) && (value <= 3.4e+38f));
+}
+
+bool plumb_can_status_ekf_w_hz_is_in_phys_range(double value)
+{
+    return ((value >= -3.4e+38) && (value <= 3.4e+38));
+}
+
 uint8_t plumb_can_status_estimator_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(value));
@@ -1601,12 +1693,12 @@ double plumb_can_status_estimator_decode(uint8_t value)
 
 bool plumb_can_status_estimator_is_in_range(uint8_t value)
 {
-    return (value <= 5u);
+    return (value <= 7u);
 }
 
 bool plumb_can_status_estimator_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 5.0));
+    return ((value >= 0.0) && (value <= 7.0));
 }
 
 uint8_t plumb_can_status_clock_fault_encode(double value)
@@ -1645,6 +1737,26 @@ bool plumb_can_status_can_down_is_in_range(uint8_t value)
 }
 
 bool plumb_can_status_can_down_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t plumb_can_status_diverged_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_diverged_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_diverged_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_status_diverged_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
 }
@@ -1827,6 +1939,46 @@ bool plumb_can_status_telemetry_divider_is_in_range(uint16_t value)
 bool plumb_can_status_telemetry_divider_is_in_phys_range(double value)
 {
     return ((value >= 1.0) && (value <= 65535.0));
+}
+
+uint32_t plumb_can_status_ekf_steps_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_ekf_steps_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_ekf_steps_is_in_range(uint32_t value)
+{
+    return (value <= 16777215u);
+}
+
+bool plumb_can_status_ekf_steps_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 16777215.0));
+}
+
+uint32_t plumb_can_status_ekf_divergences_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_ekf_divergences_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_ekf_divergences_is_in_range(uint32_t value)
+{
+    return (value <= 16777215u);
+}
+
+bool plumb_can_status_ekf_divergences_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 16777215.0));
 }
 
 uint16_t plumb_can_status_isr_load_encode(double value)

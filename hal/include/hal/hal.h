@@ -104,4 +104,33 @@ int hal_config_save_start(const void *data, uint32_t len);
 int hal_config_poll(void);
 int hal_config_load(void *data, uint32_t len);
 
+/**
+ * A second stored object, apart from the configuration: the image of the
+ * trained ADALINE weights (firmware/include/plumb/weights.h), up to
+ * hal_weights_capacity() bytes (0: the target stores none). The same
+ * non-blocking contract as the configuration: hal_weights_save_start takes
+ * the bytes and returns at once (0; -1 when busy, too large or no
+ * storage), hal_weights_poll does a bounded part per main-loop call and
+ * returns HAL_CONFIG_PENDING until 0 (written and verified: the newest
+ * image) or -1 (failed: the previous good image is kept, also across a
+ * power cut at any moment). hal_weights_load copies the newest good image
+ * (at most `cap` bytes) and returns its length, or -1 (none, longer than
+ * cap, or a save is running). The store checks only its own record (CRC,
+ * commit word); what the bytes mean is the caller's (plumb_weights_validate).
+ *
+ * hal_weights_buffer gives the target's own copy buffer (capacity bytes),
+ * so that the caller can encode the image there and pass that pointer to
+ * hal_weights_save_start, which then copies nothing (RAM on the board);
+ * NULL when the target has none. Not to be written while a save runs.
+ *
+ * Both objects may be saved at the same time (each its own sectors or
+ * file); on the board an erase stalls the main loop (up to 2 s for the
+ * weights' 128 KiB sector: docs/board.md), never the sample path.
+ */
+uint32_t hal_weights_capacity(void);
+void *hal_weights_buffer(void);
+int hal_weights_save_start(const void *data, uint32_t len);
+int hal_weights_poll(void);
+int32_t hal_weights_load(void *data, uint32_t cap);
+
 #endif /* PLUMB_HAL_H */

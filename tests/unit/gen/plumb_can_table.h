@@ -13,7 +13,7 @@ typedef struct {
     const char *name; unsigned frame_id; unsigned length; size_t size;
     int (*pack)(uint8_t *dst, const void *src, size_t size);
     int (*unpack)(void *dst, const uint8_t *src, size_t size);
-    pt_field fields[27];  /* NULL-terminated */
+    pt_field fields[32];  /* NULL-terminated */
 } pt_message;
 
 static int pt_pack_sensor_sample(uint8_t *d, const void *s, size_t z)
@@ -115,9 +115,12 @@ static const pt_message PT_MESSAGES[] = {
         {"samples_bad", offsetof(struct plumb_can_status_t, samples_bad), PT_TYPE(((struct plumb_can_status_t *)0)->samples_bad)},
         {"link_dropped", offsetof(struct plumb_can_status_t, link_dropped), PT_TYPE(((struct plumb_can_status_t *)0)->link_dropped)},
         {"rx_overruns", offsetof(struct plumb_can_status_t, rx_overruns), PT_TYPE(((struct plumb_can_status_t *)0)->rx_overruns)},
+        {"ekf_nis", offsetof(struct plumb_can_status_t, ekf_nis), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_nis)},
+        {"ekf_w_hz", offsetof(struct plumb_can_status_t, ekf_w_hz), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_w_hz)},
         {"estimator", offsetof(struct plumb_can_status_t, estimator), PT_TYPE(((struct plumb_can_status_t *)0)->estimator)},
         {"clock_fault", offsetof(struct plumb_can_status_t, clock_fault), PT_TYPE(((struct plumb_can_status_t *)0)->clock_fault)},
         {"can_down", offsetof(struct plumb_can_status_t, can_down), PT_TYPE(((struct plumb_can_status_t *)0)->can_down)},
+        {"diverged", offsetof(struct plumb_can_status_t, diverged), PT_TYPE(((struct plumb_can_status_t *)0)->diverged)},
         {"stale_sample", offsetof(struct plumb_can_status_t, stale_sample), PT_TYPE(((struct plumb_can_status_t *)0)->stale_sample)},
         {"sensor_missing", offsetof(struct plumb_can_status_t, sensor_missing), PT_TYPE(((struct plumb_can_status_t *)0)->sensor_missing)},
         {"queue_overflow", offsetof(struct plumb_can_status_t, queue_overflow), PT_TYPE(((struct plumb_can_status_t *)0)->queue_overflow)},
@@ -127,6 +130,8 @@ static const pt_message PT_MESSAGES[] = {
         {"bus_off", offsetof(struct plumb_can_status_t, bus_off), PT_TYPE(((struct plumb_can_status_t *)0)->bus_off)},
         {"config_error", offsetof(struct plumb_can_status_t, config_error), PT_TYPE(((struct plumb_can_status_t *)0)->config_error)},
         {"telemetry_divider", offsetof(struct plumb_can_status_t, telemetry_divider), PT_TYPE(((struct plumb_can_status_t *)0)->telemetry_divider)},
+        {"ekf_steps", offsetof(struct plumb_can_status_t, ekf_steps), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_steps)},
+        {"ekf_divergences", offsetof(struct plumb_can_status_t, ekf_divergences), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_divergences)},
         {"isr_load", offsetof(struct plumb_can_status_t, isr_load), PT_TYPE(((struct plumb_can_status_t *)0)->isr_load)},
     }},
     {"HEARTBEAT", 0x700u, 8u, sizeof(struct plumb_can_heartbeat_t), pt_pack_heartbeat, pt_unpack_heartbeat, {

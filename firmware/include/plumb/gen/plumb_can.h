@@ -112,6 +112,8 @@ extern "C" {
 #define PLUMB_CAN_COMMAND_INDEX_NULL_CHOICE (11u)
 #define PLUMB_CAN_COMMAND_INDEX_LSB_RAD_CHOICE (12u)
 #define PLUMB_CAN_COMMAND_INDEX_TELEMETRY_DIVIDER_CHOICE (13u)
+#define PLUMB_CAN_COMMAND_INDEX_Q_W_CHOICE (14u)
+#define PLUMB_CAN_COMMAND_INDEX_STEP_THRESHOLD_CHOICE (15u)
 
 #define PLUMB_CAN_RESPONSE_OPCODE_SELECT_ESTIMATOR_CHOICE (1u)
 #define PLUMB_CAN_RESPONSE_OPCODE_RESET_CHOICE (2u)
@@ -146,6 +148,8 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_INDEX_NULL_CHOICE (11u)
 #define PLUMB_CAN_RESPONSE_INDEX_LSB_RAD_CHOICE (12u)
 #define PLUMB_CAN_RESPONSE_INDEX_TELEMETRY_DIVIDER_CHOICE (13u)
+#define PLUMB_CAN_RESPONSE_INDEX_Q_W_CHOICE (14u)
+#define PLUMB_CAN_RESPONSE_INDEX_STEP_THRESHOLD_CHOICE (15u)
 
 #define PLUMB_CAN_TRAINING_TARGET_COMPONENT_ALPHA_R_CHOICE (0u)
 #define PLUMB_CAN_TRAINING_TARGET_COMPONENT_ALPHA_C_CHOICE (1u)
@@ -157,6 +161,8 @@ extern "C" {
 #define PLUMB_CAN_ESTIMATE_INFO_ESTIMATOR_KF_Q31_CHOICE (3u)
 #define PLUMB_CAN_ESTIMATE_INFO_ESTIMATOR_LSQ_Q31_CHOICE (4u)
 #define PLUMB_CAN_ESTIMATE_INFO_ESTIMATOR_ADALINE_Q31_CHOICE (5u)
+#define PLUMB_CAN_ESTIMATE_INFO_ESTIMATOR_EKF_CHOICE (6u)
+#define PLUMB_CAN_ESTIMATE_INFO_ESTIMATOR_EKF_Q31_CHOICE (7u)
 
 #define PLUMB_CAN_STATUS_PAGE_STATE_CHOICE (0u)
 #define PLUMB_CAN_STATUS_PAGE_RECEIVED_CHOICE (1u)
@@ -170,6 +176,8 @@ extern "C" {
 #define PLUMB_CAN_STATUS_PAGE_SAMPLES_BAD_CHOICE (9u)
 #define PLUMB_CAN_STATUS_PAGE_LINK_DROPPED_CHOICE (10u)
 #define PLUMB_CAN_STATUS_PAGE_RX_OVERRUNS_CHOICE (11u)
+#define PLUMB_CAN_STATUS_PAGE_EKF_NIS_CHOICE (12u)
+#define PLUMB_CAN_STATUS_PAGE_EKF_W_CHOICE (13u)
 
 #define PLUMB_CAN_STATUS_MODE_IDLE_CHOICE (0u)
 #define PLUMB_CAN_STATUS_MODE_RUN_CHOICE (1u)
@@ -182,6 +190,8 @@ extern "C" {
 #define PLUMB_CAN_STATUS_ESTIMATOR_KF_Q31_CHOICE (3u)
 #define PLUMB_CAN_STATUS_ESTIMATOR_LSQ_Q31_CHOICE (4u)
 #define PLUMB_CAN_STATUS_ESTIMATOR_ADALINE_Q31_CHOICE (5u)
+#define PLUMB_CAN_STATUS_ESTIMATOR_EKF_CHOICE (6u)
+#define PLUMB_CAN_STATUS_ESTIMATOR_EKF_Q31_CHOICE (7u)
 
 #define PLUMB_CAN_HEARTBEAT_STATE_IDLE_CHOICE (0u)
 #define PLUMB_CAN_HEARTBEAT_STATE_RUN_CHOICE (1u)
@@ -251,9 +261,12 @@ extern "C" {
 #define PLUMB_CAN_STATUS_SAMPLES_BAD_NAME "samples_bad"
 #define PLUMB_CAN_STATUS_LINK_DROPPED_NAME "link_dropped"
 #define PLUMB_CAN_STATUS_RX_OVERRUNS_NAME "rx_overruns"
+#define PLUMB_CAN_STATUS_EKF_NIS_NAME "ekf_nis"
+#define PLUMB_CAN_STATUS_EKF_W_HZ_NAME "ekf_w_hz"
 #define PLUMB_CAN_STATUS_ESTIMATOR_NAME "estimator"
 #define PLUMB_CAN_STATUS_CLOCK_FAULT_NAME "clock_fault"
 #define PLUMB_CAN_STATUS_CAN_DOWN_NAME "can_down"
+#define PLUMB_CAN_STATUS_DIVERGED_NAME "diverged"
 #define PLUMB_CAN_STATUS_STALE_SAMPLE_NAME "stale_sample"
 #define PLUMB_CAN_STATUS_SENSOR_MISSING_NAME "sensor_missing"
 #define PLUMB_CAN_STATUS_QUEUE_OVERFLOW_NAME "queue_overflow"
@@ -263,6 +276,8 @@ extern "C" {
 #define PLUMB_CAN_STATUS_BUS_OFF_NAME "bus_off"
 #define PLUMB_CAN_STATUS_CONFIG_ERROR_NAME "config_error"
 #define PLUMB_CAN_STATUS_TELEMETRY_DIVIDER_NAME "telemetry_divider"
+#define PLUMB_CAN_STATUS_EKF_STEPS_NAME "ekf_steps"
+#define PLUMB_CAN_STATUS_EKF_DIVERGENCES_NAME "ekf_divergences"
 #define PLUMB_CAN_STATUS_ISR_LOAD_NAME "isr_load"
 #define PLUMB_CAN_HEARTBEAT_UPTIME_MS_NAME "uptime_ms"
 #define PLUMB_CAN_HEARTBEAT_STATE_NAME "state"
@@ -497,7 +512,7 @@ struct plumb_can_estimate_info_t {
     uint16_t seq;
 
     /**
-     * Range: 0..5 (0..5 -)
+     * Range: 0..7 (0..7 -)
      * Scale: 1
      * Offset: 0
      */
@@ -544,13 +559,13 @@ struct plumb_can_estimate_info_t {
 /**
  * Signals in message STATUS.
  *
- * Status (board to host), multiplexed: one page per frame, page 0 to 11 in turn, one frame every 100 ms.
+ * Status (board to host), multiplexed: one page per frame, page 0 to 13 in turn, one frame every 100 ms.
  *
  * All signal values are as on the CAN bus.
  */
 struct plumb_can_status_t {
     /**
-     * Range: 0..11 (0..11 -)
+     * Range: 0..13 (0..13 -)
      * Scale: 1
      * Offset: 0
      */
@@ -663,7 +678,25 @@ struct plumb_can_status_t {
     uint32_t rx_overruns;
 
     /**
-     * Range: 0..5 (0..5 -)
+     * The running ekf's mean normalised innovation squared (expectation 1); NaN when the estimator is not an ekf.
+     *
+     * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    float ekf_nis;
+
+    /**
+     * The running ekf's estimate of the natural frequency w / (2 pi); NaN when the estimator is not an ekf.
+     *
+     * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 Hz)
+     * Scale: 1
+     * Offset: 0
+     */
+    float ekf_w_hz;
+
+    /**
+     * Range: 0..7 (0..7 -)
      * Scale: 1
      * Offset: 0
      */
@@ -688,7 +721,16 @@ struct plumb_can_status_t {
     uint8_t can_down;
 
     /**
-     * An ISR found no new sample since the previous page 0 (about 1 s).
+     * The running ekf declared divergence (sustained NIS above its limit: filter reset to its prior) since the previous page 0; 0 for the other estimators.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t diverged;
+
+    /**
+     * An ISR found no new sample since the previous page 0 (about 1.4 s).
      *
      * Range: 0..1 (0..1 -)
      * Scale: 1
@@ -753,6 +795,24 @@ struct plumb_can_status_t {
      * Offset: 0
      */
     uint16_t telemetry_divider;
+
+    /**
+     * Step alarms of the running ekf since it was configured (saturates at 16777215); 0 for the other estimators.
+     *
+     * Range: 0..16777215 (0..16777215 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t ekf_steps;
+
+    /**
+     * Divergence (and non-finite state) resets of the running ekf since it was configured (saturates at 16777215); 0 for the other estimators.
+     *
+     * Range: 0..16777215 (0..16777215 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t ekf_divergences;
 
     /**
      * Share of the sample period spent in the ISR, mean since start.
@@ -2736,6 +2796,86 @@ bool plumb_can_status_rx_overruns_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+float plumb_can_status_ekf_nis_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_ekf_nis_decode(float value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_nis_is_in_range(float value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_nis_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+float plumb_can_status_ekf_w_hz_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_ekf_w_hz_decode(float value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_w_hz_is_in_range(float value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_w_hz_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint8_t plumb_can_status_estimator_encode(double value);
 
 /**
@@ -2848,6 +2988,46 @@ bool plumb_can_status_can_down_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_can_down_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_status_diverged_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_diverged_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_diverged_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_diverged_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -3208,6 +3388,86 @@ bool plumb_can_status_telemetry_divider_is_in_range(uint16_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_telemetry_divider_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_ekf_steps_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_ekf_steps_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_steps_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_steps_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_ekf_divergences_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_ekf_divergences_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_divergences_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_divergences_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.

@@ -1,0 +1,245 @@
+/*
+ * The parts of the extended Kalman filter (ekf.h) that the float and the
+ * fixed-point variants share, all in float32 (private to the firmware):
+ * the rotation by the tracked frequency, the covariance, the phase
+ * reference, the step detector and the health monitor. Only +, -, *, /
+ * and sqrt in a fixed order (-ffp-contract=off): the same result on every
+ * IEEE-754 target. The state itself belongs to the variant.
+ */
+#ifndef PLUMB_EKF_CORE_H
+#define PLUMB_EKF_CORE_H
+
+#include <math.h>
+
+#include "plumb/ekf.h"
+
+/* R(delta) - I for this step, and the Jacobian factor. */
+typedef struct {
+    float cm1;  /* cos(delta) - 1 (stable) or ch(delta) - 1 (unstable) */
+    float sd;   /* sin(delta) or sh(delta) */
+    float sg;   /* -1 stable, +1 unstable: sign of the (2,1) element */
+    float g;    /* dt w / w1 */
+} ekf_rot;
+
+/* Status of one core step (what the variant must do to its state). */
+enum { EKF_NONE = 0, EKF_RESTART = 1, EKF_DIVERGED = 2, EKF_REOPEN = 3 };
+
+/* Set up the core in state units: `unit` is the size of one state unit in
+ * rad (1 for ekf-f32, lsb for ekf-q31). cfg validated. */
+void plumb_ekf_core_init(plumb_ekf_core *c, const plumb_ekf_config *cfg, double unit);
+/* Back to P0, w0 and sample 0; the counters are kept. */
+void plumb_ekf_core_reset(plumb_ekf_core *c);
+
+static inline void ekf_rot_of(const plumb_ekf_core *c, ekf_rot *r)
+{
+    const float dw = c->dw;
+    const float num = dw * (2.0f * c->w0 + dw);      /* w^2 - w0^2 */
+    const float w1 = sqrtf(c->w10 * c->w10 + num);   /* w1^2 = w^2 -+ xi^2 */
+    const float delta = c->dt * num / (w1 + c->w10); /* (w1 - w10) dt */
+    const float d2 = delta * delta;
+    r->sg = c->sg;
+    r->cm1 = c->sg2 * d2;                 /* -+ d^2/2 */
+    r->sd = delta + c->sg6 * (delta * d2); /* d -+ d^3/6 */
+    /* during the warm-up w is held: no w column */
+    r->g = c->warm ? 0.0f : c->dt * (c->w0 + dw) / w1;
+}
+
+/* This step's oscillator block F = Phi0 R(delta) as F - I (fm1[0], fm1[3])
+ * and its off-diagonal (f[1], f[2]): small numbers that keep their
+ * precision, so x+ = x + (F - I) x rounds once, at the end. */
+static inline void ekf_block(const plumb_ekf_core *c, const ekf_rot *r, float f[4])
+{
+    const float ssd = r->sg * r->sd;
+    /* a - 1 = am1 + cm1 + am1 cm1 + b0 sg sd, and the like */
+    f[0] = ((c->am1 + r->cm1) + c->am1 * r->cm1) + c->b0 * ssd;
+    f[1] = (r->sd + c->b0) + (c->am1 * r->sd + c->b0 * r->cm1);
+    f[2] = (ssd + c->c0) + (c->em1 * ssd + c->c0 * r->cm1);
+    f[3] = ((c->em1 + r->cm1) + c->em1 * r->cm1) + c->c0 * r->sd;
+}
+
+/*
+ * Covariance: predict with F = [[1,0,0,0],[0,a,b,j1],[0,c,e,j2],[0,0,0,1]]
+ * ([[a,b],[c,e]] = Phi0 R(delta) = I + fm, (j1, j2) = g (v+, sg u+)), add
+ * Q, then the update for H = [1 1 0 0] in the Joseph form written for any
+ * gain: P+ = (I - K H) P (I - K H)^T + K L K^T
+ *          = P - K h^T - (h - S K) K^T,  h = P H^T, S = H P H^T + L,
+ * so the rounding of K = h / S (the residual h - S K) is accounted for as
+ * the product form would. K = the gain, *S and *invS = 1 / S.
+ */
+static inline void ekf_cov_step(plumb_ekf_core *c, const ekf_rot *r, const float fm[4], float up,
+                                float vp, float K[4], float *S_out, float *invS_out)
+{
+    float *P = c->P; /* 00 01 02 03 11 12 13 22 23 33 */
+    const float a = 1.0f + fm[0], b = fm[1], cc = fm[2], e = 1.0f + fm[3];
+    const float j1 = r->g * vp, j2 = r->sg * r->g * up;
+    {
+        /* rows 1 and 2 of F P */
+        const float p1[4] = {P[1], P[4], P[5], P[6]};
+        const float p2[4] = {P[2], P[5], P[7], P[8]};
+        const float p3[4] = {P[3], P[6], P[8], P[9]};
+        float m1[4], m2[4];
+        for (int k = 0; k < 4; k++) {
+            m1[k] = (a * p1[k] + b * p2[k]) + j1 * p3[k];
+            m2[k] = (cc * p1[k] + e * p2[k]) + j2 * p3[k];
+        }
+        P[0] = P[0] + c->q[0];
+        P[1] = m1[0];
+        P[2] = m2[0];
+        /* P[3] unchanged */
+        P[4] = ((m1[1] * a + m1[2] * b) + m1[3] * j1) + c->q[1];
+        P[5] = (m1[1] * cc + m1[2] * e) + m1[3] * j2;
+        P[6] = m1[3];
+        P[7] = ((m2[1] * cc + m2[2] * e) + m2[3] * j2) + c->q[1];
+        P[8] = m2[3];
+        if (!c->warm) P[9] = P[9] + c->q[2];
+    }
+    const float h[4] = {P[0] + P[1], P[1] + P[4], P[2] + P[5], P[3] + P[6]};
+    const float S = (h[0] + h[1]) + c->L;
+    const float invS = 1.0f / S;
+    float rr[4];
+    for (int i = 0; i < 4; i++) {
+        K[i] = h[i] * invS;
+        rr[i] = h[i] - S * K[i];
+    }
+    int n = 0;
+    for (int i = 0; i < 4; i++)
+        for (int j = i; j < 4; j++) {
+            P[n] = P[n] - (K[i] * h[j] + rr[i] * K[j]);
+            n++;
+        }
+    *S_out = S;
+    *invS_out = invS;
+}
+
+/* Amplitudes referenced to t = 0 from the local (u, v) now (osc.h). */
+static inline void ekf_to_abs(const plumb_ekf_core *c, float u, float v, float *ac, float *as)
+{
+    if (c->stable) {
+        *ac = u * c->C - v * c->S;
+        *as = u * c->S + v * c->C;
+    } else {
+        *ac = u * c->C - v * c->S;
+        *as = v * c->C - u * c->S;
+    }
+}
+
+/* The phase reference one sample on, by R(theta0 + delta) (undamped):
+ * each step advances it before its output. */
+static inline void ekf_phase_advance(plumb_ekf_core *c, const ekf_rot *r)
+{
+    /* cos(theta0 + delta) - 1 and sin(theta0 + delta) (ch, sh unstable) */
+    const float crm1 = c->crm1;
+    const float cm1 = (crm1 + r->cm1 + crm1 * r->cm1) + r->sg * c->sr * r->sd;
+    const float sn = (c->sr + c->sr * r->cm1) + (1.0f + crm1) * r->sd;
+    const float C = c->C, S = c->S;
+    float nC = C + (C * cm1 + r->sg * S * sn);
+    float nS = S + (S * cm1 + C * sn);
+    if (c->stable && (c->since & 31u) == 0u) { /* keep C^2 + S^2 = 1 (first order),
+                                                  * every 32nd sample: the drift
+                                                  * is ~1e-7 per sample */
+        const float k = 1.5f - 0.5f * (nC * nC + nS * nS);
+        nC *= k;
+        nS *= k;
+    }
+    c->C = nC;
+    c->S = nS;
+}
+
+/* The rare paths of ekf_after (ekf_core.c). */
+void plumb_ekf_core_nis_diverged(plumb_ekf_core *c);
+int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2);
+int plumb_ekf_core_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags);
+void plumb_ekf_core_alarm(plumb_ekf_core *c, float s2, uint32_t n);
+void plumb_ekf_core_locate_begin(plumb_ekf_core *c);
+
+#define EKF_CUM_MASK (2u * PLUMB_EKF_STEP_BLOCKS - 1u)
+/* Samples after a block end until its tests and a placing are done
+ * (store 1 + windows 5 + placing 8), plus two. */
+#define EKF_VALID_AFTER PLUMB_EKF_VALID_AFTER
+
+/* One unit of the detector's work: a window test inline (the samples
+ * after a block end), the store and the placing out of line. A window of
+ * n blocks alarms when sum^2 > threshold^2 n B. */
+static inline int ekf_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
+{
+    if (c->test_n) {
+        const uint32_t n = c->test_n, last = c->nblocks - 1u;
+        const float now = c->cum_e[last & EKF_CUM_MASK];
+        const float sum = n < c->nblocks ? now - c->cum_e[(last - n) & EKF_CUM_MASK] : now;
+        const float s2 = sum * sum;
+        if (s2 > c->thrB * (float)n) plumb_ekf_core_alarm(c, s2, n);
+        c->test_n = n << 1;
+        if (c->test_n > PLUMB_EKF_STEP_BLOCKS || c->test_n > c->nblocks) {
+            c->test_n = 0;
+            if (c->best_n) plumb_ekf_core_locate_begin(c);
+        }
+        return EKF_NONE;
+    }
+    return plumb_ekf_core_detector(c, restart_mean, flags);
+}
+
+/*
+ * After the state update: health, steps, flags. nu and z_minus_up_ref =
+ * z - u(k|k-1) - y_ref in state units (float); amp2 = u^2 + v^2 now.
+ * Returns EKF_NONE; EKF_REOPEN (the variant sets y_ref = alpha_r);
+ * EKF_RESTART with *restart_mean = the mean of z - u(k|k-1) - y_ref since
+ * the estimated change (the variant sets alpha_r = y_ref + mean; the core
+ * has already set P); or EKF_DIVERGED (the variant resets its state; the
+ * core has already reset itself). The per-sample part is inline.
+ */
+static inline int ekf_after(plumb_ekf_core *c, float nu, float invS, float z_minus_up_ref,
+                            float amp2, float *restart_mean, uint32_t *flags)
+{
+    *flags = 0;
+    /* clipped: one start-up transient must not hold the average up */
+    float nis = nu * nu * invS;
+    if (!(nis <= 100.0f)) nis = 100.0f;
+    c->nis += c->nis_a * (nis - c->nis);
+    if (c->nis > c->nis_lim && c->acquired) { /* the start-up is not judged */
+        if (++c->nis_over >= c->nis_window) {
+            plumb_ekf_core_nis_diverged(c);
+            *flags = PLUMB_EST_DIVERGED;
+            return EKF_DIVERGED;
+        }
+    } else {
+        c->nis_over = 0;
+    }
+    int r = EKF_NONE;
+    if (c->since < UINT32_MAX) c->since++;
+    if (c->warm && --c->warm == 0u) c->P[9] = c->p0[3]; /* now w is free */
+    if (!c->acquired) {
+        r = plumb_ekf_core_acquire(c, amp2);
+    } else if (c->detect) {
+        c->cur_e += nu * sqrtf(invS);
+        c->cur_y += z_minus_up_ref;
+        if (++c->in_block == c->block_len) { /* stored by the next sample */
+            c->done_e = c->cur_e;
+            c->done_y = c->cur_y;
+            c->cur_e = c->cur_y = 0.0f;
+            c->in_block = 0;
+            c->stored = 1;
+        } else if (c->stored | c->test_n | c->loc_k) {
+            r = ekf_detector(c, restart_mean, flags);
+        }
+    }
+    /* valid once the first whole block after the (re)start has been tested
+     * (a second alarm, after a large step placed inside a block, comes
+     * then: see ekf.h), and P_rr is small enough */
+    if (c->acquired && c->since >= c->block_len + EKF_VALID_AFTER && c->P[0] <= c->valid_var)
+        *flags |= PLUMB_EST_VALID;
+    return r;
+}
+
+/* A non-finite state: count it and go back to the prior (time runs on). */
+void plumb_ekf_core_diverge(plumb_ekf_core *c);
+
+/* dw clamped to +-50 % of w0. */
+static inline float ekf_clamp_dw(const plumb_ekf_core *c, float dw)
+{
+    const float lim = 0.5f * c->w0;
+    return dw > lim ? lim : (dw < -lim ? -lim : dw);
+}
+
+void plumb_ekf_core_health(const plumb_ekf_core *c, float unit, plumb_ekf_health *h);
+
+#endif /* PLUMB_EKF_CORE_H */

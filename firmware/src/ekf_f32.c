@@ -1,0 +1,87 @@
+#include "plumb/ekf.h"
+
+#include <math.h>
+#include <stddef.h>
+
+#include "ekf_core.h"
+#include "fsum.h"
+
+plumb_status plumb_ekf_f32_init(plumb_ekf_f32 *s, const plumb_ekf_config *cfg)
+{
+    if (s == NULL) return PLUMB_ERR_NULL;
+    const plumb_status st = plumb_ekf_config_validate(cfg);
+    if (st != PLUMB_OK) return st;
+    s->cfg = *cfg;
+    plumb_ekf_core_init(&s->c, cfg, 1.0);
+    plumb_ekf_f32_reset(s);
+    return PLUMB_OK;
+}
+
+static void state_reset(plumb_ekf_f32 *s)
+{
+    const plumb_ekf_config *c = &s->cfg;
+    s->xr_hi = (float)c->x0[0];
+    s->xr_lo = (float)(c->x0[0] - (double)s->xr_hi);
+    s->u = (float)c->x0[1];
+    s->v = (float)c->x0[2];
+    s->y_ref = s->xr_hi;
+}
+
+void plumb_ekf_f32_reset(plumb_ekf_f32 *s)
+{
+    state_reset(s);
+    plumb_ekf_core_reset(&s->c);
+}
+
+void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
+{
+    plumb_ekf_core *c = &s->c;
+    ekf_rot r;
+    ekf_rot_of(c, &r);
+    ekf_phase_advance(c, &r); /* to this sample, by this step's rotation */
+    /* predict: x+ = x + (F - I) x, F = Phi0 R(delta) */
+    float fm[4];
+    ekf_block(c, &r, fm);
+    const float up = s->u + (fm[0] * s->u + fm[1] * s->v);
+    const float vp = s->v + (fm[2] * s->u + fm[3] * s->v);
+    float K[4], S, invS;
+    ekf_cov_step(c, &r, fm, up, vp, K, &S, &invS);
+    const float y = (z - s->y_ref) - up; /* z - u(k|k-1) - y_ref */
+    const float nu = ((z - s->xr_hi) - s->xr_lo) - up;
+    plumb_fsum_add(&s->xr_hi, &s->xr_lo, K[0] * nu); /* alpha_r += K0 nu, compensated */
+    s->u = up + K[1] * nu;
+    s->v = vp + K[2] * nu;
+    c->dw = ekf_clamp_dw(c, c->dw + K[3] * nu);
+
+    float mean = 0.0f;
+    uint32_t flags;
+    const int act = ekf_after(c, nu, invS, y, s->u * s->u + s->v * s->v, &mean, &flags);
+    if (act == EKF_RESTART) {
+        const float nr = s->y_ref + mean;
+        s->xr_hi = nr;
+        s->xr_lo = 0.0f;
+        s->y_ref = nr;
+    } else if (act == EKF_REOPEN) {
+        s->y_ref = s->xr_hi;
+    } else if (act == EKF_DIVERGED) {
+        state_reset(s);
+    }
+    const float ar = s->xr_hi + s->xr_lo;
+    if (!isfinite((ar + s->u) + (s->v + c->dw) + c->P[0])) { /* NaN and inf propagate */
+        plumb_ekf_core_diverge(c);
+        state_reset(s);
+        flags = PLUMB_EST_DIVERGED;
+    }
+    const float au = s->u < 0.0f ? -s->u : s->u;
+    if (!(au <= c->vmax)) flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+    out->alpha_r = ar;
+    ekf_to_abs(c, s->u, s->v, &out->alpha_c, &out->alpha_s);
+    out->innovation = nu;
+    out->innov_var = S;
+    out->flags = flags;
+}
+
+void plumb_ekf_f32_health(const plumb_ekf_f32 *s, plumb_ekf_health *h)
+{
+    plumb_ekf_core_health(&s->c, 1.0f, h);
+}

@@ -1,0 +1,140 @@
+#include "plumb/ekf.h"
+
+#include <math.h>
+#include <stddef.h>
+
+#include "ekf_core.h"
+#include "q31_state.h"
+
+plumb_status plumb_ekf_q31_init(plumb_ekf_q31 *s, const plumb_ekf_config *cfg, double lsb_rad)
+{
+    if (s == NULL) return PLUMB_ERR_NULL;
+    const plumb_status st = plumb_ekf_config_validate(cfg);
+    if (st != PLUMB_OK) return st;
+    if (!isfinite(lsb_rad) || lsb_rad <= 0.0) return PLUMB_ERR_LSB;
+    const double l2 = lsb_rad * lsb_rad;
+    const float L = (float)(cfg->sigma0 * cfg->sigma0 / l2);
+    if (!isfinite(L) || !(L > 0.0f) || !isfinite((float)(cfg->p0[0] / l2))) return PLUMB_ERR_FIXED;
+    s->cfg = *cfg;
+    s->lsb = lsb_rad;
+    for (int i = 0; i < 3; i++) s->x0[i] = to_state(cfg->x0[i] / lsb_rad);
+    plumb_ekf_core_init(&s->c, cfg, lsb_rad);
+    plumb_ekf_q31_reset(s);
+    return PLUMB_OK;
+}
+
+static void state_reset(plumb_ekf_q31 *s)
+{
+    for (int i = 0; i < 3; i++) s->x[i] = s->x0[i];
+    s->y_ref = s->x[0];
+}
+
+void plumb_ekf_q31_reset(plumb_ekf_q31 *s)
+{
+    state_reset(s);
+    plumb_ekf_core_reset(&s->c);
+}
+
+/* Q31.32 state -> codes * 2^-8, and the same as a float in codes */
+static int32_t to_q8(int64_t x, uint32_t *sat) { return plumb_round_sat32(x, 32u - PLUMB_Q_FRAC, sat); }
+/* codes (integer part, |x| < 2^28 codes) + fraction (24 bits), one
+ * rounding in the sum */
+static float to_codes(int64_t x)
+{
+    return (float)(int32_t)(x >> 32) + (float)(uint32_t)((uint32_t)x >> 8) * 0x1p-24f;
+}
+/* x (codes, float) -> codes * 2^-32: below 2^15 codes rounded to 2^-16
+ * code, above exact (its 24-bit significand shifted); saturated at the
+ * state limit. */
+static int64_t float_to_state(float x)
+{
+    if (x > -32767.0f && x < 32767.0f) { /* most increments: to 2^-16 code */
+        const float t = x * 65536.0f;
+        return (int64_t)(int32_t)(t + (t >= 0.0f ? 0.5f : -0.5f)) * 65536;
+    }
+    uint32_t b;
+    memcpy(&b, &x, sizeof b);
+    const int ex = (int)((b >> 23) & 0xFFu);
+    const int64_t m = (int64_t)((b & 0x7FFFFFu) | 0x800000u);
+    /* x = m 2^(ex - 150); x 2^32 = m 2^(ex - 118); here |x| >= 2^15: sh >= 24 */
+    const int sh = ex - 118;
+    const int64_t v = (sh >= 36 || ex == 0xFF) ? STATE_LIMIT : m << sh; /* inf, NaN: limit */
+    return (b >> 31) ? -v : v;
+}
+
+/* float codes -> Q.8, rounded half away from zero, saturated */
+static int32_t f_to_q8(float v, uint32_t *sat)
+{
+    const float x = v * 256.0f;
+    if (!(x < 2147483648.0f)) { *sat = 1u; return INT32_MAX; } /* also NaN */
+    if (!(x >= -2147483648.0f)) { *sat = 1u; return INT32_MIN; }
+    return (int32_t)(x + (x >= 0.0f ? 0.5f : -0.5f));
+}
+
+void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
+{
+    plumb_ekf_core *c = &s->c;
+    uint32_t sat = 0;
+    const int64_t z = (int64_t)plumb_code_clamp(code, &sat) * 4294967296LL;
+    ekf_rot r;
+    ekf_rot_of(c, &r);
+    ekf_phase_advance(c, &r); /* to this sample, by this step's rotation */
+    /* predict: x+ = x + (F - I) x, F = Phi0 R(delta): the increment in
+     * float (24 significant bits of a small number), added exactly */
+    float fm[4];
+    ekf_block(c, &r, fm);
+    const float uf = to_codes(s->x[1]), vf = to_codes(s->x[2]);
+    const float incu = fm[0] * uf + fm[1] * vf, incv = fm[2] * uf + fm[3] * vf;
+    /* |x| <= 2^60 and |increment| <= 2^60: no overflow before the clamp */
+    const int64_t up = s->x[1] + float_to_state(incu);
+    const float upf = uf + incu, vpf = vf + incv; /* for the Jacobian */
+    float K[4], S, invS;
+    ekf_cov_step(c, &r, fm, upf, vpf, K, &S, &invS);
+    const int64_t nu = clamp_state(z - s->x[0] - up);
+    const float nuf = to_codes(nu);
+    const float y = nuf + to_codes(s->x[0] - s->y_ref); /* z - u(k|k-1) - y_ref */
+    s->x[0] = clamp_state(s->x[0] + gain_times(K[0], nu));
+    s->x[1] = clamp_state(up + float_to_state(K[1] * nuf));
+    /* v: the prediction's and the update's increments in one */
+    s->x[2] = clamp_state(s->x[2] + float_to_state(incv + K[2] * nuf));
+    c->dw = ekf_clamp_dw(c, c->dw + K[3] * nuf);
+    const float un = upf + K[1] * nuf, vn = vpf + K[2] * nuf;
+
+    float mean = 0.0f;
+    uint32_t flags;
+    const int act = ekf_after(c, nuf, invS, y, un * un + vn * vn, &mean, &flags);
+    if (act == EKF_RESTART) {
+        s->x[0] = clamp_state(s->y_ref + to_state((double)mean));
+        s->y_ref = s->x[0];
+    } else if (act == EKF_REOPEN) {
+        s->y_ref = s->x[0];
+    } else if (act == EKF_DIVERGED) {
+        state_reset(s);
+    }
+    if (!isfinite((c->dw + c->P[0]) + (c->P[4] + S))) { /* NaN and inf propagate */
+        plumb_ekf_core_diverge(c);
+        state_reset(s);
+        flags = PLUMB_EST_DIVERGED;
+    }
+    float u_now = un, v_now = vn;
+    if (act == EKF_DIVERGED || (flags & PLUMB_EST_DIVERGED)) {
+        u_now = to_codes(s->x[1]);
+        v_now = to_codes(s->x[2]);
+    }
+    const float au = u_now < 0.0f ? -u_now : u_now;
+    if (!(au <= c->vmax)) flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+    out->alpha_r = to_q8(s->x[0], &sat);
+    float ac, as;
+    ekf_to_abs(c, u_now, v_now, &ac, &as);
+    out->alpha_c = f_to_q8(ac, &sat);
+    out->alpha_s = f_to_q8(as, &sat);
+    out->innovation = f_to_q8(nuf, &sat);
+    out->innov_var = S;
+    /* a clipped input or output is never valid */
+    out->flags = sat ? (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_SATURATED : flags;
+}
+
+void plumb_ekf_q31_health(const plumb_ekf_q31 *s, plumb_ekf_health *h)
+{
+    plumb_ekf_core_health(&s->c, (float)s->lsb, h);
+}
