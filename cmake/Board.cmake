@@ -48,6 +48,11 @@ target_compile_definitions(plumb.elf PRIVATE
   PLUMB_CAN_BITRATE=${PLUMB_CAN_BITRATE}u PLUMB_BOARD_NODE=${PLUMB_BOARD_NODE}u
   $<$<BOOL:${PLUMB_BOARD_QEMU}>:PLUMB_BOARD_QEMU>)
 target_link_libraries(plumb_estimators PUBLIC m)
+# the node's weights in transit (12 K bytes, main loop only) in the CCM
+# beside the weights store's copy buffer: no SRAM (QEMU: no CCM, SRAM)
+if(NOT PLUMB_BOARD_QEMU)
+  target_compile_definitions(plumb_app PRIVATE PLUMB_NODE_WEIGHTS_IN_CCM)
+endif()
 target_link_libraries(plumb.elf PRIVATE plumb_app m)
 plumb_strict(plumb.elf)
 target_link_options(plumb.elf PRIVATE -T${BOARD_DIR}/stm32f405.ld

@@ -61,10 +61,20 @@ int main(void)
     console_printf("SLCAN: %lu baud, TX %s\n", (unsigned long)uart_slcan_baud(),
                    uart_slcan_tx_irq() ? "by interrupt" : "from the main loop");
 
+    /* the configuration last saved (SAVE_CONFIG), else the defaults; with a
+     * saved ADALINE the node loads its stored weights too */
     plumb_params params;
     plumb_params_default(&params);
-    const plumb_status st =
+    const int stored = plumb_node_stored_params(&params) == 0;
+    plumb_status st =
         plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), PLUMB_BOARD_NODE);
+    if (stored && st != PLUMB_OK) { /* refused (another rate?): the defaults */
+        console_printf("saved configuration refused: %s; defaults\n", plumb_status_str(st));
+        plumb_params_default(&params);
+        st = plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), PLUMB_BOARD_NODE);
+    } else if (stored) {
+        console_printf("configuration: the saved one\n");
+    }
     if (st != PLUMB_OK) console_printf("configuration refused: %s\n", plumb_status_str(st));
 #ifdef PLUMB_BOARD_QEMU
     node.cpu_hz = 168000000u; /* QEMU's core has no clock tree: budget as the board's 168 MHz */

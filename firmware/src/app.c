@@ -4,7 +4,43 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "plumb/cost.h"
+
+_Static_assert((int)PLUMB_COST_EST_COUNT == (int)PLUMB_ESTIMATOR_COUNT &&
+                   (int)PLUMB_COST_LSQ == (int)PLUMB_ESTIMATOR_LSQ &&
+                   (int)PLUMB_COST_ADALINE_Q31 == (int)PLUMB_ESTIMATOR_ADALINE_Q31 &&
+                   (int)PLUMB_COST_EKF_Q31 == (int)PLUMB_ESTIMATOR_EKF_Q31,
+               "the cost model's ids are the estimator ids");
+
+#define TWO_PI 6.283185307179586476925286766559
+
+/*
+ * Main-loop-only code. On the board the linker script puts this file's
+ * .text and .text.* in RAM with the sample path (hal/stm32f4/stm32f405.ld);
+ * what only the main loop runs (configuration, retuning, the training and
+ * weights API) goes to flash instead, in ".text_main", which that rule does
+ * not match and the .text rule does. Nothing the sample path reaches may
+ * carry it: tests/board/check_ram_path.py fails the build otherwise. The
+ * table's hooks stay in RAM (the check follows every entry but begin/end).
+ */
+#if defined(__arm__) && !defined(__linux__)
+#define MAIN_LOOP __attribute__((section(".text_main")))
+#else
+#define MAIN_LOOP
+#endif
+
 /* ---- the estimator table: each estimator registered once -------------- */
+
+/* What the app needs of an ADALINE of either variant (its `view` hook). */
+typedef struct {
+    plumb_osc_ref *ref;
+    plumb_adaline_mode *mode;
+    uint32_t *within, *trained, *updates;
+    void *w;          /* the 3 K weights, l_r | l_u | l_v */
+    uint32_t wsize;   /* bytes of one weight */
+    uint8_t *shift;   /* adaline-q31's exponents; NULL for float */
+    uint32_t k;
+} adaline_view;
 
 /*
  * One entry per estimator: everything in this file (and every caller of the
@@ -12,11 +48,13 @@
  * its entry, never its id. The optional hooks are NULL where they do not
  * apply: an estimator with `train` is an ADALINE (training, its NLMS
  * counters, trained weights kept apart and given back), one with `health`
- * is an ekf.
+ * is an ekf, one with `window` set a window estimator (the companion ekf's
+ * users: retune, step restart).
  */
 typedef struct {
     const char *name;
     uint8_t fixed;
+    uint8_t window;
     /* Prepare `s` for cfg; aim `d` at its coefficients and set *design when
      * a designer run is needed before `end`. */
     plumb_status (*begin)(plumb_app_slot *s, const plumb_app_config *cfg, plumb_lsq_designer *d,
@@ -26,15 +64,17 @@ typedef struct {
     /* one sample; the code (fixed) or the angle (float); target or NULL */
     void (*step)(const plumb_app_slot *s, plumb_est_any *e, int32_t code, float angle,
                  const float *target, plumb_record *r);
-    /* ADALINE: start training (1) or freeze (0); 1 while training */
+    /* window estimators: restart the window (valid again after K samples)
+     * keeping the time origin; continue another instance's window and phase
+     * (a retune: same estimator and window, another w) */
+    void (*restart)(plumb_est_any *e);
+    void (*carry)(plumb_est_any *dst, const plumb_est_any *src);
+    /* ADALINE: start training (1) or freeze (0); its fields; the stopping
+     * rule (check only when !apply); a weights set's values for window k */
     void (*train)(plumb_est_any *e, int start);
-    int (*training)(const plumb_est_any *e);
-    void (*adaline_info)(const plumb_est_any *e, uint32_t *updates, int *trained);
-    /* ADALINE: copy trained weights into w->w (and w->shift): 1, or 0 when
-     * there are none (never trained); give them back to a new instance of
-     * the same design */
-    int (*keep)(const plumb_est_any *e, plumb_app_weights *w);
-    void (*give)(plumb_est_any *e, const plumb_app_weights *w);
+    void (*view)(plumb_est_any *e, adaline_view *v);
+    plumb_status (*rule)(plumb_est_any *e, const plumb_adaline_config *c, double lsb, int apply);
+    plumb_status (*wcheck)(const plumb_app_weights *w, uint32_t k);
     /* ekf: health and tracking figures */
     void (*health)(const plumb_est_any *e, plumb_ekf_health *h);
 } plumb_estimator_desc;
@@ -211,7 +251,71 @@ static void ekf_q31_step(const plumb_app_slot *s, plumb_est_any *e, int32_t code
     fixed_out(s, &q, r);
 }
 
-/* -- ADALINE: training, weights -- */
+/* -- window estimators: restart, carry -- */
+
+/* Restart: the window counts from empty again (valid after K new samples);
+ * the buffer keeps its old samples until they are pushed out, so the
+ * running energy stays exact for what it holds. O(1): no K-long clear in
+ * the sample ISR. */
+static void lsq_restart(plumb_est_any *e) { e->lsq.dl.count = 0; }
+static void lsq_q31_restart(plumb_est_any *e) { e->lsq_q31.dl.count = 0; }
+static void adaline_restart(plumb_est_any *e)
+{
+    e->adaline.dl.count = 0;
+    e->adaline.within = 0;
+}
+static void adaline_q31_restart(plumb_est_any *e)
+{
+    e->adaline_q31.dl.count = 0;
+    e->adaline_q31.within = 0;
+}
+
+static void dl_f32_carry(plumb_dline_f32 *d, const plumb_dline_f32 *s)
+{
+    memcpy(d->buf, s->buf, 2u * s->k * sizeof s->buf[0]);
+    d->k = s->k;
+    d->pos = s->pos;
+    d->count = s->count;
+    d->energy = s->energy;
+    d->fresh = s->fresh;
+    d->rebases = s->rebases;
+}
+static void dl_q31_carry(plumb_dline_q31 *d, const plumb_dline_q31 *s)
+{
+    memcpy(d->buf, s->buf, 2u * s->k * sizeof s->buf[0]);
+    d->k = s->k;
+    d->pos = s->pos;
+    d->count = s->count;
+    d->energy = s->energy;
+}
+/* the phase and sample count go on (stable: the new w from here on) */
+static void ref_carry(plumb_osc_ref *d, const plumb_osc_ref *s)
+{
+    d->phase = s->phase;
+    d->n = s->n;
+}
+static void lsq_carry(plumb_est_any *d, const plumb_est_any *s)
+{
+    dl_f32_carry(&d->lsq.dl, &s->lsq.dl);
+    ref_carry(&d->lsq.ref, &s->lsq.ref);
+}
+static void lsq_q31_carry(plumb_est_any *d, const plumb_est_any *s)
+{
+    dl_q31_carry(&d->lsq_q31.dl, &s->lsq_q31.dl);
+    ref_carry(&d->lsq_q31.ref, &s->lsq_q31.ref);
+}
+static void adaline_carry(plumb_est_any *d, const plumb_est_any *s)
+{
+    dl_f32_carry(&d->adaline.dl, &s->adaline.dl);
+    ref_carry(&d->adaline.ref, &s->adaline.ref);
+}
+static void adaline_q31_carry(plumb_est_any *d, const plumb_est_any *s)
+{
+    dl_q31_carry(&d->adaline_q31.dl, &s->adaline_q31.dl);
+    ref_carry(&d->adaline_q31.ref, &s->adaline_q31.ref);
+}
+
+/* -- ADALINE: training, its fields, the stopping rule, weights -- */
 
 static void adaline_train(plumb_est_any *e, int start)
 {
@@ -223,48 +327,58 @@ static void adaline_q31_train(plumb_est_any *e, int start)
     if (start) plumb_adaline_q31_train_start(&e->adaline_q31);
     else plumb_adaline_q31_freeze(&e->adaline_q31);
 }
-static int adaline_training(const plumb_est_any *e)
+static void adaline_view_of(plumb_est_any *e, adaline_view *v)
 {
-    return e->adaline.mode == PLUMB_ADALINE_TRAINING;
+    plumb_adaline_f32 *a = &e->adaline;
+    *v = (adaline_view){&a->ref, &a->mode, &a->within, &a->trained, &a->updates,
+                        a->w, sizeof a->w[0], NULL, a->dl.k};
 }
-static int adaline_q31_training(const plumb_est_any *e)
-{
-    return e->adaline_q31.mode == PLUMB_ADALINE_TRAINING;
-}
-static void adaline_info(const plumb_est_any *e, uint32_t *updates, int *trained)
-{
-    *updates = e->adaline.updates;
-    *trained = e->adaline.trained != 0;
-}
-static void adaline_q31_info(const plumb_est_any *e, uint32_t *updates, int *trained)
-{
-    *updates = e->adaline_q31.updates;
-    *trained = e->adaline_q31.trained != 0;
-}
-static int adaline_keep(const plumb_est_any *e, plumb_app_weights *w)
-{
-    const plumb_adaline_f32 *a = &e->adaline;
-    if (a->updates == 0) return 0;
-    (void)plumb_adaline_f32_export(a, w->w.f, 3u * a->dl.k);
-    return 1;
-}
-static int adaline_q31_keep(const plumb_est_any *e, plumb_app_weights *w)
-{
-    const plumb_adaline_q31 *a = &e->adaline_q31;
-    if (a->updates == 0) return 0;
-    memcpy(w->w.q, a->w, 3u * a->dl.k * sizeof a->w[0]);
-    memcpy(w->shift, a->shift, sizeof w->shift);
-    return 1;
-}
-static void adaline_give(plumb_est_any *e, const plumb_app_weights *w)
-{
-    (void)plumb_adaline_f32_load(&e->adaline, w->w.f, 3u * w->cfg.window);
-}
-static void adaline_q31_give(plumb_est_any *e, const plumb_app_weights *w)
+static void adaline_q31_view_of(plumb_est_any *e, adaline_view *v)
 {
     plumb_adaline_q31 *a = &e->adaline_q31;
-    if (memcmp(w->shift, a->shift, sizeof w->shift) == 0)
-        memcpy(a->w, w->w.q, 3u * w->cfg.window * sizeof w->w.q[0]);
+    *v = (adaline_view){&a->ref, &a->mode, &a->within, &a->trained, &a->updates,
+                        a->w, sizeof a->w[0], a->shift, a->dl.k};
+}
+static plumb_status adaline_rule(plumb_est_any *e, const plumb_adaline_config *c, double lsb,
+                                 int apply)
+{
+    (void)lsb;
+    if (apply) {
+        e->adaline.tol = (float)c->tol;
+        e->adaline.cfg.tol = c->tol;
+        e->adaline.cfg.hold = c->hold;
+    }
+    return PLUMB_OK;
+}
+static plumb_status adaline_q31_rule(plumb_est_any *e, const plumb_adaline_config *c, double lsb,
+                                     int apply)
+{
+    /* as plumb_adaline_q31_init_begin: tol in codes * 2^-8, at least 1 */
+    const double tol = floor(c->tol / lsb * 256.0 + 0.5);
+    if (!(tol < 2147483647.0)) return PLUMB_ERR_FIXED;
+    if (apply) {
+        e->adaline_q31.tol = tol < 1.0 ? 1 : (int32_t)tol;
+        e->adaline_q31.cfg.tol = c->tol;
+        e->adaline_q31.cfg.hold = c->hold;
+    }
+    return PLUMB_OK;
+}
+static plumb_status adaline_wcheck(const plumb_app_weights *w, uint32_t k)
+{
+    for (uint32_t i = 0; i < 3u * k; i++)
+        if (!isfinite(w->w.f[i])) return PLUMB_ERR_VALUE;
+    return PLUMB_OK;
+}
+/* adaline-q31's training clamp [-2^b, 2^b - 1], b = min(31, 39 - ceil(log2 K)) */
+static plumb_status adaline_q31_wcheck(const plumb_app_weights *w, uint32_t k)
+{
+    unsigned lg = 0;
+    while (lg < 32u && ((uint64_t)1 << lg) < k) lg++;
+    const unsigned b = 39u - lg < 31u ? 39u - lg : 31u;
+    const int64_t lo = -((int64_t)1 << b), hi = ((int64_t)1 << b) - 1;
+    for (uint32_t i = 0; i < 3u * k; i++)
+        if (w->w.q[i] < lo || w->w.q[i] > hi) return PLUMB_ERR_VALUE;
+    return PLUMB_OK;
 }
 
 /* -- ekf: health -- */
@@ -278,27 +392,27 @@ static void ekf_q31_health(const plumb_est_any *e, plumb_ekf_health *h)
     plumb_ekf_q31_health(&e->ekf_q31, h);
 }
 
-#define ADALINE_HOOKS(v)                                                                      \
-    .train = v##_train, .training = v##_training, .adaline_info = v##_info, .keep = v##_keep, \
-    .give = v##_give
+#define WINDOW_HOOKS(v) .window = 1, .restart = v##_restart, .carry = v##_carry
+#define ADALINE_HOOKS(v) \
+    .train = v##_train, .view = v##_view_of, .rule = v##_rule, .wcheck = v##_wcheck
 
 static const plumb_estimator_desc estimators[PLUMB_ESTIMATOR_COUNT] = {
     [PLUMB_ESTIMATOR_KF] = {.name = "kf", .begin = kf_begin, .end = no_end, .reset = kf_reset,
                             .step = kf_step},
     [PLUMB_ESTIMATOR_LSQ] = {.name = "lsq", .begin = lsq_begin, .end = lsq_end,
-                             .reset = lsq_reset, .step = lsq_step},
+                             .reset = lsq_reset, .step = lsq_step, WINDOW_HOOKS(lsq)},
     [PLUMB_ESTIMATOR_ADALINE] = {.name = "adaline", .begin = adaline_begin, .end = adaline_end,
                                  .reset = adaline_reset, .step = adaline_step,
-                                 ADALINE_HOOKS(adaline)},
+                                 WINDOW_HOOKS(adaline), ADALINE_HOOKS(adaline)},
     [PLUMB_ESTIMATOR_KF_Q31] = {.name = "kf-q31", .fixed = 1, .begin = kf_q31_begin,
                                 .end = no_end, .reset = kf_q31_reset, .step = kf_q31_step},
     [PLUMB_ESTIMATOR_LSQ_Q31] = {.name = "lsq-q31", .fixed = 1, .begin = lsq_q31_begin,
                                  .end = lsq_q31_end, .reset = lsq_q31_reset,
-                                 .step = lsq_q31_step},
+                                 .step = lsq_q31_step, WINDOW_HOOKS(lsq_q31)},
     [PLUMB_ESTIMATOR_ADALINE_Q31] = {.name = "adaline-q31", .fixed = 1,
                                      .begin = adaline_q31_begin, .end = adaline_q31_end,
                                      .reset = adaline_q31_reset, .step = adaline_q31_step,
-                                     ADALINE_HOOKS(adaline_q31)},
+                                     WINDOW_HOOKS(adaline_q31), ADALINE_HOOKS(adaline_q31)},
     [PLUMB_ESTIMATOR_EKF] = {.name = "ekf", .begin = ekf_begin, .end = no_end,
                              .reset = ekf_reset, .step = ekf_step, .health = ekf_health},
     [PLUMB_ESTIMATOR_EKF_Q31] = {.name = "ekf-q31", .fixed = 1, .begin = ekf_q31_begin,
@@ -312,31 +426,31 @@ static const plumb_estimator_desc *desc_of(plumb_estimator_id id)
     return (unsigned)id < PLUMB_ESTIMATOR_COUNT ? &estimators[id] : NULL;
 }
 
-const char *plumb_estimator_name(plumb_estimator_id id)
+MAIN_LOOP const char *plumb_estimator_name(plumb_estimator_id id)
 {
     const plumb_estimator_desc *d = desc_of(id);
     return d != NULL ? d->name : NULL;
 }
 
-int plumb_estimator_is_fixed(plumb_estimator_id id)
+MAIN_LOOP int plumb_estimator_is_fixed(plumb_estimator_id id)
 {
     const plumb_estimator_desc *d = desc_of(id);
     return d != NULL && d->fixed;
 }
 
-int plumb_estimator_is_adaline(plumb_estimator_id id)
+MAIN_LOOP int plumb_estimator_is_adaline(plumb_estimator_id id)
 {
     const plumb_estimator_desc *d = desc_of(id);
     return d != NULL && d->train != NULL;
 }
 
-int plumb_estimator_is_ekf(plumb_estimator_id id)
+MAIN_LOOP int plumb_estimator_is_ekf(plumb_estimator_id id)
 {
     const plumb_estimator_desc *d = desc_of(id);
     return d != NULL && d->health != NULL;
 }
 
-int plumb_estimator_from_name(const char *name)
+MAIN_LOOP int plumb_estimator_from_name(const char *name)
 {
     if (name == NULL) return -1;
     for (int i = 0; i < PLUMB_ESTIMATOR_COUNT; i++)
@@ -347,9 +461,12 @@ int plumb_estimator_from_name(const char *name)
 /* ---- configuration ------------------------------------------------------- */
 
 /* finite, and within float32's range (the sample path works in float) */
-static int f32_finite(double v) { return isfinite(v) && fabs(v) <= 3.4028234663852886e38; }
+MAIN_LOOP static int f32_finite(double v)
+{
+    return isfinite(v) && fabs(v) <= 3.4028234663852886e38;
+}
 
-plumb_status plumb_app_config_check(const plumb_app_config *cfg)
+MAIN_LOOP plumb_status plumb_app_config_check(const plumb_app_config *cfg)
 {
     if (cfg == NULL) return PLUMB_ERR_NULL;
     if (plumb_estimator_name(cfg->estimator) == NULL) return PLUMB_ERR_ESTIMATOR;
@@ -357,6 +474,7 @@ plumb_status plumb_app_config_check(const plumb_app_config *cfg)
     if (!f32_finite(cfg->lsb_rad) || !(cfg->lsb_rad > 0.0) || !f32_finite(1.0 / cfg->lsb_rad) ||
         !((float)(cfg->lsb_rad / 256.0) > 0.0f))
         return PLUMB_ERR_LSB;
+    if (cfg->retune > 1u || cfg->step_restart > 1u) return PLUMB_ERR_VALUE;
     plumb_status st = plumb_kf_config_validate(&cfg->kf);
     if (st == PLUMB_OK) st = plumb_adaline_config_validate(&cfg->adaline);
     if (st == PLUMB_OK) st = plumb_lsq_config_validate(&cfg->lsq);
@@ -364,7 +482,41 @@ plumb_status plumb_app_config_check(const plumb_app_config *cfg)
     return st;
 }
 
-static void slot_conversions(plumb_app_slot *s, const plumb_app_config *cfg)
+/* The model of a window estimator's design (ADALINE: its own config). */
+MAIN_LOOP static const plumb_model_config *design_model(const plumb_app_config *c)
+{
+    return plumb_estimator_is_adaline(c->estimator) ? &c->adaline.model : &c->lsq.model;
+}
+
+/* The companion bits a configuration asks for (retune: stable only). */
+MAIN_LOOP static uint8_t comp_bits(const plumb_app_config *c, uint8_t retune, uint8_t steps)
+{
+    const plumb_estimator_desc *d = desc_of(c->estimator);
+    if (d == NULL || !d->window) return 0;
+    uint8_t b = 0;
+    if (retune && design_model(c)->equilibrium == PLUMB_EQ_STABLE) b |= PLUMB_APP_COMP_RETUNE;
+    if (steps) b |= PLUMB_APP_COMP_STEPS;
+    return b;
+}
+
+MAIN_LOOP int plumb_app_config_companion(const plumb_app_config *cfg)
+{
+    const plumb_estimator_desc *d = cfg != NULL ? desc_of(cfg->estimator) : NULL;
+    if (d == NULL || !d->window) return 0;
+    return cfg->retune || cfg->step_restart || d->train != NULL;
+}
+
+MAIN_LOOP int plumb_app_config_fits(const plumb_app_config *cfg, uint32_t sysclk_hz,
+                                    uint32_t rate_hz)
+{
+    if (cfg == NULL || desc_of(cfg->estimator) == NULL) return 0;
+    const int adaline = plumb_estimator_is_adaline(cfg->estimator);
+    const uint32_t k = adaline ? cfg->adaline.window : cfg->lsq.window;
+    return plumb_cost_fits_with((plumb_cost_est)cfg->estimator, k, adaline,
+                                plumb_app_config_companion(cfg), sysclk_hz, rate_hz);
+}
+
+MAIN_LOOP static void slot_conversions(plumb_app_slot *s, const plumb_app_config *cfg)
 {
     s->id = cfg->estimator;
     s->scale = (float)cfg->scale_mps2_per_rad;
@@ -379,53 +531,83 @@ static plumb_app_slot *active_slot(const plumb_app *app)
     return atomic_load_explicit(&((plumb_app *)app)->active, memory_order_acquire);
 }
 
-static plumb_app_slot *shadow_slot(plumb_app *app)
+MAIN_LOOP static plumb_app_slot *shadow_slot(plumb_app *app)
 {
     return active_slot(app) == &app->slot[0] ? &app->slot[1] : &app->slot[0];
 }
 
-int plumb_app_busy(const plumb_app *app) { return app->job != 0; }
+MAIN_LOOP int plumb_app_busy(const plumb_app *app) { return app->job != 0 && !app->job_retune; }
 
-plumb_status plumb_app_configure_begin(plumb_app *app, const plumb_app_config *cfg)
+MAIN_LOOP plumb_status plumb_app_configure_begin(plumb_app *app, const plumb_app_config *cfg)
 {
     if (app == NULL) return PLUMB_ERR_NULL;
-    if (app->job != 0) return PLUMB_ERR_BUSY;
+    if (app->job != 0 && !app->job_retune) return PLUMB_ERR_BUSY;
     const plumb_status st = plumb_app_config_check(cfg); /* first: a refusal changes nothing */
     if (st != PLUMB_OK) return st;
+    /* a retune job in progress is dropped: only the shadow has changed */
     app->job_cfg = *cfg;
     app->job = 1;
+    app->job_retune = 0;
     return PLUMB_OK;
 }
 
 /* Trained ADALINE weights: kept when the active ADALINE leaves, given back
- * to a new one of the same variant and design (the table's keep / give). */
-static int same_design(const plumb_app_weights *w, const plumb_app_config *c)
+ * to a new one of the same variant and design. */
+MAIN_LOOP static int same_design(const plumb_app_weights *w, const plumb_app_config *c)
 {
     return w->valid && w->id == c->estimator && w->cfg.window == c->adaline.window &&
            memcmp(&w->cfg.model, &c->adaline.model, sizeof w->cfg.model) == 0 &&
            (!plumb_estimator_is_fixed(w->id) || w->lsb_rad == c->lsb_rad);
 }
 
-static void keep_weights(plumb_app *app, const plumb_app_slot *old, const plumb_app_config *cfg)
+/* Copy an ADALINE's weights and design into w (the caller makes them stand
+ * still: frozen, or the sample level masked). */
+MAIN_LOOP static void copy_weights(plumb_app_weights *w, plumb_app_slot *s,
+                                   const plumb_app_config *cfg)
 {
-    plumb_app_weights *w = &app->weights;
-    const plumb_estimator_desc *d = &estimators[old->id];
-    if (d->keep == NULL || !d->keep(&old->est, w)) return;
+    adaline_view v;
+    estimators[s->id].view(&s->est, &v);
     w->valid = 1;
-    w->id = old->id;
+    w->id = s->id;
     w->cfg = cfg->adaline;
     w->lsb_rad = cfg->lsb_rad;
+    if (v.shift != NULL) memcpy(w->shift, v.shift, sizeof w->shift);
+    else memset(w->shift, 0, sizeof w->shift);
+    memcpy(&w->w, v.w, (size_t)3u * v.k * v.wsize);
 }
 
-static void give_weights(plumb_app *app, plumb_app_slot *s, const plumb_app_config *cfg)
+MAIN_LOOP static void keep_weights(plumb_app *app, plumb_app_slot *old, const plumb_app_config *cfg)
+{
+    const plumb_estimator_desc *d = &estimators[old->id];
+    if (d->view == NULL) return;
+    adaline_view v;
+    d->view(&old->est, &v);
+    if (*v.updates == 0u) return; /* never trained: nothing of its own */
+    copy_weights(&app->weights, old, cfg);
+}
+
+MAIN_LOOP static void give_weights(plumb_app *app, plumb_app_slot *s, const plumb_app_config *cfg)
 {
     const plumb_app_weights *w = &app->weights;
     const plumb_estimator_desc *d = &estimators[s->id];
-    if (d->give == NULL || !same_design(w, cfg)) return;
-    d->give(&s->est, w);
+    if (d->view == NULL || !same_design(w, cfg)) return;
+    adaline_view v;
+    d->view(&s->est, &v);
+    if (v.shift != NULL && memcmp(w->shift, v.shift, sizeof w->shift) != 0) return;
+    memcpy(v.w, &w->w, (size_t)3u * v.k * v.wsize);
 }
 
-int plumb_app_configure_step(plumb_app *app, uint32_t budget)
+/* A new active slot: its training starts from nothing. */
+MAIN_LOOP static void train_clear(plumb_app *app)
+{
+    app->train_state = PLUMB_APP_TRAIN_IDLE;
+    app->train_backup = 0;
+    app->train_updates0 = 0;
+    app->train_teacher0 = app->cnt.teacher_missing;
+    app->train_err[0] = app->train_err[1] = app->train_err[2] = 0.0f;
+}
+
+MAIN_LOOP int plumb_app_configure_step(plumb_app *app, uint32_t budget)
 {
     if (app->job == 0) return (int)PLUMB_OK;
     plumb_app_slot *sh = shadow_slot(app);
@@ -433,7 +615,7 @@ int plumb_app_configure_step(plumb_app *app, uint32_t budget)
     const plumb_estimator_desc *e = &estimators[cfg->estimator];
     if (app->job == 1) {
         int design = 0;
-        plumb_status st = e->begin(sh, cfg, &app->designer, app->scratch, &design);
+        plumb_status st = e->begin(sh, cfg, &app->designer, app->work.scratch, &design);
         if (st != PLUMB_OK) {
             app->job = 0;
             return (int)st;
@@ -453,23 +635,42 @@ int plumb_app_configure_step(plumb_app *app, uint32_t budget)
     }
     /* job 3: finish and swap. The outgoing ADALINE's weights are kept first
      * (with the sample level masked: it may be training them), so that a
-     * redesign to the same variant and design gets its own trained weights. */
+     * redesign to the same variant and design gets its own trained weights.
+     * A window estimator gets a new companion, built here (the designer's
+     * scratch is free now) and copied in at the swap; a retune instead
+     * continues the old slot's window and phase, and the companion runs on. */
+    const int retune = app->job_retune;
     e->end(sh, cfg);
     slot_conversions(sh, cfg);
+    sh->comp = comp_bits(cfg, cfg->retune, cfg->step_restart);
+    const int fresh = !retune && e->window;
+    if (fresh) (void)plumb_ekf_f32_init(&app->work.comp_next, &cfg->ekf); /* cfg checked */
     plumb_app_slot *old = active_slot(app);
     hal_isr_lock();
     keep_weights(app, old, &app->cfg);
     hal_isr_unlock();
     give_weights(app, sh, cfg);
     hal_isr_lock();
+    if (retune) e->carry(&sh->est, &old->est);
+    else if (fresh) app->comp = app->work.comp_next;
     atomic_store_explicit(&app->active, sh, memory_order_release);
     hal_isr_unlock();
     app->cfg = *cfg;
+    train_clear(app);
+    app->rt_armed = 0;
+    if (retune) {
+        app->cnt.retunes++;
+        app->rt_last = app->cnt.processed;
+        app->rt_held = 1;
+    } else {
+        app->rt_held = 0;
+    }
     app->job = 0;
+    app->job_retune = 0;
     return (int)PLUMB_OK;
 }
 
-plumb_status plumb_app_configure(plumb_app *app, const plumb_app_config *cfg)
+MAIN_LOOP plumb_status plumb_app_configure(plumb_app *app, const plumb_app_config *cfg)
 {
     plumb_status st = plumb_app_configure_begin(app, cfg);
     if (st != PLUMB_OK) return st;
@@ -478,25 +679,31 @@ plumb_status plumb_app_configure(plumb_app *app, const plumb_app_config *cfg)
     return (plumb_status)rc;
 }
 
-plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
+MAIN_LOOP plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
 {
     if (app == NULL) return PLUMB_ERR_NULL;
     app->job = 0;
+    app->job_retune = 0;
     app->weights.valid = 0;
+    memset(&app->comp, 0, sizeof app->comp);
+    app->rt_armed = app->rt_held = 0;
+    app->rt_armed_at = app->rt_last = 0;
     /* slot 1 stands as the (empty) active slot until the first swap, so
      * slot 0 is built first; it is no ADALINE, so nothing is kept from it */
     app->slot[1].id = PLUMB_ESTIMATOR_KF;
+    app->slot[1].comp = 0;
     atomic_store(&app->active, &app->slot[1]);
     atomic_store(&app->target_head, 0u);
     atomic_store(&app->target_tail, 0u);
     plumb_spsc_init(&app->queue);
     app->cnt = (plumb_app_counters){0};
+    train_clear(app);
     const plumb_status st = plumb_app_configure(app, cfg);
     if (st != PLUMB_OK) atomic_store(&app->active, (plumb_app_slot *)NULL);
     return st;
 }
 
-void plumb_app_set_scale(plumb_app *app, double scale_mps2_per_rad, double null_rad)
+MAIN_LOOP void plumb_app_set_scale(plumb_app *app, double scale_mps2_per_rad, double null_rad)
 {
     plumb_app_slot *s = active_slot(app);
     if (s == NULL) return;
@@ -508,43 +715,53 @@ void plumb_app_set_scale(plumb_app *app, double scale_mps2_per_rad, double null_
     app->cfg.null_rad = null_rad;
 }
 
-void plumb_app_reset(plumb_app *app)
+/* Live fields into a configuration (the running one or a retune job's). */
+MAIN_LOOP static void live_fields(plumb_app_config *d, const plumb_app_config *c)
+{
+    d->scale_mps2_per_rad = c->scale_mps2_per_rad;
+    d->null_rad = c->null_rad;
+    d->adaline.tol = c->adaline.tol;
+    d->adaline.hold = c->adaline.hold;
+    d->retune = c->retune;
+    d->step_restart = c->step_restart;
+}
+
+MAIN_LOOP plumb_status plumb_app_set_live(plumb_app *app, const plumb_app_config *cfg)
+{
+    if (app == NULL || cfg == NULL) return PLUMB_ERR_NULL;
+    plumb_status st = plumb_app_config_check(cfg);
+    if (st != PLUMB_OK) return st;
+    plumb_app_slot *s = active_slot(app);
+    if (s == NULL || cfg->estimator != app->cfg.estimator) return PLUMB_ERR_ESTIMATOR;
+    const plumb_estimator_desc *e = &estimators[s->id];
+    if (e->rule != NULL && (st = e->rule(&s->est, &cfg->adaline, app->cfg.lsb_rad, 0)) != PLUMB_OK)
+        return st;
+    const uint8_t bits = comp_bits(&app->cfg, cfg->retune, cfg->step_restart);
+    hal_isr_lock();
+    s->scale = (float)cfg->scale_mps2_per_rad;
+    s->null_rad = (float)cfg->null_rad;
+    if (e->rule != NULL) (void)e->rule(&s->est, &cfg->adaline, app->cfg.lsb_rad, 1);
+    const uint8_t was = s->comp;
+    s->comp = (uint8_t)((was & PLUMB_APP_COMP_TEACHER) | bits);
+    if (was == 0u && s->comp != 0u) plumb_ekf_f32_reset(&app->comp); /* starts now */
+    hal_isr_unlock();
+    live_fields(&app->cfg, cfg);
+    if (app->job != 0 && app->job_retune) live_fields(&app->job_cfg, cfg);
+    if (!(bits & PLUMB_APP_COMP_RETUNE)) app->rt_armed = 0;
+    return PLUMB_OK;
+}
+
+MAIN_LOOP void plumb_app_reset(plumb_app *app)
 {
     plumb_app_slot *s = active_slot(app);
     if (s == NULL) return;
     hal_isr_lock();
     estimators[s->id].reset(&s->est);
+    if (estimators[s->id].window) plumb_ekf_f32_reset(&app->comp); /* the same sample 0 */
     hal_isr_unlock();
 }
 
-plumb_status plumb_app_train(plumb_app *app, int start)
-{
-    plumb_app_slot *s = active_slot(app);
-    if (s == NULL || estimators[s->id].train == NULL) return PLUMB_ERR_ESTIMATOR;
-    hal_isr_lock();
-    estimators[s->id].train(&s->est, start);
-    hal_isr_unlock();
-    return PLUMB_OK;
-}
-
-int plumb_app_training(const plumb_app *app)
-{
-    const plumb_app_slot *s = active_slot(app);
-    if (s == NULL || estimators[s->id].training == NULL) return 0;
-    return estimators[s->id].training(&s->est);
-}
-
-int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained)
-{
-    const plumb_app_slot *s = active_slot(app);
-    if (s == NULL || estimators[s->id].adaline_info == NULL) return -1;
-    hal_isr_lock(); /* the two fields from one sample */
-    estimators[s->id].adaline_info(&s->est, updates, trained);
-    hal_isr_unlock();
-    return 0;
-}
-
-int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
+MAIN_LOOP int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
 {
     const plumb_app_slot *s = active_slot(app);
     if (s == NULL || estimators[s->id].health == NULL) return -1;
@@ -554,9 +771,265 @@ int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
     return 0;
 }
 
+MAIN_LOOP int plumb_app_companion_health(const plumb_app *app, plumb_ekf_health *h)
+{
+    const plumb_app_slot *s = active_slot(app);
+    if (s == NULL || s->comp == 0u) return -1;
+    hal_isr_lock();
+    plumb_ekf_f32_health(&app->comp, h);
+    hal_isr_unlock();
+    return 0;
+}
+
+/* ---- retuning: the window estimator follows the companion's w ----------- */
+
+/* One period of w in samples (at least 1). */
+MAIN_LOOP static uint32_t period_samples(const plumb_model_config *m)
+{
+    const double p = floor(TWO_PI / (m->omega_rad_s * m->dt_s) + 0.5);
+    return p >= 1.0 && p <= (double)(UINT32_MAX / (2u * PLUMB_APP_RETUNE_PERIODS)) ? (uint32_t)p
+                                                                                   : 1u;
+}
+
+/* Start a retune job when the rule says so: 1 when started. */
+MAIN_LOOP static int retune_check(plumb_app *app)
+{
+    plumb_app_slot *s = active_slot(app);
+    if (s == NULL || !(s->comp & PLUMB_APP_COMP_RETUNE) || plumb_app_training(app)) {
+        app->rt_armed = 0;
+        return 0;
+    }
+    plumb_ekf_health h;
+    hal_isr_lock();
+    plumb_ekf_f32_health(&app->comp, &h);
+    hal_isr_unlock();
+    const plumb_model_config *m = design_model(&app->cfg);
+    const double wd = m->omega_rad_s, tol = PLUMB_APP_RETUNE_TOL * wd;
+    const double dev = fabs((double)h.w - wd);
+    const uint32_t now = app->cnt.processed, period = period_samples(m);
+    if (!h.acquired || !((double)h.sd_w <= PLUMB_APP_RETUNE_SD_FRAC * tol) || !isfinite(dev)) {
+        app->rt_armed = 0;
+        return 0;
+    }
+    if (!app->rt_armed) {
+        if (dev > tol) {
+            app->rt_armed = 1;
+            app->rt_armed_at = now;
+        }
+        return 0;
+    }
+    if (dev < 0.5 * tol) { /* hysteresis: back well inside */
+        app->rt_armed = 0;
+        return 0;
+    }
+    if (now - app->rt_armed_at < period) return 0;
+    if (app->rt_held && now - app->rt_last < PLUMB_APP_RETUNE_PERIODS * period) return 0;
+    app->job_cfg = app->cfg;
+    app->job_cfg.lsq.model.omega_rad_s = (double)h.w;
+    app->job_cfg.adaline.model.omega_rad_s = (double)h.w;
+    if (plumb_app_config_check(&app->job_cfg) != PLUMB_OK) {
+        app->rt_last = now; /* e.g. beyond Nyquist: not again for a while */
+        app->rt_held = 1;
+        app->rt_armed = 0;
+        return 0;
+    }
+    app->job = 1;
+    app->job_retune = 1;
+    return 1;
+}
+
+MAIN_LOOP int plumb_app_poll(plumb_app *app, uint32_t budget)
+{
+    if (app == NULL) return (int)PLUMB_ERR_NULL;
+    if (app->job != 0) {
+        if (!app->job_retune) return (int)PLUMB_OK; /* the caller's job */
+        const int rc = plumb_app_configure_step(app, budget);
+        if (rc != PLUMB_PENDING && rc != (int)PLUMB_OK) { /* nothing changed: hold off */
+            app->job_retune = 0;
+            app->rt_last = app->cnt.processed;
+            app->rt_held = 1;
+            app->rt_armed = 0;
+        }
+        return rc;
+    }
+    return retune_check(app) ? PLUMB_PENDING : (int)PLUMB_OK;
+}
+
+/* ---- training and weights (ADALINE) -------------------------------------- */
+
+/* The active slot when it is an ADALINE, else NULL. */
+MAIN_LOOP static plumb_app_slot *adaline_slot(const plumb_app *app)
+{
+    plumb_app_slot *s = active_slot(app);
+    return s != NULL && estimators[s->id].view != NULL ? s : NULL;
+}
+
+MAIN_LOOP plumb_status plumb_app_train_start(plumb_app *app, int mode)
+{
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
+    if (mode != 0 && mode != 1) return PLUMB_ERR_VALUE;
+    const plumb_estimator_desc *e = &estimators[s->id];
+    adaline_view v;
+    e->view(&s->est, &v);
+    hal_isr_lock();
+    e->train(&s->est, 0); /* frozen: the weights stand still for the backup */
+    hal_isr_unlock();
+    copy_weights(&app->weights, s, &app->cfg);
+    hal_isr_lock();
+    if (mode == 1) {
+        if (s->comp == 0u) plumb_ekf_f32_reset(&app->comp); /* the companion starts now */
+        s->comp |= PLUMB_APP_COMP_TEACHER;
+    } else {
+        s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
+    }
+    e->train(&s->est, 1);
+    app->train_updates0 = *v.updates;
+    app->train_teacher0 = app->cnt.teacher_missing;
+    app->train_err[0] = app->train_err[1] = app->train_err[2] = 0.0f;
+    hal_isr_unlock();
+    app->train_state = PLUMB_APP_TRAIN_RUNNING;
+    app->train_backup = 1;
+    return PLUMB_OK;
+}
+
+MAIN_LOOP plumb_status plumb_app_train_stop(plumb_app *app)
+{
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
+    const plumb_estimator_desc *e = &estimators[s->id];
+    adaline_view v;
+    e->view(&s->est, &v);
+    hal_isr_lock();
+    e->train(&s->est, 0);
+    s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
+    const int trained = *v.trained != 0u;
+    hal_isr_unlock();
+    if (app->train_state == PLUMB_APP_TRAIN_RUNNING)
+        app->train_state = trained ? PLUMB_APP_TRAIN_RULE : PLUMB_APP_TRAIN_STOPPED;
+    return PLUMB_OK;
+}
+
+MAIN_LOOP plumb_status plumb_app_train_abort(plumb_app *app)
+{
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
+    const plumb_app_weights *w = &app->weights;
+    if (!app->train_backup || !same_design(w, &app->cfg)) return PLUMB_ERR_VALUE;
+    const plumb_estimator_desc *e = &estimators[s->id];
+    adaline_view v;
+    e->view(&s->est, &v);
+    hal_isr_lock(); /* the sample path reads the weights every sample */
+    e->train(&s->est, 0);
+    s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
+    memcpy(v.w, &w->w, (size_t)3u * v.k * v.wsize);
+    *v.trained = 0;
+    *v.within = 0;
+    hal_isr_unlock();
+    app->train_state = PLUMB_APP_TRAIN_ABORTED;
+    return PLUMB_OK;
+}
+
+MAIN_LOOP plumb_status plumb_app_train(plumb_app *app, int start)
+{
+    return start ? plumb_app_train_start(app, 0) : plumb_app_train_stop(app);
+}
+
+MAIN_LOOP int plumb_app_training(const plumb_app *app)
+{
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL) return 0;
+    adaline_view v;
+    estimators[s->id].view(&s->est, &v);
+    return *v.mode == PLUMB_ADALINE_TRAINING;
+}
+
+MAIN_LOOP int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained)
+{
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL) return -1;
+    adaline_view v;
+    estimators[s->id].view(&s->est, &v);
+    hal_isr_lock(); /* the two fields from one sample */
+    *updates = *v.updates;
+    *trained = *v.trained != 0u;
+    hal_isr_unlock();
+    return 0;
+}
+
+MAIN_LOOP int plumb_app_train_progress_get(const plumb_app *app, plumb_app_train_progress *p)
+{
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL || p == NULL) return -1;
+    adaline_view v;
+    estimators[s->id].view(&s->est, &v);
+    hal_isr_lock(); /* one sample's figures */
+    p->updates = *v.updates - app->train_updates0;
+    p->within = *v.within;
+    p->teacher_missing = app->cnt.teacher_missing - app->train_teacher0;
+    memcpy(p->err, app->train_err, sizeof p->err);
+    const int trained = *v.trained != 0u, training = *v.mode == PLUMB_ADALINE_TRAINING;
+    hal_isr_unlock();
+    p->tol = (float)app->cfg.adaline.tol;
+    p->hold = app->cfg.adaline.hold;
+    uint8_t st = app->train_state;
+    if (st == PLUMB_APP_TRAIN_RUNNING && !training)
+        st = trained ? PLUMB_APP_TRAIN_RULE : PLUMB_APP_TRAIN_STOPPED;
+    p->state = st;
+    return 0;
+}
+
+MAIN_LOOP int plumb_app_weights_get(const plumb_app *app, plumb_app_weights *w)
+{
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL || w == NULL) return -1;
+    /* only the main loop starts training: frozen now means frozen throughout */
+    const int training = plumb_app_training(app);
+    if (training) hal_isr_lock();
+    copy_weights(w, s, &app->cfg);
+    if (training) hal_isr_unlock();
+    return 0;
+}
+
+MAIN_LOOP plumb_status plumb_app_weights_set(plumb_app *app, const plumb_app_weights *w)
+{
+    if (app == NULL || w == NULL) return PLUMB_ERR_NULL;
+    plumb_app_slot *s = adaline_slot(app);
+    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
+    const plumb_app_config *c = &app->cfg;
+    const plumb_model_config *a = &w->cfg.model, *b = &c->adaline.model;
+    if (w->id != s->id) return PLUMB_ERR_VALUE;
+    if (w->cfg.window != c->adaline.window) return PLUMB_ERR_SIZE;
+    if (a->dt_s != b->dt_s || a->omega_rad_s != b->omega_rad_s || a->xi_per_s != b->xi_per_s ||
+        a->equilibrium != b->equilibrium)
+        return PLUMB_ERR_VALUE;
+    const plumb_estimator_desc *e = &estimators[s->id];
+    adaline_view v;
+    e->view(&s->est, &v);
+    if (v.shift != NULL &&
+        (w->lsb_rad != c->lsb_rad || memcmp(w->shift, v.shift, sizeof w->shift) != 0))
+        return PLUMB_ERR_VALUE;
+    const plumb_status st = e->wcheck(w, v.k);
+    if (st != PLUMB_OK) return st;
+    const size_t n = (size_t)3u * v.k * v.wsize;
+    hal_isr_lock(); /* the sample path reads (and may train) the weights */
+    memcpy(v.w, &w->w, n);
+    hal_isr_unlock();
+    plumb_app_weights *k = &app->weights;
+    if (k != w) {
+        k->id = s->id;
+        k->cfg = c->adaline;
+        k->lsb_rad = c->lsb_rad;
+        memcpy(k->shift, w->shift, sizeof k->shift);
+        memcpy(&k->w, &w->w, n);
+    }
+    k->valid = 1;
+    return PLUMB_OK;
+}
+
 /* ---- training targets: a single-producer single-consumer ring ----------- */
 
-int plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq)
+MAIN_LOOP int plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq)
 {
     const uint32_t h = atomic_load_explicit(&app->target_head, memory_order_relaxed);
     const uint32_t t = atomic_load_explicit(&app->target_tail, memory_order_acquire);
@@ -610,6 +1083,31 @@ static int est_finite(const plumb_estimate *e)
            isfinite(e->innovation) && isfinite(e->innov_var);
 }
 
+/* The companion ekf's sample, before the active estimator's: its step
+ * alarm restarts the window, its local u, v become the teacher's targets
+ * (referenced by the ADALINE's own phase). Returns the target to train on. */
+static const float *companion_step(plumb_app *app, plumb_app_slot *s,
+                                   const plumb_estimator_desc *e, float angle, const float *tp,
+                                   float tgt[3])
+{
+    plumb_estimate c;
+    plumb_ekf_f32_step(&app->comp, angle, &c);
+    if ((s->comp & PLUMB_APP_COMP_STEPS) && (c.flags & PLUMB_EST_STEP)) {
+        e->restart(&s->est);
+        app->cnt.step_restarts++;
+    }
+    if ((s->comp & PLUMB_APP_COMP_TEACHER) && tp != NULL) {
+        if (!(c.flags & PLUMB_EST_VALID)) { /* no teacher yet: not trained */
+            app->cnt.teacher_missing++;
+            return NULL;
+        }
+        adaline_view v;
+        e->view(&s->est, &v);
+        plumb_osc_ref_to_abs(v.ref, app->comp.u, app->comp.v, &tgt[1], &tgt[2]);
+    }
+    return tp;
+}
+
 void plumb_app_process(plumb_app *app, const hal_sample *in)
 {
     plumb_app_slot *s = active_slot(app);
@@ -619,12 +1117,20 @@ void plumb_app_process(plumb_app *app, const hal_sample *in)
     const float *tp = take_target(app, in->seq, tgt) ? tgt : NULL;
     const float angle = in->is_code ? (float)in->code * s->lsb_rad : in->angle_rad;
     const int32_t code = in->is_code ? in->code : quantise(in->angle_rad, s->inv_lsb, INT32_MIN, INT32_MAX);
+    if (s->comp != 0u) tp = companion_step(app, s, e, angle, tp, tgt);
     plumb_record r;
     r.seq = in->seq;
     r.estimator = (uint8_t)s->id;
     r.angle = angle;
     r.fx[0] = r.fx[1] = r.fx[2] = 0;
     e->step(s, &s->est, code, angle, tp, &r);
+    if (tp != NULL && (r.est.flags & PLUMB_EST_TRAINING) && (r.est.flags & PLUMB_EST_VALID)) {
+        app->train_err[0] = tp[0] - r.est.alpha_r; /* a trained sample: its error */
+        app->train_err[1] = tp[1] - r.est.alpha_c;
+        app->train_err[2] = tp[2] - r.est.alpha_s;
+    }
+    if ((s->comp & PLUMB_APP_COMP_TEACHER) && !(r.est.flags & PLUMB_EST_TRAINING))
+        s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER; /* the rule stopped it: no more teacher */
     r.accel_mps2 = s->scale * (r.est.alpha_r - s->null_rad);
     if (!est_finite(&r.est) || !isfinite(r.accel_mps2)) {
         /* never published as valid: restart the estimator, count it */
@@ -638,4 +1144,4 @@ void plumb_app_process(plumb_app *app, const hal_sample *in)
 
 void plumb_app_sample_handler(void *ctx, const hal_sample *s) { plumb_app_process(ctx, s); }
 
-int plumb_app_pop(plumb_app *app, plumb_record *r) { return plumb_spsc_pop(&app->queue, r); }
+MAIN_LOOP int plumb_app_pop(plumb_app *app, plumb_record *r) { return plumb_spsc_pop(&app->queue, r); }

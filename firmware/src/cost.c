@@ -58,8 +58,27 @@ uint32_t plumb_cost_isr_cycles(plumb_cost_est est, uint32_t k, int training)
 int plumb_cost_fits(plumb_cost_est est, uint32_t k, int training, uint32_t sysclk_hz,
                     uint32_t rate_hz)
 {
-    if (sysclk_hz == 0u || rate_hz == 0u) return 0;
+    return plumb_cost_fits_with(est, k, training, 0, sysclk_hz, rate_hz);
+}
+
+uint32_t plumb_cost_companion_cycles(void)
+{
+    return plumb_cost_step_cycles(PLUMB_COST_EKF, 0, 0) + PLUMB_COST_COMPANION_GLUE_CYCLES;
+}
+
+uint32_t plumb_cost_isr_cycles_with(plumb_cost_est est, uint32_t k, int training, int companion)
+{
     const uint32_t c = plumb_cost_isr_cycles(est, k, training);
+    if (c == 0u || !companion) return c;
+    const uint32_t e = plumb_cost_companion_cycles();
+    return c > UINT32_MAX - e ? UINT32_MAX : c + e;
+}
+
+int plumb_cost_fits_with(plumb_cost_est est, uint32_t k, int training, int companion,
+                         uint32_t sysclk_hz, uint32_t rate_hz)
+{
+    if (sysclk_hz == 0u || rate_hz == 0u) return 0;
+    const uint32_t c = plumb_cost_isr_cycles_with(est, k, training, companion);
     if (c == 0u) return 0;
     /* c <= sysclk / (2 rate), exactly: 2 rate c <= sysclk */
     return (uint64_t)c * 2u * rate_hz <= sysclk_hz;

@@ -127,6 +127,7 @@ void plumb_ekf_core_init(plumb_ekf_core *c, const plumb_ekf_config *cfg, double 
         const double T = (double)block_len(m) * dt;
         c->reopen_var = (float)(cfg->reopen_frac * cfg->reopen_frac * cfg->sigma0 * cfg->sigma0 / u2 /
                                 (T * T));
+        c->leak_var = 9.0f * c->reopen_var;
     }
     c->thr2 = (float)(cfg->step_threshold * cfg->step_threshold);
     c->thrB = c->thr2 * (float)block_len(m);
@@ -185,13 +186,16 @@ void plumb_ekf_core_reset(plumb_ekf_core *c)
  * The detector's work is spread over the samples after a block end so
  * that no sample pays for all of it (the worst case of the ISR): the block
  * end hands the block over, the next sample stores it (block_store),
- * then one window test per sample
- * (1, 2, 4, 8, 16 blocks), and on an alarm two candidate change points per
- * sample; then the restart. At most 1 + 5 + 8 samples, fewer than a block (at
- * least 32 samples), so the stored blocks do not move meanwhile.
+ * then one window test per sample (1, 2, 4, 8, 16 blocks), and on an
+ * alarm one candidate change point per sample, then the restart in two
+ * units (its mean and alpha_r's variance, then alpha_r itself). At most 1 + 5 + 16 + 2 samples, fewer than a block (at least 32 samples), so
+ * the stored blocks do not move meanwhile.
  */
 /* The block ended (in_block reached B): the sums go to the ring in the
  * next unit of work (a block end itself costs nothing). */
+/* loc_k when the restart's mean is ready and waits to be applied */
+#define EKF_LOC_APPLY 0xFFFFFFFFu
+
 static void block_store(plumb_ekf_core *c)
 {
     const uint32_t nb = PLUMB_EKF_STEP_BLOCKS;
@@ -211,23 +215,6 @@ static void block_store(plumb_ekf_core *c)
     c->best_s2 = 0.0f;
 }
 
-void plumb_ekf_core_alarm(plumb_ekf_core *c, float s2, uint32_t n)
-{
-    /* of the windows over the threshold, the one with the largest s^2 / n */
-    if (c->best_n == 0u || s2 * (float)c->best_n > c->best_s2 * (float)n) {
-        c->best_s2 = s2;
-        c->best_n = n;
-    }
-}
-
-void plumb_ekf_core_locate_begin(plumb_ekf_core *c)
-{
-    c->loc_k = 1;
-    c->loc_sa = c->loc_sy = c->loc_y = 0.0f;
-    c->loc_v = -1.0f;
-    c->loc_best = 1;
-}
-
 /* The detector's pending store or placing; EKF_RESTART when a step is
  * placed (P set, *restart_mean for the variant). */
 static int detector_work(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
@@ -238,9 +225,15 @@ static int detector_work(plumb_ekf_core *c, float *restart_mean, uint32_t *flags
         block_store(c);
         return EKF_NONE;
     }
-    /* the change: the block boundary maximising sum_after^2 / n_after */
-    for (int it = 0; it < 2 && c->loc_k <= c->best_n; it++, c->loc_k++) {
+    /* the change: the block boundary maximising sum_after^2 / n_after,
+     * one candidate per sample; the restart in the unit after the last */
+    if (c->loc_k <= c->best_n) { /* (EKF_LOC_APPLY is larger than any n) */
         const uint32_t k = c->loc_k, i = (c->nblocks - k) % nb;
+        if (k == 1u) { /* the first candidate */
+            c->loc_sa = c->loc_sy = c->loc_y = 0.0f;
+            c->loc_v = -1.0f;
+            c->loc_best = 1;
+        }
         c->loc_sa += c->blk_e[i];
         c->loc_sy += c->blk_y[i];
         const float v = c->loc_sa * c->loc_sa;
@@ -249,20 +242,29 @@ static int detector_work(plumb_ekf_core *c, float *restart_mean, uint32_t *flags
             c->loc_best = k;
             c->loc_y = c->loc_sy;
         }
+        c->loc_k = k + 1u;
+        return EKF_NONE;
     }
-    if (c->loc_k <= c->best_n) return EKF_NONE;
+    if (c->loc_k != EKF_LOC_APPLY) {
+        /* the mean since the change, this partial block included; the
+         * blocks start again with the next sample; applied by the next unit
+         * (the work of a restart split in two) */
+        const float inv_m = 1.0f / ((float)(c->loc_best * c->block_len + c->in_block));
+        c->rs_mean = (c->loc_y + c->cur_y) * inv_m;
+        /* alpha_r's variance now (its value follows with the next unit) */
+        c->P[0] = c->L * inv_m;
+        c->P[1] = c->P[2] = c->P[3] = 0.0f;
+        c->nblocks = 0;
+        c->in_block = 0;
+        c->cur_e = 0.0f;
+        c->cur_y = 0.0f;
+        c->loc_k = EKF_LOC_APPLY;
+        return EKF_NONE;
+    }
     c->loc_k = 0;
-    /* restart from the mean since the change, this partial block included */
-    const float m = (float)c->loc_best * (float)c->block_len + (float)c->in_block;
-    *restart_mean = (c->loc_y + c->cur_y) / m;
-    c->P[0] = c->L / m;
-    c->P[1] = c->P[2] = c->P[3] = 0.0f;
+    *restart_mean = c->rs_mean;
     c->steps++;
     c->since = 0;
-    c->nblocks = 0;
-    c->in_block = 0;
-    c->cur_e = 0.0f;
-    c->cur_y = 0.0f;
     *flags |= PLUMB_EST_STEP;
     return EKF_RESTART;
 }
@@ -289,8 +291,13 @@ int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2)
         }
     }
     if (!settled) return EKF_NONE;
-    c->P[0] = c->p0[0];
-    c->P[1] = c->P[2] = c->P[3] = 0.0f;
+    /* re-open only when w has moved enough from w0 to have leaked: its
+     * offset moves the prediction over a period by more than 3 reopen_frac
+     * sigma_0 (else the leak is below the noise: keep the samples) */
+    if (c->dw * c->dw * amp2 > c->leak_var) {
+        c->P[0] = c->p0[0];
+        c->P[1] = c->P[2] = c->P[3] = 0.0f;
+    }
     c->acquired = 1;
     c->since = 0;
     c->nblocks = 0;

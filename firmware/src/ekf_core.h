@@ -149,12 +149,10 @@ static inline void ekf_phase_advance(plumb_ekf_core *c, const ekf_rot *r)
 void plumb_ekf_core_nis_diverged(plumb_ekf_core *c);
 int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2);
 int plumb_ekf_core_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags);
-void plumb_ekf_core_alarm(plumb_ekf_core *c, float s2, uint32_t n);
-void plumb_ekf_core_locate_begin(plumb_ekf_core *c);
 
 #define EKF_CUM_MASK (2u * PLUMB_EKF_STEP_BLOCKS - 1u)
 /* Samples after a block end until its tests and a placing are done
- * (store 1 + windows 5 + placing 8), plus two. */
+ * (store 1 + windows 5 + candidates 16 + restart 2), plus one. */
 #define EKF_VALID_AFTER PLUMB_EKF_VALID_AFTER
 
 /* One unit of the detector's work: a window test inline (the samples
@@ -167,11 +165,17 @@ static inline int ekf_detector(plumb_ekf_core *c, float *restart_mean, uint32_t 
         const float now = c->cum_e[last & EKF_CUM_MASK];
         const float sum = n < c->nblocks ? now - c->cum_e[(last - n) & EKF_CUM_MASK] : now;
         const float s2 = sum * sum;
-        if (s2 > c->thrB * (float)n) plumb_ekf_core_alarm(c, s2, n);
+        /* of the windows over the threshold, the one with the largest
+         * s^2 / n (s^2 / n > bs^2 / bn <=> s^2 bn > bs^2 n) */
+        if (s2 > c->thrB * (float)n &&
+            (c->best_n == 0u || s2 * (float)c->best_n > c->best_s2 * (float)n)) {
+            c->best_s2 = s2;
+            c->best_n = n;
+        }
         c->test_n = n << 1;
         if (c->test_n > PLUMB_EKF_STEP_BLOCKS || c->test_n > c->nblocks) {
             c->test_n = 0;
-            if (c->best_n) plumb_ekf_core_locate_begin(c);
+            if (c->best_n) c->loc_k = 1; /* an alarm: place the change */
         }
         return EKF_NONE;
     }

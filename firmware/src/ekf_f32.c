@@ -12,6 +12,10 @@ plumb_status plumb_ekf_f32_init(plumb_ekf_f32 *s, const plumb_ekf_config *cfg)
     const plumb_status st = plumb_ekf_config_validate(cfg);
     if (st != PLUMB_OK) return st;
     s->cfg = *cfg;
+    s->x0f[0] = (float)cfg->x0[0];
+    s->x0f[1] = (float)(cfg->x0[0] - (double)s->x0f[0]);
+    s->x0f[2] = (float)cfg->x0[1];
+    s->x0f[3] = (float)cfg->x0[2];
     plumb_ekf_core_init(&s->c, cfg, 1.0);
     plumb_ekf_f32_reset(s);
     return PLUMB_OK;
@@ -19,11 +23,10 @@ plumb_status plumb_ekf_f32_init(plumb_ekf_f32 *s, const plumb_ekf_config *cfg)
 
 static void state_reset(plumb_ekf_f32 *s)
 {
-    const plumb_ekf_config *c = &s->cfg;
-    s->xr_hi = (float)c->x0[0];
-    s->xr_lo = (float)(c->x0[0] - (double)s->xr_hi);
-    s->u = (float)c->x0[1];
-    s->v = (float)c->x0[2];
+    s->xr_hi = s->x0f[0];
+    s->xr_lo = s->x0f[1];
+    s->u = s->x0f[2];
+    s->v = s->x0f[3];
     s->y_ref = s->xr_hi;
 }
 

@@ -44,19 +44,22 @@ static float to_codes(int64_t x)
     return (float)(int32_t)(x >> 32) + (float)(uint32_t)((uint32_t)x >> 8) * 0x1p-24f;
 }
 /* x (codes, float) -> codes * 2^-32: below 2^15 codes rounded to 2^-16
- * code, above exact (its 24-bit significand shifted); saturated at the
- * state limit. */
+ * code, above exact (its ulp is then at least 2^-8 code); saturated at the
+ * state limit (2^28 codes). */
 static int64_t float_to_state(float x)
 {
-    if (x > -32767.0f && x < 32767.0f) { /* most increments: to 2^-16 code */
+    if (x > -32768.0f && x < 32768.0f) { /* most increments: to 2^-16 code */
         const float t = x * 65536.0f;
         return (int64_t)(int32_t)(t + (t >= 0.0f ? 0.5f : -0.5f)) * 65536;
+    }
+    if (x > -8388608.0f && x < 8388608.0f) { /* |x| >= 2^15: its ulp >= 2^-8, exact */
+        return (int64_t)(int32_t)(x * 256.0f) * 16777216;
     }
     uint32_t b;
     memcpy(&b, &x, sizeof b);
     const int ex = (int)((b >> 23) & 0xFFu);
     const int64_t m = (int64_t)((b & 0x7FFFFFu) | 0x800000u);
-    /* x = m 2^(ex - 150); x 2^32 = m 2^(ex - 118); here |x| >= 2^15: sh >= 24 */
+    /* x = m 2^(ex - 150); x 2^32 = m 2^(ex - 118); here |x| >= 2^23: sh >= 32 */
     const int sh = ex - 118;
     const int64_t v = (sh >= 36 || ex == 0xFF) ? STATE_LIMIT : m << sh; /* inf, NaN: limit */
     return (b >> 31) ? -v : v;
@@ -104,7 +107,7 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     uint32_t flags;
     const int act = ekf_after(c, nuf, invS, y, un * un + vn * vn, &mean, &flags);
     if (act == EKF_RESTART) {
-        s->x[0] = clamp_state(s->y_ref + to_state((double)mean));
+        s->x[0] = clamp_state(s->y_ref + float_to_state(mean)); /* no double: the ISR */
         s->y_ref = s->x[0];
     } else if (act == EKF_REOPEN) {
         s->y_ref = s->x[0];

@@ -6,10 +6,11 @@
 
 #include "plumb/cost.h"
 #include "plumb/gen/plumb_can.h"
+#include "plumb/weights.h"
 
 #define STATUS_PERIOD_MS 100u
 #define HEARTBEAT_PERIOD_MS 1000u
-#define EKF_COUNT_MAX 0xFFFFFFu /* STATUS pages 12, 13: 24-bit counters */
+#define EKF_COUNT_MAX 0xFFFFFFu /* STATUS pages 12..15: 24-bit counters */
 #define TWO_PI 6.283185307179586476925286766559
 
 /* the cost model's ids are the estimator ids (cost.h) */
@@ -19,6 +20,20 @@ _Static_assert((int)PLUMB_COST_EKF == (int)PLUMB_ESTIMATOR_EKF &&
                    (int)PLUMB_COST_ADALINE_Q31 == (int)PLUMB_ESTIMATOR_ADALINE_Q31,
                "cost ids follow the estimator ids");
 #define CONFIG_MAGIC 0x424d4c50u /* "PLMB" */
+
+/* The weights in transit between the app and an image (SAVE_WEIGHTS,
+ * LOAD_WEIGHTS, the boot load): main loop only, one at a time. 12 K bytes,
+ * so not on a stack; the board puts it in its otherwise unused CCM
+ * (PLUMB_NODE_WEIGHTS_IN_CCM, cmake/Board.cmake: no SRAM), the QEMU image
+ * (no CCM) and the host in .bss. */
+#ifdef PLUMB_NODE_WEIGHTS_IN_CCM
+#define NODE_WEIGHTS_ATTR __attribute__((section(".ccm")))
+#else
+#define NODE_WEIGHTS_ATTR
+#endif
+static plumb_app_weights node_w NODE_WEIGHTS_ATTR;
+
+static void boot_load_weights(plumb_node *n);
 
 void plumb_node_send(plumb_node *n, const plumb_can_frame *f)
 {
@@ -60,6 +75,7 @@ plumb_status plumb_node_init(plumb_node *n, plumb_app *app, const plumb_params *
     plumb_status st = plumb_params_validate(params, dt_s);
     if (st != PLUMB_OK) return st;
     plumb_app_config cfg;
+    memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
     plumb_params_to_config(params, dt_s, 0.0, &cfg);
     st = plumb_app_init(app, &cfg);
     if (st != PLUMB_OK) return st;
@@ -69,6 +85,7 @@ plumb_status plumb_node_init(plumb_node *n, plumb_app *app, const plumb_params *
     n->dt_s = dt_s;
     n->node = node;
     n->design_budget = PLUMB_NODE_DESIGN_BUDGET;
+    boot_load_weights(n);
     send_version(n);
     send_reset_report(n);
     return PLUMB_OK;
@@ -89,16 +106,15 @@ static uint8_t mode_of(const plumb_node *n)
 #define RESULT_PENDING 0xFFu
 
 /* The sample ISR of this configuration fits in half the sample period (an
- * ADALINE counted as training: it may start at any time). Targets that set
- * no cpu_hz (the host) do not check. */
+ * ADALINE counted as training: it may start at any time; the companion ekf
+ * when the configuration may run it). Targets that set no cpu_hz (the
+ * host) do not check. */
 static int fits(const plumb_node *n, const plumb_app_config *cfg)
 {
     if (n->cpu_hz == 0u) return 1;
     const double rate = 1.0 / n->dt_s;
     if (!(rate >= 1.0 && rate <= 1e6)) return 0;
-    return plumb_cost_fits((plumb_cost_est)cfg->estimator, cfg->lsq.window,
-                           plumb_estimator_is_adaline(cfg->estimator), n->cpu_hz,
-                           (uint32_t)ceil(rate));
+    return plumb_app_config_fits(cfg, n->cpu_hz, (uint32_t)ceil(rate));
 }
 
 static uint8_t apply_params(plumb_node *n, const plumb_params *p, int redesign)
@@ -106,9 +122,12 @@ static uint8_t apply_params(plumb_node *n, const plumb_params *p, int redesign)
     if (n->pending) return PLUMB_RESULT_REJECTED; /* one job at a time */
     if (plumb_params_validate(p, n->dt_s) != PLUMB_OK) return PLUMB_RESULT_REJECTED;
     plumb_app_config cfg;
+    memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
     plumb_params_to_config(p, n->dt_s, 0.0, &cfg);
     if (!redesign && cfg.estimator == n->app->cfg.estimator) {
-        plumb_app_set_scale(n->app, cfg.scale_mps2_per_rad, cfg.null_rad);
+        /* scale, null, the stopping rule, retune, step_restart: at once */
+        if (!fits(n, &cfg) || plumb_app_set_live(n->app, &cfg) != PLUMB_OK)
+            return PLUMB_RESULT_REJECTED;
         n->params = *p;
         return PLUMB_RESULT_OK;
     }
@@ -146,15 +165,260 @@ static uint8_t save_config(plumb_node *n)
     return RESULT_PENDING;
 }
 
-static uint8_t load_config(plumb_node *n)
+int plumb_node_stored_params(plumb_params *p)
 {
     saved_config c;
     if (hal_config_load(&c, sizeof c) != 0 || c.magic != CONFIG_MAGIC ||
         c.count != PLUMB_P_COUNT || c.sum != checksum(&c))
-        return PLUMB_RESULT_STORAGE_ERROR;
+        return -1;
+    memcpy(p->v, c.v, sizeof p->v);
+    return 0;
+}
+
+static uint8_t load_config(plumb_node *n)
+{
     plumb_params p;
-    memcpy(p.v, c.v, sizeof p.v);
+    if (plumb_node_stored_params(&p) != 0) return PLUMB_RESULT_STORAGE_ERROR;
     return apply_params(n, &p, 1);
+}
+
+/* ---- weights (calibration) ----------------------------------------------- */
+
+/* The ADALINE design of the active configuration (id 0xFF: not an ADALINE). */
+static plumb_node_design design_now(const plumb_node *n)
+{
+    const plumb_app_config *c = &n->app->cfg;
+    plumb_node_design d;
+    memset(&d, 0, sizeof d);
+    d.id = 0xFFu;
+    if (!plumb_estimator_is_adaline(c->estimator)) return d;
+    d.id = (uint8_t)c->estimator;
+    d.eq = (uint8_t)c->adaline.model.equilibrium;
+    d.window = c->adaline.window;
+    d.dt_s = c->adaline.model.dt_s;
+    d.omega_rad_s = c->adaline.model.omega_rad_s;
+    d.xi_per_s = c->adaline.model.xi_per_s;
+    d.lsb_rad = c->estimator == PLUMB_ESTIMATOR_ADALINE_Q31 ? c->lsb_rad : 0.0;
+    return d;
+}
+
+static plumb_node_design design_of_meta(const plumb_weights_meta *m)
+{
+    plumb_node_design d;
+    memset(&d, 0, sizeof d);
+    d.id = m->variant;
+    d.eq = (uint8_t)m->cfg.model.equilibrium;
+    d.window = m->cfg.window;
+    d.dt_s = m->cfg.model.dt_s;
+    d.omega_rad_s = m->cfg.model.omega_rad_s;
+    d.xi_per_s = m->cfg.model.xi_per_s;
+    d.lsb_rad = m->variant == PLUMB_WEIGHTS_Q31 ? m->lsb_rad : 0.0;
+    return d;
+}
+
+/* bit for bit, as plumb_weights_same_design */
+static int same_design(const plumb_node_design *a, const plumb_node_design *b)
+{
+    return memcmp(a, b, sizeof *a) == 0;
+}
+
+/* The running ADALINE's design as an image header wants it (the q31
+ * shifts from the running estimator): 0, or -1 when it is not an ADALINE.
+ * Leaves the weights in node_w. */
+static int want_meta(plumb_node *n, plumb_weights_meta *want)
+{
+    if (!plumb_estimator_is_adaline(n->app->cfg.estimator) ||
+        plumb_app_weights_get(n->app, &node_w) != 0)
+        return -1;
+    memset(want, 0, sizeof *want);
+    want->variant = (uint8_t)node_w.id;
+    want->cfg = node_w.cfg;
+    want->lsb_rad = node_w.lsb_rad;
+    memcpy(want->shift, node_w.shift, sizeof want->shift);
+    return 0;
+}
+
+/* Read the stored image into hal_weights_buffer(), check it, decode it for
+ * the running design into node_w: a plumb_weights_result, or
+ * PLUMB_NODE_BOOT_NONE (nothing stored); *meta filled when the image
+ * validated (also for another design). Changes nothing in the app. */
+static int read_stored(plumb_node *n, int *validated, plumb_weights_meta *meta)
+{
+    *validated = 0;
+    uint8_t *buf = (uint8_t *)hal_weights_buffer();
+    const uint32_t cap = hal_weights_capacity();
+    if (buf == NULL || cap == 0u) return PLUMB_NODE_BOOT_NONE;
+    const int32_t len = hal_weights_load(buf, cap);
+    if (len <= 0) return PLUMB_NODE_BOOT_NONE;
+    int r = plumb_weights_validate(buf, (uint32_t)len, meta);
+    if (r != PLUMB_WEIGHTS_OK) return r;
+    *validated = 1;
+    plumb_weights_meta want;
+    if (want_meta(n, &want) != 0) return PLUMB_NODE_BOOT_NOT_ADALINE;
+    plumb_weights_meta got;
+    r = plumb_weights_decode(buf, (uint32_t)len, &want, &got, &node_w.w,
+                             (uint32_t)(3u * PLUMB_MAX_WINDOW));
+    return r;
+}
+
+/* Give node_w (decoded from the image `m`) to the app; record it. */
+static int take_loaded(plumb_node *n, const plumb_weights_meta *m)
+{
+    if (plumb_app_weights_set(n->app, &node_w) != 0) return -1;
+    n->weights.state = PLUMB_WSTATE_LOADED;
+    n->weights.version = m->version;
+    n->weights.crc = m->crc;
+    n->weights.trained = m->trained;
+    n->weights.design = design_of_meta(m);
+    n->weights.gen++;
+    return 0;
+}
+
+/* At start: the stored image, when the configured estimator is an ADALINE
+ * of its design; otherwise the least-squares start, and why (boot_result,
+ * STATUS weights_state mismatch or corrupt). */
+static void boot_load_weights(plumb_node *n)
+{
+    plumb_node_weights *w = &n->weights;
+    memset(w, 0, sizeof *w);
+    w->design.id = 0xFFu;
+    plumb_weights_meta m;
+    int validated;
+    const int r = read_stored(n, &validated, &m);
+    if (validated) w->stored_version = m.version;
+    w->boot_result = r;
+    if (r == PLUMB_WEIGHTS_OK) {
+        if (take_loaded(n, &m) != 0) w->boot_result = PLUMB_NODE_BOOT_REFUSED;
+    } else if (r == PLUMB_WEIGHTS_E_DESIGN) {
+        w->state = PLUMB_WSTATE_MISMATCH;
+        w->version = m.version;
+        w->crc = m.crc;
+        w->design = design_of_meta(&m);
+    } else if (r < 0) {
+        w->state = PLUMB_WSTATE_CORRUPT;
+    }
+    n->weights_before_train = *w;
+}
+
+static uint8_t load_weights(plumb_node *n, float *value)
+{
+    if (n->pending == 3u) return PLUMB_RESULT_STORAGE_ERROR; /* a weights write runs */
+    if (n->pending || !plumb_estimator_is_adaline(n->app->cfg.estimator) ||
+        plumb_app_training(n->app))
+        return PLUMB_RESULT_REJECTED;
+    plumb_weights_meta m;
+    int validated;
+    const int r = read_stored(n, &validated, &m);
+    if (r == PLUMB_WEIGHTS_E_DESIGN) return PLUMB_RESULT_REJECTED;
+    if (r != PLUMB_WEIGHTS_OK) return PLUMB_RESULT_STORAGE_ERROR;
+    if (take_loaded(n, &m) != 0) return PLUMB_RESULT_REJECTED;
+    if (m.version > n->weights.stored_version) n->weights.stored_version = m.version;
+    n->weights_before_train = n->weights;
+    *value = (float)m.version;
+    return PLUMB_RESULT_OK;
+}
+
+/* Encode the running ADALINE's weights into hal_weights_buffer() and start
+ * writing them: answered by run_pending when the write ends. */
+static uint8_t save_weights(plumb_node *n)
+{
+    if (!plumb_estimator_is_adaline(n->app->cfg.estimator) || plumb_app_training(n->app))
+        return PLUMB_RESULT_REJECTED;
+    uint8_t *buf = (uint8_t *)hal_weights_buffer();
+    if (n->pending || buf == NULL) return PLUMB_RESULT_STORAGE_ERROR;
+    plumb_weights_meta m;
+    if (want_meta(n, &m) != 0) return PLUMB_RESULT_REJECTED;
+    uint32_t updates = 0;
+    int trained = 0;
+    (void)plumb_app_adaline_info(n->app, &updates, &trained);
+    const plumb_node_design d = design_now(n);
+    const int unchanged = (n->weights.state == PLUMB_WSTATE_LOADED ||
+                           n->weights.state == PLUMB_WSTATE_SAVED) &&
+                          same_design(&n->weights.design, &d);
+    m.trained = (uint8_t)(trained || (unchanged && n->weights.trained));
+    m.updates = updates;
+    m.version = n->weights.stored_version + 1u;
+    if (m.version == 0u) m.version = 1u; /* 2^32 saves later */
+    uint32_t len = 0;
+    if (plumb_weights_encode(&m, &node_w.w, buf, hal_weights_capacity(), &len) !=
+            PLUMB_WEIGHTS_OK ||
+        hal_weights_save_start(buf, len) != 0)
+        return PLUMB_RESULT_STORAGE_ERROR;
+    n->save_version = m.version;
+    n->save_crc = m.crc;
+    n->save_trained = m.trained;
+    n->save_gen = n->weights.gen;
+    n->pending = 3;
+    return RESULT_PENDING;
+}
+
+/* The weights write ended (rc 0 written and verified). */
+static uint8_t weights_saved(plumb_node *n, int rc)
+{
+    if (rc != 0) return PLUMB_RESULT_STORAGE_ERROR;
+    plumb_node_weights *w = &n->weights;
+    w->stored_version = n->save_version;
+    if (w->gen == n->save_gen) { /* the running weights are what was written */
+        w->state = PLUMB_WSTATE_SAVED;
+        w->version = n->save_version;
+        w->crc = n->save_crc;
+        w->trained = n->save_trained;
+        w->design = design_now(n);
+    }
+    n->weights_before_train = *w;
+    return PLUMB_RESULT_OK;
+}
+
+static uint8_t train_command(plumb_node *n, uint8_t opcode, float value)
+{
+    plumb_node_weights *w = &n->weights;
+    if (opcode == PLUMB_OP_TRAIN_START) {
+        if (!(value == (float)PLUMB_TRAIN_MODE_BUS || value == (float)PLUMB_TRAIN_MODE_EKF))
+            return PLUMB_RESULT_OUT_OF_RANGE;
+        const uint8_t mode = (uint8_t)value;
+        if (plumb_app_train_start(n->app, mode) != PLUMB_OK) return PLUMB_RESULT_REJECTED;
+        n->train_mode = mode;
+        n->tgt_mask = 0;
+        n->weights_before_train = *w;
+        const plumb_node_design d = design_now(n);
+        if (!(w->state == PLUMB_WSTATE_LOADED || w->state == PLUMB_WSTATE_SAVED ||
+              w->state == PLUMB_WSTATE_TRAINED) ||
+            !same_design(&w->design, &d)) {
+            w->version = 0; /* trained from the least-squares start */
+            w->crc = 0;
+        }
+        w->state = PLUMB_WSTATE_TRAINED;
+        w->trained = 0;
+        w->design = d;
+        w->gen++;
+        return PLUMB_RESULT_OK;
+    }
+    if (opcode == PLUMB_OP_TRAIN_STOP)
+        return plumb_app_train_stop(n->app) == PLUMB_OK ? PLUMB_RESULT_OK : PLUMB_RESULT_REJECTED;
+    /* TRAIN_ABORT: the weights from before TRAIN_START, and what was known of them */
+    if (plumb_app_train_abort(n->app) != PLUMB_OK) return PLUMB_RESULT_REJECTED;
+    const uint32_t stored = w->stored_version, gen = w->gen;
+    *w = n->weights_before_train;
+    w->stored_version = stored;
+    w->gen = gen + 1u;
+    return PLUMB_RESULT_OK;
+}
+
+/* STATUS: the weights as they apply to the running estimator. */
+static void weights_report(const plumb_node *n, uint8_t *state, uint32_t *version, uint32_t *crc)
+{
+    const plumb_node_weights *w = &n->weights;
+    const plumb_node_design d = design_now(n);
+    *state = w->state;
+    *version = w->version;
+    *crc = w->crc;
+    if ((w->state == PLUMB_WSTATE_LOADED || w->state == PLUMB_WSTATE_TRAINED ||
+         w->state == PLUMB_WSTATE_SAVED) &&
+        !same_design(&w->design, &d)) { /* another estimator or design runs */
+        *state = PLUMB_WSTATE_NONE;
+        *version = 0;
+        *crc = 0;
+    }
 }
 
 static uint8_t command(plumb_node *n, const struct plumb_can_command_t *c, float *value)
@@ -174,11 +438,9 @@ static uint8_t command(plumb_node *n, const struct plumb_can_command_t *c, float
         return PLUMB_RESULT_OK;
     case PLUMB_OP_TRAIN_START:
     case PLUMB_OP_TRAIN_STOP:
-    {
-        if (plumb_app_train(n->app, c->opcode == PLUMB_OP_TRAIN_START) != PLUMB_OK)
-            return PLUMB_RESULT_REJECTED;
-        return PLUMB_RESULT_OK;
-    }
+    case PLUMB_OP_TRAIN_ABORT: return train_command(n, c->opcode, c->value);
+    case PLUMB_OP_SAVE_WEIGHTS: return save_weights(n);
+    case PLUMB_OP_LOAD_WEIGHTS: return load_weights(n, value);
     case PLUMB_OP_GET_PARAM:
         if (c->index >= PLUMB_P_COUNT) return PLUMB_RESULT_BAD_INDEX;
         *value = (float)n->params.v[c->index];
@@ -225,6 +487,15 @@ static void training_target(plumb_node *n, const plumb_can_frame *in)
     }
     n->tgt[comp] = value;
     n->tgt_mask |= (uint8_t)(1u << comp);
+    /* with the ekf teacher, alpha_r alone is a target (the app takes
+     * alpha_c, alpha_s from the teacher; components 1, 2 are not needed) */
+    if (n->train_mode == PLUMB_TRAIN_MODE_EKF && comp == 0u) {
+        n->tgt[1] = n->tgt[2] = 0.0f;
+        n->tgt_mask = 7u;
+    } else if (n->train_mode == PLUMB_TRAIN_MODE_EKF) {
+        n->tgt_mask = 0; /* (a component 1 or 2 after its component 0) */
+        return;
+    }
     if (n->tgt_mask == 7u) {
         if (plumb_app_set_target(n->app, n->tgt, seq) != 0) n->cnt.rx_ignored++;
         n->tgt_mask = 0;
@@ -300,6 +571,7 @@ static float pending_value(const plumb_node *n)
     case PLUMB_OP_SELECT_ESTIMATOR: return (float)n->params.v[PLUMB_P_ESTIMATOR];
     case PLUMB_OP_SET_PARAM:
         return n->pend_index < PLUMB_P_COUNT ? (float)n->params.v[n->pend_index] : 0.0f;
+    case PLUMB_OP_SAVE_WEIGHTS: return (float)n->save_version;
     default: return 0.0f;
     }
 }
@@ -313,10 +585,14 @@ static void run_pending(plumb_node *n)
         if (rc == PLUMB_PENDING) return;
         if (rc == (int)PLUMB_OK) n->params = n->pend_params;
         result = rc == (int)PLUMB_OK ? PLUMB_RESULT_OK : PLUMB_RESULT_REJECTED;
-    } else {
+    } else if (n->pending == 2) {
         const int rc = hal_config_poll();
         if (rc == HAL_CONFIG_PENDING) return;
         result = rc == 0 ? PLUMB_RESULT_OK : PLUMB_RESULT_STORAGE_ERROR;
+    } else {
+        const int rc = hal_weights_poll();
+        if (rc == HAL_CONFIG_PENDING) return;
+        result = weights_saved(n, rc);
     }
     n->pending = 0;
     const struct plumb_can_response_t r = {.cmd_seq = n->pend_seq,
@@ -339,7 +615,7 @@ static void send_status(plumb_node *n)
     const hal_counters *h = &n->cnt.hal;
     struct plumb_can_status_t s = {.page = n->status_page};
     plumb_ekf_health eh = {0};
-    const int ekf = n->status_page == 0 || n->status_page >= 12u
+    const int ekf = n->status_page == 0 || n->status_page == 12u || n->status_page == 13u
                         ? plumb_app_ekf_health(n->app, &eh) == 0
                         : 0;
     switch (n->status_page) {
@@ -348,7 +624,7 @@ static void send_status(plumb_node *n)
          * every new ekf: any change then, as long as it is not 0) */
         s.diverged = ekf && eh.divergences != n->last_divergences && eh.divergences > 0;
         n->last_divergences = ekf ? eh.divergences : 0;
-        /* flags over the last cycle of pages (about 1.4 s) */
+        /* flags over the last cycle of pages (about 2 s) */
         n->cnt.stale = h->samples_late != n->last_late;
         n->cnt.sensor_missing = h->samples_late != n->last_late && a->processed == n->last_processed;
         n->last_late = h->samples_late;
@@ -384,10 +660,39 @@ static void send_status(plumb_node *n)
         s.ekf_nis = ekf ? eh.nis : NAN;
         s.ekf_steps = ekf ? sat24(eh.steps) : 0;
         break;
-    default:
+    case 13:
         s.ekf_w_hz = ekf ? (float)((double)eh.w / TWO_PI) : NAN;
         s.ekf_divergences = ekf ? sat24(eh.divergences) : 0;
         break;
+    case 14: case 15: case 16: case 17: {
+        plumb_app_train_progress tp;
+        const int have = plumb_app_train_progress_get(n->app, &tp) == 0;
+        if (n->status_page == 14) {
+            s.train_updates = have ? tp.updates : 0;
+            s.train_within = have ? sat24(tp.within) : 0;
+        } else if (n->status_page == 15) {
+            s.train_err_r = have ? tp.err[0] : NAN;
+            s.train_no_teacher = have ? sat24(tp.teacher_missing) : 0;
+        } else if (n->status_page == 16) {
+            s.train_err_c = have ? tp.err[1] : NAN;
+            s.train_state = have ? tp.state : 0;
+        } else {
+            s.train_err_s = have ? tp.err[2] : NAN;
+        }
+        break;
+    }
+    default: {
+        uint8_t state;
+        uint32_t version, crc;
+        weights_report(n, &state, &version, &crc);
+        if (n->status_page == 18) {
+            s.weights_version = version;
+            s.weights_state = state;
+        } else {
+            s.weights_crc = crc;
+        }
+        break;
+    }
     }
     plumb_can_frame f = {.id = plumb_proto_id(PLUMB_ID_STATUS, n->node)};
     f.dlc = (uint8_t)plumb_can_status_pack(f.data, &s, sizeof f.data);
@@ -413,6 +718,7 @@ static int due(uint32_t now, uint32_t at) { return (int32_t)(now - at) >= 0; }
 void plumb_node_poll(plumb_node *n, uint32_t now_ms)
 {
     if (n->pending) run_pending(n);
+    (void)plumb_app_poll(n->app, n->design_budget); /* the app's own work (retuning) */
     hal_counters_get(&n->cnt.hal);
     plumb_record r;
     const uint32_t divider = (uint32_t)n->params.v[PLUMB_P_TELEMETRY_DIVIDER];

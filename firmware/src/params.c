@@ -8,7 +8,7 @@
 static const char *const names[PLUMB_P_COUNT] = {
     "estimator", "omega_hz", "sigma", "window", "xi", "equilibrium", "kf_form",
     "q_r", "q_v", "mu", "scale", "null", "lsb_rad", "telemetry_divider", "q_w",
-    "step_threshold"};
+    "step_threshold", "train_tol", "train_hold", "retune", "step_restart"};
 
 void plumb_params_default(plumb_params *p)
 {
@@ -29,6 +29,10 @@ void plumb_params_default(plumb_params *p)
     v[PLUMB_P_TELEMETRY_DIVIDER] = 1;
     v[PLUMB_P_Q_W] = -1.0;
     v[PLUMB_P_STEP_THRESHOLD] = -1.0;
+    v[PLUMB_P_TRAIN_TOL] = -1.0;
+    v[PLUMB_P_TRAIN_HOLD] = 0;
+    v[PLUMB_P_RETUNE] = 0;
+    v[PLUMB_P_STEP_RESTART] = 0;
 }
 
 const char *plumb_param_name(unsigned index)
@@ -60,6 +64,10 @@ plumb_status plumb_param_check(unsigned index, double v)
     case PLUMB_P_TELEMETRY_DIVIDER: ok = whole(v, 1, 65535); break;
     case PLUMB_P_Q_W:
     case PLUMB_P_STEP_THRESHOLD: ok = v >= 0.0 || v == -1.0; break;
+    case PLUMB_P_TRAIN_TOL: ok = v > 0.0 || v == -1.0; break;
+    case PLUMB_P_TRAIN_HOLD: ok = whole(v, 0, 4294967295.0); break;
+    case PLUMB_P_RETUNE:
+    case PLUMB_P_STEP_RESTART: ok = whole(v, 0, 1); break;
     case PLUMB_P_COUNT: break;
     }
     return ok ? PLUMB_OK : PLUMB_ERR_VALUE;
@@ -67,7 +75,8 @@ plumb_status plumb_param_check(unsigned index, double v)
 
 int plumb_param_redesigns(unsigned index)
 {
-    /* lsb_rad too: the fixed-point estimators' constants are in codes */
+    /* lsb_rad too: the fixed-point estimators' constants are in codes; not
+     * train_tol, train_hold, retune, step_restart (plumb_app_set_live) */
     return (index >= PLUMB_P_OMEGA_HZ && index <= PLUMB_P_MU) || index == PLUMB_P_LSB_RAD ||
            index == PLUMB_P_Q_W || index == PLUMB_P_STEP_THRESHOLD;
 }
@@ -124,6 +133,11 @@ void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
         cfg->ekf.q_w = sd * sd;
     }
     if (v[PLUMB_P_STEP_THRESHOLD] >= 0.0) cfg->ekf.step_threshold = v[PLUMB_P_STEP_THRESHOLD];
+    if (v[PLUMB_P_TRAIN_TOL] > 0.0) cfg->adaline.tol = v[PLUMB_P_TRAIN_TOL];
+    if (v[PLUMB_P_TRAIN_HOLD] >= 1.0 && v[PLUMB_P_TRAIN_HOLD] <= 4294967295.0)
+        cfg->adaline.hold = (uint32_t)v[PLUMB_P_TRAIN_HOLD];
+    cfg->retune = v[PLUMB_P_RETUNE] == 1.0;
+    cfg->step_restart = v[PLUMB_P_STEP_RESTART] == 1.0;
     cfg->scale_mps2_per_rad = v[PLUMB_P_SCALE];
     cfg->null_rad = v[PLUMB_P_NULL];
     cfg->lsb_rad = v[PLUMB_P_LSB_RAD];

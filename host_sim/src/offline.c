@@ -18,6 +18,7 @@
 #include "hostsim.h"
 #include "options.h"
 #include "plumb/app.h"
+#include "plumb/weights.h"
 
 #define EXIT_USAGE 2
 #define EXIT_INPUT 3
@@ -29,8 +30,9 @@ static const char offline_usage[] =
     "           --estimator E --omega-hz F --sigma S\n"
     "           [--window K] [--xi X] [--kf-form 1|2] [--equilibrium stable|unstable]\n"
     "           [--q-r QR --q-v QV] [--x0 R,X2,X3] [--p0 PR,P2,P3]\n"
-           "           [--q-w R] [--step-threshold T]\n"
-    "           [--mu M] [--eps E] [--tol T] [--hold N] [--train]\n"
+    "           [--q-w R] [--step-threshold T]\n"
+    "           [--mu M] [--eps E] [--tol T] [--hold N] [--train [--teacher ekf]]\n"
+    "           [--weights FILE] [--save-weights FILE]\n"
     "           [--scale S --null A0] [--rate-hz R] [--stats]\n"
     "\n"
     "Feeds every sample of REC.csv, in order, to the board's per-sample\n"
@@ -51,6 +53,21 @@ static const char offline_usage[] =
     "                      the codes (as the CAN simulator does); default: feed\n"
     "                      angle_rad as it is (the fixed-point estimators then\n"
     "                      quantise it themselves, with the lsb_rad parameter)\n"
+    "  --teacher ekf       (with --train) alpha_r from true_alpha_r, alpha_c and\n"
+    "                      alpha_s from an ekf running beside the ADALINE (as\n"
+    "                      TRAIN_START mode 1 on the board: a calibration stand\n"
+    "                      knows only alpha_r); default: all three truth columns\n"
+    "  --weights FILE      (adaline, adaline-q31) start from the trained weights in\n"
+    "                      FILE (a weights image: the simulator's run --weights file,\n"
+    "                      or --save-weights of an earlier run) instead of the\n"
+    "                      least-squares design; refused (exit 3) when FILE is\n"
+    "                      damaged or made for another design (estimator, window,\n"
+    "                      omega, xi, equilibrium, dt; adaline-q31 also lsb_rad)\n"
+    "  --save-weights FILE (with --train) write the weights as they are at the end\n"
+    "                      of the recording to FILE, a weights image (written to a\n"
+    "                      temporary file, fsync, renamed; version: one more than\n"
+    "                      FILE's or --weights' image, 1 for the first; exit 4\n"
+    "                      when it cannot be written)\n"
     "  --rate-hz R         take dt = 1/R exactly (as the board does) instead of the\n"
     "                      file's mean t_s spacing, which must agree within 1e-6\n"
     "  --stats             print throughput (samples/s) to stderr, and per estimator:\n"
@@ -119,16 +136,105 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
     return bad ? -1 : 0;
 }
 
+/* --weights: the image in `path`, decoded for the app's ADALINE design and
+ * given to it. 0, or -1 after a message. */
+static int load_weights(plumb_app *app, const char *path, plumb_weights_meta *meta)
+{
+    static plumb_app_weights w; /* 12 K bytes */
+    hal_linux_weights_path(path);
+    uint8_t *buf = hal_weights_buffer();
+    FILE *probe = fopen(path, "rb");
+    if (probe == NULL) {
+        fprintf(stderr, "plumb-hostsim offline: --weights %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    fclose(probe);
+    const int32_t len = hal_weights_load(buf, hal_weights_capacity());
+    if (len < 0) {
+        fprintf(stderr, "plumb-hostsim offline: --weights %s: cannot read it (or larger than "
+                        "any image)\n", path);
+        return -1;
+    }
+    if (plumb_app_weights_get(app, &w) != 0) return -1;
+    plumb_weights_meta want;
+    memset(&want, 0, sizeof want);
+    want.variant = (uint8_t)w.id;
+    want.cfg = w.cfg;
+    want.lsb_rad = w.lsb_rad;
+    memcpy(want.shift, w.shift, sizeof want.shift);
+    const int r = plumb_weights_decode(buf, (uint32_t)len, &want, meta, &w.w,
+                                       (uint32_t)(3u * PLUMB_MAX_WINDOW));
+    if (r != PLUMB_WEIGHTS_OK) {
+        fprintf(stderr, "plumb-hostsim offline: --weights %s: refused: %s\n", path,
+                plumb_weights_result_str(r));
+        return -1;
+    }
+    if (plumb_app_weights_set(app, &w) != 0) {
+        fprintf(stderr, "plumb-hostsim offline: --weights %s: refused by the estimator\n", path);
+        return -1;
+    }
+    return 0;
+}
+
+/* The version of the image in `path`, 0 when there is none (or it does not
+ * validate). */
+static uint32_t image_version(const char *path)
+{
+    hal_linux_weights_path(path);
+    uint8_t *buf = hal_weights_buffer();
+    const int32_t len = hal_weights_load(buf, hal_weights_capacity());
+    plumb_weights_meta m;
+    if (len <= 0 || plumb_weights_validate(buf, (uint32_t)len, &m) != PLUMB_WEIGHTS_OK) return 0;
+    return m.version;
+}
+
+/* --save-weights: the app's ADALINE weights as an image, written atomically
+ * (the HAL's weights file). 0, or -1 after a message. */
+static int save_weights(plumb_app *app, const char *path, uint32_t version)
+{
+    static plumb_app_weights w;
+    if (plumb_app_weights_get(app, &w) != 0) return -1;
+    plumb_weights_meta m;
+    memset(&m, 0, sizeof m);
+    m.variant = (uint8_t)w.id;
+    m.cfg = w.cfg;
+    m.lsb_rad = w.lsb_rad;
+    memcpy(m.shift, w.shift, sizeof m.shift);
+    int trained = 0;
+    (void)plumb_app_adaline_info(app, &m.updates, &trained);
+    m.trained = (uint8_t)(trained != 0);
+    m.version = version;
+    hal_linux_weights_path(path);
+    uint8_t *buf = hal_weights_buffer();
+    uint32_t len = 0;
+    const int r = plumb_weights_encode(&m, &w.w, buf, hal_weights_capacity(), &len);
+    if (r != PLUMB_WEIGHTS_OK) {
+        fprintf(stderr, "plumb-hostsim offline: --save-weights %s: %s\n", path,
+                plumb_weights_result_str(r));
+        return -1;
+    }
+    if (hal_weights_save_start(buf, len) != 0 || hal_weights_poll() != 0) {
+        fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    fprintf(stderr, "plumb-hostsim offline: weights written to %s: version %u, crc 0x%08X, %s "
+                    "(%u NLMS updates)\n",
+            path, m.version, m.crc, m.trained ? "trained" : "stopping rule not met", m.updates);
+    return 0;
+}
+
 int hostsim_offline(int argc, char **argv)
 {
-    enum { O_INPUT = 256, O_OUTPUT, O_STATS, O_HELP, O_RATE };
+    enum { O_INPUT = 256, O_OUTPUT, O_STATS, O_HELP, O_RATE, O_WEIGHTS, O_SAVE_WEIGHTS, O_TEACHER };
     static const struct option opts[] = {
         {"input", required_argument, 0, O_INPUT}, {"output", required_argument, 0, O_OUTPUT},
         {"stats", no_argument, 0, O_STATS},       {"help", no_argument, 0, O_HELP},
-        {"rate-hz", required_argument, 0, O_RATE}, EST_LONG_OPTIONS};
-    const char *input = NULL, *output = NULL;
+        {"rate-hz", required_argument, 0, O_RATE}, {"weights", required_argument, 0, O_WEIGHTS},
+        {"save-weights", required_argument, 0, O_SAVE_WEIGHTS},
+        {"teacher", required_argument, 0, O_TEACHER}, EST_LONG_OPTIONS};
+    const char *input = NULL, *output = NULL, *wfile = NULL, *save_wfile = NULL;
     double rate = NAN;
-    int stats = 0;
+    int stats = 0, teacher = 0;
     est_opts eo;
     est_opts_init(&eo);
 
@@ -139,6 +245,13 @@ int hostsim_offline(int argc, char **argv)
         case O_INPUT: input = optarg; break;
         case O_OUTPUT: output = optarg; break;
         case O_STATS: stats = 1; break;
+        case O_WEIGHTS: wfile = optarg; break;
+        case O_SAVE_WEIGHTS: save_wfile = optarg; break;
+        case O_TEACHER:
+            if (strcmp(optarg, "ekf") != 0)
+                return usage_error("--teacher must be ekf, not '%s'", optarg);
+            teacher = 1;
+            break;
         case O_RATE: {
             char *end;
             rate = strtod(optarg, &end);
@@ -159,6 +272,10 @@ int hostsim_offline(int argc, char **argv)
     if (est_opts_check(&eo, "offline", &id) != 0) return EXIT_USAGE;
     const int train = eo.train;
     const double lsb = eo.lsb;
+    if (wfile && !plumb_estimator_is_adaline(id))
+        return usage_error("%s", "--weights applies to --estimator adaline or adaline-q31 only");
+    if (save_wfile && !train) return usage_error("%s", "--save-weights needs --train");
+    if (teacher && !train) return usage_error("%s", "--teacher needs --train");
 
     recording rec;
     char err[512];
@@ -186,6 +303,7 @@ int hostsim_offline(int argc, char **argv)
     plumb_params params;
     est_opts_params(&eo, id, &params);
     plumb_app_config cfg;
+    memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
     plumb_params_to_config(&params, dt, rec.t[0], &cfg);
     est_opts_extras(&eo, &cfg);
     const uint32_t k = cfg.lsq.window;
@@ -199,7 +317,15 @@ int hostsim_offline(int argc, char **argv)
         recording_free(&rec);
         return EXIT_USAGE;
     }
-    if (train) (void)plumb_app_train(&app, 1);
+    plumb_weights_meta loaded;
+    memset(&loaded, 0, sizeof loaded);
+    if (wfile && load_weights(&app, wfile, &loaded) != 0) {
+        recording_free(&rec);
+        return EXIT_INPUT;
+    }
+    /* mode 0: every target from the truth columns; 1: alpha_r from them, the
+     * oscillation from the companion ekf */
+    if (train) (void)plumb_app_train_start(&app, teacher);
 
     plumb_record *out = malloc(rec.n * sizeof *out);
     if (out == NULL) {
@@ -220,6 +346,9 @@ int hostsim_offline(int argc, char **argv)
         }
         if (train) (void)plumb_app_set_target(&app, &rec.truth[3 * i], (uint32_t)i);
         plumb_app_process(&app, &s); /* the per-sample function, as every source calls it */
+        /* the app's main-loop work (retuning), after every sample as the
+         * lock-step simulator's node does, so both give the same estimates */
+        (void)plumb_app_poll(&app, UINT32_MAX);
         if (plumb_app_pop(&app, &out[i]) != 0) {
             /* Cannot happen offline: one fresh sample per call. */
             fprintf(stderr, "plumb-hostsim offline: internal error: no estimate for row %zu\n", i);
@@ -233,7 +362,12 @@ int hostsim_offline(int argc, char **argv)
         fprintf(stderr, "plumb-hostsim offline: warning: %zu samples saturated the 24-bit ADC "
                         "range at --lsb-rad %g\n", saturated, lsb);
     const double t_w0 = now_s();
-    const int wrc = write_output(output, &rec, out, plumb_estimator_is_fixed(id));
+    int wrc = write_output(output, &rec, out, plumb_estimator_is_fixed(id));
+    if (wrc == 0 && save_wfile) {
+        uint32_t v = image_version(save_wfile);
+        if (loaded.version > v) v = loaded.version;
+        wrc = save_weights(&app, save_wfile, v + 1u == 0u ? 1u : v + 1u);
+    }
     const double t_write = now_s() - t_w0;
     if (stats) {
         fprintf(stderr,

@@ -30,13 +30,14 @@
 #include "hostsim.h"
 #include "options.h"
 #include "plumb/node.h"
+#include "plumb/weights.h"
 
 #define usage_error(...) hostsim_usage_error("run", __VA_ARGS__)
 
 static const char run_usage[] =
     "usage: plumb-hostsim run --can IFACE --estimator E --omega-hz F --sigma S\n"
     "           [--node N] [--lockstep | --rate-hz R] [--duration-s T]\n"
-    "           [--config-file FILE] [--no-rt]\n"
+    "           [--config-file FILE] [--weights FILE] [--no-rt]\n"
     "           [--gpio-chip C [--gpio-isr-line L] [--gpio-led-line L] [--gpio-drdy-line D]]\n"
     "           [estimator options]\n"
     "\n"
@@ -53,6 +54,12 @@ static const char run_usage[] =
     "  --duration-s T      stop after T seconds (default: until SIGINT/SIGTERM)\n"
     "  --config-file FILE  where SAVE_CONFIG / LOAD_CONFIG keep the parameters\n"
     "                      (default: none, those commands answer STORAGE_ERROR)\n"
+    "  --weights FILE      where SAVE_WEIGHTS keeps the trained ADALINE weights and\n"
+    "                      LOAD_WEIGHTS reads them (a weights image, written\n"
+    "                      atomically); at start they are loaded when --estimator is\n"
+    "                      the ADALINE of their design (STATUS weights_state\n"
+    "                      'loaded'; else 'mismatch' or 'corrupt', the least-squares\n"
+    "                      start). Default: none (SAVE_WEIGHTS answers STORAGE_ERROR)\n"
     "  --no-rt             do not try SCHED_FIFO and mlockall for the timer\n"
     "  --train             start ADALINE training at once (targets: TRAINING_TARGET)\n"
     "  --gpio-chip C       GPIO chip (name, path, label or number) for the lines below\n"
@@ -226,10 +233,30 @@ static void print_stats(const char *mode, const timer_ctx *t, double secs)
                 t->late_max_us, late_p99(t), h.isr_max / 1e3, h.isr_load_x100 / 100.0);
 }
 
+/* What the boot load did with --weights FILE, in one line. */
+static void print_boot_weights(const char *path, const plumb_node_weights *w)
+{
+    const int r = w->boot_result;
+    if (r == PLUMB_WEIGHTS_OK && w->state == PLUMB_WSTATE_LOADED)
+        fprintf(stderr, "plumb-hostsim run: weights %s loaded: version %u, crc 0x%08X%s\n", path,
+                w->version, w->crc, w->trained ? ", trained" : "");
+    else if (r == PLUMB_NODE_BOOT_NONE)
+        fprintf(stderr, "plumb-hostsim run: weights %s: none stored yet (SAVE_WEIGHTS writes "
+                        "it)\n", path);
+    else if (r == PLUMB_NODE_BOOT_NOT_ADALINE)
+        fprintf(stderr, "plumb-hostsim run: weights %s: not loaded (the estimator is not an "
+                        "ADALINE)\n", path);
+    else if (r == PLUMB_NODE_BOOT_REFUSED)
+        fprintf(stderr, "plumb-hostsim run: weights %s: refused by the estimator\n", path);
+    else
+        fprintf(stderr, "plumb-hostsim run: weights %s refused: %s; the least-squares start\n",
+                path, plumb_weights_result_str(r));
+}
+
 int hostsim_run(int argc, char **argv)
 {
     enum { O_CAN = 256, O_NODE, O_LOCK, O_RATE, O_DUR, O_CFG, O_NORT, O_HELP, O_GCHIP, O_GBUSY,
-           O_GLED, O_GDRDY };
+           O_GLED, O_GDRDY, O_WEIGHTS };
     static const struct option opts[] = {
         {"can", required_argument, 0, O_CAN},        {"node", required_argument, 0, O_NODE},
         {"lockstep", no_argument, 0, O_LOCK},        {"rate-hz", required_argument, 0, O_RATE},
@@ -237,9 +264,9 @@ int hostsim_run(int argc, char **argv)
         {"no-rt", no_argument, 0, O_NORT},           {"help", no_argument, 0, O_HELP},
         {"gpio-chip", required_argument, 0, O_GCHIP}, {"gpio-isr-line", required_argument, 0, O_GBUSY},
         {"gpio-led-line", required_argument, 0, O_GLED}, {"gpio-drdy-line", required_argument, 0, O_GDRDY},
-        EST_LONG_OPTIONS};
+        {"weights", required_argument, 0, O_WEIGHTS}, EST_LONG_OPTIONS};
     const char *gchip = NULL, *gbusy = NULL, *gled = NULL, *gdrdy = NULL;
-    const char *iface = NULL, *cfgfile = NULL;
+    const char *iface = NULL, *cfgfile = NULL, *wfile = NULL;
     double node_d = 0, rate = 1000.0, duration = INFINITY;
     int lockstep = 0, rt = 1;
     est_opts eo;
@@ -264,6 +291,7 @@ int hostsim_run(int argc, char **argv)
                 return usage_error("--duration-s must be > 0, not '%s'", optarg);
             break;
         case O_CFG: cfgfile = optarg; break;
+        case O_WEIGHTS: wfile = optarg; break;
         case O_NORT: rt = 0; break;
         case O_GCHIP: gchip = optarg; break;
         case O_GBUSY: gbusy = optarg; break;
@@ -293,6 +321,7 @@ int hostsim_run(int argc, char **argv)
     const uint32_t nd = (uint32_t)node_d;
     const double dt = 1.0 / rate;
     hal_linux_config_path(cfgfile);
+    hal_linux_weights_path(wfile); /* read by plumb_node_init (the boot load) */
     hal_linux_set_period(dt);
     hal_linux_sensor_lockstep(lockstep);
     /* open the bus first: a missing interface is the likeliest error */
@@ -318,7 +347,8 @@ int hostsim_run(int argc, char **argv)
                         "Try 'plumb-hostsim run --help'.\n", plumb_status_str(st));
         return 2;
     }
-    if (eo.train) (void)plumb_app_train(&app, 1);
+    if (wfile) print_boot_weights(wfile, &node.weights);
+    if (eo.train) (void)plumb_app_train_start(&app, 0);
     node.design_budget = UINT32_MAX; /* a host designs in microseconds: answer at once */
     hal_sensor_set_handler(plumb_app_sample_handler, &app);
 

@@ -14,6 +14,8 @@
  * Rows: kf (covariance updating, from the start), kf+steady (after the
  * gains reached their fixed point), lsq, adaline (frozen), adaline+train,
  * ekf (after K + 8 samples: the acquisition, then its block-end step tests),
+ * ekf+step (once the detector is armed; a step of 100 sigma_0 at the 64th
+ * timed call: the detection, placing and restart are timed),
  * and the q31 of each, at K = 64, 256, 512 and PLUMB_MAX_WINDOW (when
  * larger; the Kalman filters have no window: K only moves where the timed
  * calls start). Each row is one entry of `kinds` (its instance's init, its
@@ -151,6 +153,22 @@ static void call_adaq(void *c, uint32_t i)
 }
 static void call_ekf(void *c, uint32_t i) { (void)c; plumb_ekf_f32_step(&u.ekf, bench_angle(offset + i), &est); }
 static void call_ekfq(void *c, uint32_t i) { (void)c; plumb_ekf_q31_step(&u.ekfq, bench_code(offset + i), &estq); }
+/* +step: a step of alpha_r of 1e-3 rad (100 sigma_0) at the 64th timed call
+ * (offset > 0: not during the warm-up), so the timed calls include the
+ * block end, the window tests, the placing and the restart (ekf.h) */
+#define STEP_AT 64u
+static void call_ekf_step(void *c, uint32_t i)
+{
+    (void)c;
+    const float a = bench_angle(offset + i) + (offset > 0u && i >= STEP_AT ? 1e-3f : 0.0f);
+    plumb_ekf_f32_step(&u.ekf, a, &est);
+}
+static void call_ekfq_step(void *c, uint32_t i)
+{
+    (void)c;
+    const int32_t z = bench_code(offset + i) + (offset > 0u && i >= STEP_AT ? 100000 : 0);
+    plumb_ekf_q31_step(&u.ekfq, z, &estq);
+}
 
 static plumb_model_config model(void)
 {
@@ -193,6 +211,14 @@ static plumb_status init_ekfq(uint32_t k) { (void)k; const plumb_ekf_config c = 
 /* the Kalman gains reached their fixed point (kf.h) */
 static int steady_kf(void) { return (int)(u.kf.steady >> 31); }
 static int steady_kfq(void) { return (int)(u.kfq.steady >> 31); }
+/* the step detector is armed and idle (ekf.h): acquired, arming blocks
+ * done, a block stored, no test pending */
+static int armed(const plumb_ekf_core *c)
+{
+    return c->acquired && c->arm == 0u && c->nblocks >= 1u && !c->stored && !c->test_n;
+}
+static int armed_ekf(void) { return armed(&u.ekf.c); }
+static int armed_ekfq(void) { return armed(&u.ekfq.c); }
 static void train_ada(void) { plumb_adaline_f32_train_start(&u.ada); }
 static void train_adaq(void) { plumb_adaline_q31_train_start(&u.adaq); }
 
@@ -215,6 +241,7 @@ static const row_kind kinds[] = {
     {"adaline", PLUMB_COST_ADALINE, init_ada, call_ada, AFTER_WINDOW, NULL, NULL},
     {"adaline+train", PLUMB_COST_ADALINE, init_ada, call_ada, AFTER_WINDOW, NULL, train_ada},
     {"ekf", PLUMB_COST_EKF, init_ekf, call_ekf, AFTER_WINDOW, NULL, NULL},
+    {"ekf+step", PLUMB_COST_EKF, init_ekf, call_ekf_step, FROM_START, armed_ekf, NULL},
     {"kf-q31", PLUMB_COST_KF_Q31, init_kfq, call_kfq, FROM_START, NULL, NULL},
     {"kf-q31+steady", PLUMB_COST_KF_Q31, init_kfq, call_kfq, FROM_START, steady_kfq, NULL},
     {"lsq-q31", PLUMB_COST_LSQ_Q31, init_lsqq, call_lsqq, AFTER_WINDOW, NULL, NULL},
@@ -222,6 +249,7 @@ static const row_kind kinds[] = {
     {"adaline-q31+train", PLUMB_COST_ADALINE_Q31, init_adaq, call_adaq, AFTER_WINDOW, NULL,
      train_adaq},
     {"ekf-q31", PLUMB_COST_EKF_Q31, init_ekfq, call_ekfq, AFTER_WINDOW, NULL, NULL},
+    {"ekf-q31+step", PLUMB_COST_EKF_Q31, init_ekfq, call_ekfq_step, FROM_START, armed_ekfq, NULL},
 };
 
 /* Set up u for a row; returns the call, or NULL when the row cannot run. */

@@ -66,6 +66,29 @@ check rate-mismatch 3 "does not match --rate-hz 500" -- "$bin" "${run[@]}" --est
 check bad-rate 2 "rate-hz must be a positive number" -- "$bin" "${run[@]}" --estimator lsq --rate-hz x
 check hint 2 "Try 'plumb-hostsim offline --help'" -- "$bin" "${run[@]}" --estimator pid
 
+# Trained weights: --train --save-weights writes an image (atomically), --weights
+# starts from it; refused for another design or a damaged file; run --help lists it
+w=(offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5 --estimator adaline --window 100 --rate-hz 1000)
+check save-weights 0 "weights written to w.bin: version 1, crc 0x[0-9A-F]{8}" -- "$bin" "${w[@]}" --train --save-weights w.bin
+[ "$(stat -c %s w.bin 2>/dev/null)" = $((112 + 12 * 100 + 4)) ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL w.bin size"; }
+[ ! -e w.bin.tmp ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL temporary weights file left"; }
+check load-weights 0 "" -- "$bin" "${w[@]}" --weights w.bin
+check save-again 0 "version 2," -- "$bin" "${w[@]}" --weights w.bin --train --save-weights w2.bin
+check save-over 0 "version 2," -- "$bin" "${w[@]}" --train --save-weights w.bin
+check weights-other-window 3 "--weights w.bin: refused: made for another design" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5 --estimator adaline --window 120 --rate-hz 1000 --weights w.bin
+check weights-other-variant 3 "made for another design" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5 --estimator adaline-q31 --window 100 --rate-hz 1000 --lsb-rad 1e-8 --weights w.bin
+cp w.bin bad.bin; printf 'X' | dd of=bad.bin bs=1 seek=200 conv=notrunc 2>/dev/null
+check weights-corrupt 3 "refused: corrupted \\(CRC mismatch\\)" -- "$bin" "${w[@]}" --weights bad.bin
+check weights-missing 3 "--weights nope.bin: No such file" -- "$bin" "${w[@]}" --weights nope.bin
+check weights-needs-adaline 2 "--weights applies to --estimator adaline" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5 --estimator lsq --weights w.bin
+check save-needs-train 2 "--save-weights needs --train" -- "$bin" "${w[@]}" --save-weights w3.bin
+check save-unwritable 4 "cannot write /nonexistent/dir/w.bin" -- "$bin" "${w[@]}" --train --save-weights /nonexistent/dir/w.bin
+check q31-save-weights 0 "version 1" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5 --estimator adaline-q31 --window 100 --rate-hz 1000 --lsb-rad 1e-8 --train --save-weights wq.bin
+check q31-load-weights 0 "" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5 --estimator adaline-q31 --window 100 --rate-hz 1000 --lsb-rad 1e-8 --weights wq.bin
+check q31-other-lsb 3 "made for another design" -- "$bin" offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5 --estimator adaline-q31 --window 100 --rate-hz 1000 --lsb-rad 2e-8 --weights wq.bin
+check help-weights 0 "--save-weights FILE" -- "$bin" offline --help
+check run-help-weights 0 "--weights FILE" -- "$bin" run --help
+
 # Bad input files: exit 3 with FILE:LINE, and no output file left behind.
 rm -f est.csv
 # data row 298 (file line 300) is 0.5 ms late

@@ -94,6 +94,8 @@ struct RefEkf {
     double done_e = 0.0, done_y = 0.0, best = 1.0;
     bool pend_store = false;
     uint32_t test_n = 0, win = 0, loc_k = 0;
+    bool apply = false;
+    double rs_mean = 0.0, rs_m = 1.0;
     // last sample
     double nu = 0.0, S = 0.0, ac = 0.0, as = 0.0;
     uint32_t flags = 0;
@@ -117,6 +119,7 @@ struct RefEkf {
         cur_e = cur_y = 0.0;
         in_block = nblocks = 0;
         pend_store = false;
+        apply = false;
         test_n = loc_k = 0;
     }
     // x0, P0 with w held at w0 for the warm-up
@@ -202,8 +205,12 @@ struct RefEkf {
                 }
             }
             if (settled) {
-                P(0, 0) = c.p0[0];
-                for (int j = 1; j < 4; j++) P(0, j) = P(j, 0) = 0.0;
+                // re-open only when w moved from w0 enough to have leaked
+                const double dw = x(3) - w0;
+                if (dw * dw * (x(1) * x(1) + x(2) * x(2)) > 9.0 * reopen_var) {
+                    P(0, 0) = c.p0[0];
+                    for (int j = 1; j < 4; j++) P(0, j) = P(j, 0) = 0.0;
+                }
                 acquired = true;
                 since = 0;
                 arm = 4;
@@ -218,7 +225,8 @@ struct RefEkf {
 
     // The detector with the firmware's timing (ekf.h): a block end hands
     // the block over, the next sample stores it, then one window test per
-    // sample, then two candidate change points per sample, then the restart
+    // sample, then one candidate change point per sample, then the restart
+    // in two samples (its mean, then its application)
     // (its mean includes the partial block since the block end).
     void detector(double e, double y) {
         cur_e += e;
@@ -259,9 +267,17 @@ struct RefEkf {
             }
             return;
         }
+        if (apply) { // the restart's second unit: applied
+            apply = false;
+            x(0) = rs_mean;
+            steps++;
+            flags |= PLUMB_EST_STEP;
+            since = 0;
+            last_change = static_cast<int64_t>(n) - static_cast<int64_t>(rs_m);
+            return;
+        }
         if (!loc_k) return;
-        loc_k += 2;
-        if (loc_k <= win) return; // two candidates per sample
+        if (loc_k <= win) { loc_k++; return; } // one candidate per sample
         loc_k = 0;
         // split: the boundary inside the window maximising sum_after^2 / n_after
         double bestc = -1.0, se = 0.0, sy = 0.0, sy_best = 0.0;
@@ -272,14 +288,12 @@ struct RefEkf {
             const double crit = se * se / (j + 1);
             if (crit > bestc) { bestc = crit; nb = j + 1; sy_best = sy; }
         }
-        const double m = static_cast<double>(nb) * B + in_block;
-        x(0) = (sy_best + cur_y) / m;
-        P(0, 0) = L / m;
+        // the mean (this partial block included); alpha_r set by the next sample
+        rs_m = static_cast<double>(nb) * B + in_block;
+        rs_mean = (sy_best + cur_y) / rs_m;
+        P(0, 0) = L / rs_m; // the variance now, alpha_r with the next sample
         for (int j = 1; j < 4; j++) P(0, j) = P(j, 0) = 0.0;
-        steps++;
-        flags |= PLUMB_EST_STEP;
-        since = 0;
-        last_change = static_cast<int64_t>(n) + 1 - static_cast<int64_t>(m);
+        apply = true;
         nblocks = 0;
         in_block = 0;
         cur_e = cur_y = 0.0;

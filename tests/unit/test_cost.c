@@ -107,12 +107,40 @@ static void refuses_what_does_not_fit(void **st)
     assert_false(plumb_cost_fits(PLUMB_COST_ADALINE, UINT32_MAX, 1, UINT32_MAX, 1));
 }
 
+/* The companion ekf adds the ekf's step bound and the app's glue to the
+ * whole ISR of whatever runs beside it (cost.h's figures at 4 kHz). */
+static void companion_adds_the_ekf_bound(void **st)
+{
+    (void)st;
+    const uint32_t comp = plumb_cost_companion_cycles();
+    assert_int_equal(comp, plumb_cost_step_cycles(PLUMB_COST_EKF, 0, 0) +
+                               PLUMB_COST_COMPANION_GLUE_CYCLES);
+    assert_int_equal(comp, 1680u + 150u);
+    for (size_t i = 0; i < NALL; i++)
+        for (int t = 0; t < 2; t++) {
+            assert_int_equal(plumb_cost_isr_cycles_with(all[i], 512, t, 0),
+                             plumb_cost_isr_cycles(all[i], 512, t));
+            assert_int_equal(plumb_cost_isr_cycles_with(all[i], 512, t, 1),
+                             plumb_cost_isr_cycles(all[i], 512, t) + comp);
+        }
+    assert_true(plumb_cost_fits_with(PLUMB_COST_ADALINE, 358, 1, 1, SYSCLK, 4000));
+    assert_false(plumb_cost_fits_with(PLUMB_COST_ADALINE, 359, 1, 1, SYSCLK, 4000));
+    assert_true(plumb_cost_fits_with(PLUMB_COST_ADALINE_Q31, 341, 1, 1, SYSCLK, 4000));
+    assert_false(plumb_cost_fits_with(PLUMB_COST_ADALINE_Q31, 342, 1, 1, SYSCLK, 4000));
+    assert_true(plumb_cost_fits_with(PLUMB_COST_LSQ, 824, 0, 1, SYSCLK, 4000));
+    assert_false(plumb_cost_fits_with(PLUMB_COST_LSQ, 825, 0, 1, SYSCLK, 4000));
+    assert_true(plumb_cost_fits(PLUMB_COST_LSQ, 825, 0, SYSCLK, 4000)); /* without it */
+    assert_int_equal(plumb_cost_isr_cycles_with((plumb_cost_est)PLUMB_COST_EST_COUNT, 64, 0, 1), 0);
+    assert_false(plumb_cost_fits_with(PLUMB_COST_KF, 64, 0, 1, SYSCLK, 0));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(monotonic_in_k),
         cmocka_unit_test(documented_bounds_at_k512),
         cmocka_unit_test(refuses_what_does_not_fit),
+        cmocka_unit_test(companion_adds_the_ekf_bound),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -9,6 +9,7 @@
 #include "plumb/cost.h"
 #include "plumb/gen/plumb_can.h"
 #include "plumb/node.h"
+#include "plumb/weights.h"
 
 static plumb_app app;
 static plumb_node node;
@@ -26,6 +27,7 @@ static int setup(void **st)
     plumb_params_default(&p);
     p.v[PLUMB_P_OMEGA_HZ] = 2.0;
     hal_linux_config_path(NULL);
+    hal_linux_weights_path(NULL);
     drain();
     assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
     hal_sensor_set_handler(plumb_app_sample_handler, &app);
@@ -193,12 +195,19 @@ static void save_and_load_config(void **st)
     assert_int_equal(cmd(24, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 200.0f).result, PLUMB_RESULT_OK);
     assert_int_equal(cmd(25, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
     assert_int_equal(app.cfg.lsq.window, 300);
+    plumb_params sp; /* what the board starts from */
+    plumb_params_default(&sp);
+    assert_int_equal(plumb_node_stored_params(&sp), 0);
+    assert_true(sp.v[PLUMB_P_WINDOW] == 300.0);
     FILE *f = fopen(path, "r+b"); /* corrupt it: refused, nothing changes */
     assert_non_null(f);
     fputc('X', f);
     fclose(f);
     assert_int_equal(cmd(26, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
     assert_int_equal(app.cfg.lsq.window, 300);
+    plumb_params_default(&sp);
+    assert_int_equal(plumb_node_stored_params(&sp), -1); /* damaged: *p unchanged */
+    assert_true(sp.v[PLUMB_P_WINDOW] == 0.0);
     unlink(path);
     hal_linux_config_path(NULL);
 }
@@ -230,7 +239,7 @@ static void telemetry_divider_and_status_pages(void **st)
     assert_int_equal(infos, 3);
     /* a sample period without a sample raises stale_sample on the next page 0 */
     hal_linux_sensor_tick();
-    /* status pages 0..13 in turn, then again 0 */
+    /* status pages 0..19 in turn, then again 0 */
     for (unsigned page = 0; page <= PLUMB_NODE_STATUS_PAGES; page++) {
         node.next_status_ms = 0;
         plumb_node_poll(&node, 5000u + page);
@@ -358,7 +367,8 @@ static void status_pages_carry_the_ekf(void **st)
     s = status_page(2000u);
     assert_true(s.ekf_w_hz == (float)((double)h.w / TWO_PI));
     assert_int_equal(s.ekf_divergences, h.divergences);
-    s = status_page(2000u); /* page 0 */
+    while (node.status_page != 0) (void)status_page(2000u); /* 14..19: training, weights */
+    s = status_page(2000u);
     assert_int_equal(s.page, 0);
     assert_int_equal(s.estimator, PLUMB_ESTIMATOR_EKF);
     assert_int_equal(s.diverged, 0);
@@ -522,6 +532,398 @@ static void too_costly_is_refused(void **st)
     node.cpu_hz = 0;
 }
 
+/* ---- calibration: training modes, weights save / load, boot load -------- */
+
+/* One sample with its training target: `comps` 3 (all three components,
+ * mode 0) or 1 (alpha_r alone, mode 1), then the sample (lock-step). */
+static void train_sample(uint32_t i, int comps)
+{
+    const double t = i * 1e-3, ar = 1e-3;
+    const float tv[3] = {(float)ar, 0.0f, 0.0f};
+    for (int comp = 0; comp < comps; comp++) {
+        const struct plumb_can_training_target_t tt = {.component = (uint8_t)comp,
+                                                       .seq = (uint16_t)i, .value = tv[comp]};
+        plumb_can_frame in = {.id = PLUMB_ID_TRAINING_TARGET + 3}, out;
+        in.dlc = (uint8_t)plumb_can_training_target_pack(in.data, &tt, 8);
+        assert_int_equal(plumb_node_on_frame(&node, &in, &out), 0);
+    }
+    /* the instrument at 2.1 Hz against the 2 Hz model: training has work */
+    const hal_sample s = {.angle_rad = (float)(ar + 2e-4 * sin(TWO_PI * 2.1 * t)), .seq = i};
+    hal_linux_sensor_deliver(&s);
+    node.next_status_ms = node.next_heartbeat_ms = 0x7FFFFFFFu;
+    plumb_node_poll(&node, 0);
+    drain();
+}
+
+static const float *adaline_w(void) { return app.active->est.adaline.w; }
+
+static int have_tmp_weights;
+static char wpath[64];
+
+static void use_weights_file(void)
+{
+    snprintf(wpath, sizeof wpath, "/tmp/plumb-test-weights-%ld.bin", (long)getpid());
+    unlink(wpath);
+    hal_linux_weights_path(wpath);
+    have_tmp_weights = 1;
+}
+
+static void drop_weights_file(void)
+{
+    if (have_tmp_weights) unlink(wpath);
+    hal_linux_weights_path(NULL);
+    have_tmp_weights = 0;
+}
+
+/* The weights STATUS pages 18, 19 (and 14..17: training), decoded. */
+static void weights_status(uint8_t *state, uint32_t *version, uint32_t *crc)
+{
+    drain();
+    while (node.status_page != 18) (void)status_page(1000u);
+    struct plumb_can_status_t s = status_page(1000u);
+    assert_int_equal(s.page, 18);
+    *state = s.weights_state;
+    *version = s.weights_version;
+    s = status_page(1000u);
+    assert_int_equal(s.page, 19);
+    *crc = s.weights_crc;
+}
+
+/* The image in the weights file: its length, its header in *m. */
+static uint32_t file_image(plumb_weights_meta *m, float *w)
+{
+    static uint8_t img[PLUMB_WEIGHTS_MAX_BYTES + 1];
+    FILE *f = fopen(wpath, "rb");
+    assert_non_null(f);
+    const size_t n = fread(img, 1, sizeof img, f);
+    fclose(f);
+    assert_int_equal(plumb_weights_decode(img, (uint32_t)n, NULL, m, w, 3u * PLUMB_MAX_WINDOW),
+                     PLUMB_WEIGHTS_OK);
+    return (uint32_t)n;
+}
+
+/* TRAIN_START's value is the mode (0 bus, 1 ekf teacher, else
+ * OUT_OF_RANGE); TRAIN_STOP and TRAIN_ABORT; refusals change nothing. */
+static void train_modes_stop_and_abort(void **st)
+{
+    (void)st;
+    /* lsq: every training command refused */
+    assert_int_equal(cmd(80, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(81, PLUMB_OP_TRAIN_START, 0, 1.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(82, PLUMB_OP_TRAIN_START, 0, 2.0f).result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_int_equal(cmd(83, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(84, PLUMB_OP_TRAIN_ABORT, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(85, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    /* an ADALINE never started: abort has nothing to go back to */
+    static float w0[3u * PLUMB_MAX_WINDOW];
+    const uint32_t k = app.cfg.adaline.window;
+    memcpy(w0, adaline_w(), 3u * k * sizeof(float));
+    assert_int_equal(cmd(86, PLUMB_OP_TRAIN_ABORT, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    /* another mode: refused, nothing changed */
+    const float bad[] = {2.0f, -1.0f, 0.5f, NAN, INFINITY, 255.0f};
+    for (unsigned i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        assert_int_equal(cmd(87, PLUMB_OP_TRAIN_START, 0, bad[i]).result, PLUMB_RESULT_OUT_OF_RANGE);
+        assert_false(plumb_app_training(&app));
+    }
+    uint8_t ws;
+    uint32_t wv, wc;
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_NONE);
+    assert_int_equal(wv, 0);
+    assert_int_equal(wc, 0);
+    /* mode 1 (the ekf teacher): alpha_r alone is a target */
+    assert_int_equal(cmd(88, PLUMB_OP_TRAIN_START, 0, 1.0f).result, PLUMB_RESULT_OK);
+    assert_true(plumb_app_training(&app));
+    const uint32_t used0 = app.cnt.targets_used, miss0 = app.cnt.teacher_missing;
+    for (uint32_t i = 0; i < 50; i++) train_sample(i, 1);
+    /* every target taken; the teacher is not valid yet (its first period):
+     * counted, not trained on */
+    assert_int_equal(app.cnt.targets_used - used0, 50);
+    assert_int_equal(app.cnt.teacher_missing - miss0, 50);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    assert_int_equal(wv, 0); /* trained from the least-squares design */
+    /* training progress pages */
+    while (node.status_page != 14) (void)status_page(1000u);
+    plumb_app_train_progress tp;
+    assert_int_equal(plumb_app_train_progress_get(&app, &tp), 0);
+    struct plumb_can_status_t s = status_page(1000u);
+    assert_int_equal(s.train_updates, tp.updates);
+    assert_int_equal(s.train_within, tp.within);
+    s = status_page(1000u);
+    assert_int_equal(s.page, 15);
+    assert_int_equal(s.train_no_teacher, tp.teacher_missing);
+    assert_true(s.train_no_teacher > 0);
+    s = status_page(1000u);
+    assert_int_equal(s.train_state, PLUMB_APP_TRAIN_RUNNING);
+    /* mode 0 again (a restart), all three components */
+    assert_int_equal(cmd(89, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 50; i < 700; i++) train_sample(i, 3);
+    assert_true(app.active->est.adaline.updates > 0);
+    assert_true(memcmp(w0, adaline_w(), 3u * k * sizeof(float)) != 0);
+    /* abort: the weights from before the (last) start, frozen */
+    assert_int_equal(cmd(90, PLUMB_OP_TRAIN_ABORT, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_false(plumb_app_training(&app));
+    assert_memory_equal(w0, adaline_w(), 3u * k * sizeof(float));
+    assert_int_equal(plumb_app_train_progress_get(&app, &tp), 0);
+    assert_int_equal(tp.state, PLUMB_APP_TRAIN_ABORTED);
+    weights_status(&ws, &wv, &wc);
+    /* what was known at that start: a restart of training, "trained" */
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    /* stop keeps the trained weights */
+    assert_int_equal(cmd(91, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 700; i < 800; i++) train_sample(i, 3);
+    assert_int_equal(cmd(92, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_false(plumb_app_training(&app));
+    assert_true(memcmp(w0, adaline_w(), 3u * k * sizeof(float)) != 0);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    /* not an ADALINE any more: no weights reported, progress pages empty */
+    assert_int_equal(cmd(93, PLUMB_OP_SELECT_ESTIMATOR, 0, 1.0f).result, PLUMB_RESULT_OK);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_NONE);
+    while (node.status_page != 14) (void)status_page(1000u);
+    s = status_page(1000u);
+    assert_int_equal(s.train_updates, 0);
+    s = status_page(1000u);
+    assert_true(isnan(s.train_err_r));
+    /* a fresh ADALINE: start, train, abort: the least-squares weights, state none */
+    assert_int_equal(cmd(94, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 400.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(95, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    memcpy(w0, adaline_w(), 3u * 400u * sizeof(float));
+    assert_int_equal(cmd(96, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 0; i < 600; i++) train_sample(i, 3);
+    assert_true(memcmp(w0, adaline_w(), 3u * 400u * sizeof(float)) != 0);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    assert_int_equal(cmd(97, PLUMB_OP_TRAIN_ABORT, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_memory_equal(w0, adaline_w(), 3u * 400u * sizeof(float));
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_NONE);
+}
+
+/* SAVE_WEIGHTS (a job; version + 1 every save) and LOAD_WEIGHTS, and their
+ * refusals, each of which changes nothing. */
+static void save_and_load_weights(void **st)
+{
+    (void)st;
+    static float w_saved[3u * PLUMB_MAX_WINDOW], w_file[3u * PLUMB_MAX_WINDOW];
+    /* lsq: refused */
+    assert_int_equal(cmd(100, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(101, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(102, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    const uint32_t k = app.cfg.adaline.window;
+    /* no weights store (no --weights): STORAGE_ERROR */
+    assert_int_equal(cmd(103, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    assert_int_equal(cmd(104, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    use_weights_file();
+    /* nothing stored yet */
+    assert_int_equal(cmd(105, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    /* train; refused while training */
+    assert_int_equal(cmd(106, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 0; i < 700; i++) train_sample(i, 3);
+    assert_int_equal(cmd(107, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(cmd(108, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(access(wpath, F_OK), -1);
+    assert_int_equal(cmd(109, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_OK);
+    /* save: answered when written; the value is the version */
+    struct plumb_can_response_t r = cmd(110, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 1.0f);
+    assert_true(last_polls >= 1u); /* deferred: a job */
+    memcpy(w_saved, adaline_w(), 3u * k * sizeof(float));
+    plumb_weights_meta m;
+    assert_int_equal(file_image(&m, w_file), plumb_weights_size(k));
+    assert_int_equal(m.version, 1);
+    assert_int_equal(m.variant, PLUMB_WEIGHTS_F32);
+    assert_int_equal(m.cfg.window, k);
+    assert_memory_equal(w_file, w_saved, 3u * k * sizeof(float));
+    uint8_t ws;
+    uint32_t wv, wc;
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_SAVED);
+    assert_int_equal(wv, 1);
+    assert_int_equal(wc, m.crc);
+    r = cmd(111, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 2.0f);
+    assert_int_equal(file_image(&m, w_file), plumb_weights_size(k));
+    assert_int_equal(m.version, 2);
+    const uint32_t crc2 = m.crc;
+    /* train on: the running weights differ from the stored ones; load them back */
+    assert_int_equal(cmd(112, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 700; i < 800; i++) train_sample(i, 3);
+    assert_int_equal(cmd(113, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_true(memcmp(w_saved, adaline_w(), 3u * k * sizeof(float)) != 0);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    assert_int_equal(wv, 2); /* trained from version 2 */
+    r = cmd(114, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 2.0f);
+    assert_memory_equal(w_saved, adaline_w(), 3u * k * sizeof(float));
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_LOADED);
+    assert_int_equal(wv, 2);
+    assert_int_equal(wc, crc2);
+    /* refusals change nothing: a corrupted image ... */
+    static float w_before[3u * PLUMB_MAX_WINDOW];
+    assert_int_equal(cmd(115, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 800; i < 850; i++) train_sample(i, 3);
+    assert_int_equal(cmd(116, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_OK);
+    memcpy(w_before, adaline_w(), 3u * k * sizeof(float));
+    FILE *f = fopen(wpath, "r+b");
+    assert_non_null(f);
+    fseek(f, 300, SEEK_SET);
+    fputc(0x5A, f);
+    fclose(f);
+    assert_int_equal(cmd(117, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    assert_memory_equal(w_before, adaline_w(), 3u * k * sizeof(float));
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    /* ... an image of another design (window 300) ... */
+    {
+        plumb_weights_meta o = m;
+        o.cfg.window = 300;
+        o.version = 9;
+        static uint8_t img[PLUMB_WEIGHTS_MAX_BYTES];
+        uint32_t len;
+        assert_int_equal(plumb_weights_encode(&o, w_saved, img, sizeof img, &len), PLUMB_WEIGHTS_OK);
+        f = fopen(wpath, "wb");
+        assert_non_null(f);
+        assert_int_equal(fwrite(img, 1, len, f), len);
+        fclose(f);
+    }
+    assert_int_equal(cmd(118, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_memory_equal(w_before, adaline_w(), 3u * k * sizeof(float));
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    /* ... a write that fails (its directory gone): STORAGE_ERROR, the state kept */
+    hal_linux_weights_path("/nonexistent-plumb-dir/w.bin");
+    assert_int_equal(cmd(119, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_TRAINED);
+    assert_int_equal(wv, 2);
+    /* ... and another job under way (a redesign): refused */
+    hal_linux_weights_path(wpath);
+    node.design_budget = 1;
+    const struct plumb_can_command_t c = {.cmd_seq = 120, .opcode = PLUMB_OP_SET_PARAM,
+                                          .index = PLUMB_P_WINDOW, .value = 480.0f};
+    plumb_can_frame in = {.id = PLUMB_ID_COMMAND + 3}, out;
+    in.dlc = (uint8_t)plumb_can_command_pack(in.data, &c, 8);
+    assert_int_equal(plumb_node_on_frame(&node, &in, &out), 0);
+    assert_int_equal(cmd(121, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_STORAGE_ERROR);
+    assert_int_equal(cmd(122, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    while (plumb_node_busy(&node)) plumb_node_poll(&node, 0);
+    drain();
+    node.design_budget = PLUMB_NODE_DESIGN_BUDGET;
+    /* the version goes on from the newest stored one the node took (2: the
+     * refused LOAD_WEIGHTS changed nothing, its counter neither) */
+    assert_int_equal(app.cfg.adaline.window, 480);
+    r = cmd(123, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 3.0f);
+    drop_weights_file();
+}
+
+/* At start: the stored image is loaded into an ADALINE of its design;
+ * another design (mismatch), a damaged image (corrupt) or none leave the
+ * least-squares start, reported in STATUS. */
+static void boot_load_match_mismatch_corrupt(void **st)
+{
+    (void)st;
+    static float w_saved[3u * PLUMB_MAX_WINDOW], w_lsq[3u * PLUMB_MAX_WINDOW];
+    use_weights_file();
+    assert_int_equal(cmd(130, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    const uint32_t k = app.cfg.adaline.window;
+    memcpy(w_lsq, adaline_w(), 3u * k * sizeof(float));
+    assert_int_equal(cmd(131, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    for (uint32_t i = 0; i < 700; i++) train_sample(i, 3);
+    assert_int_equal(cmd(132, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(133, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_OK);
+    memcpy(w_saved, adaline_w(), 3u * k * sizeof(float));
+    plumb_weights_meta m;
+    static float w_file[3u * PLUMB_MAX_WINDOW];
+    (void)file_image(&m, w_file);
+
+    plumb_params p;
+    plumb_params_default(&p);
+    p.v[PLUMB_P_OMEGA_HZ] = 2.0;
+    p.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_ADALINE;
+    /* the same design: loaded */
+    drain();
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(node.weights.boot_result, PLUMB_WEIGHTS_OK);
+    assert_memory_equal(w_saved, adaline_w(), 3u * k * sizeof(float));
+    uint8_t ws;
+    uint32_t wv, wc;
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_LOADED);
+    assert_int_equal(wv, 1);
+    assert_int_equal(wc, m.crc);
+    /* the next save is version 2 */
+    struct plumb_can_response_t r = cmd(134, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 2.0f);
+    (void)file_image(&m, w_file);
+    assert_int_equal(m.version, 2);
+    /* another design (window 400): mismatch, the least-squares start */
+    p.v[PLUMB_P_WINDOW] = 400.0;
+    drain();
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(node.weights.boot_result, PLUMB_WEIGHTS_E_DESIGN);
+    static plumb_adaline_f32 fresh;
+    assert_int_equal(plumb_adaline_f32_init(&fresh, &app.cfg.adaline), PLUMB_OK);
+    assert_memory_equal(fresh.w, adaline_w(), 3u * 400u * sizeof(float));
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_MISMATCH);
+    assert_int_equal(wv, 2);
+    assert_int_equal(wc, m.crc);
+    assert_int_equal(cmd(135, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    /* adaline-q31 with the float image: mismatch too */
+    p.v[PLUMB_P_WINDOW] = 0.0;
+    p.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_ADALINE_Q31;
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(node.weights.boot_result, PLUMB_WEIGHTS_E_DESIGN);
+    /* not an ADALINE: nothing loaded, the stored version still counts */
+    p.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_LSQ;
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(node.weights.boot_result, PLUMB_NODE_BOOT_NOT_ADALINE);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_NONE);
+    assert_int_equal(cmd(136, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    r = cmd(137, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f); /* on demand */
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 2.0f);
+    r = cmd(138, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f);
+    assert_true(r.result == PLUMB_RESULT_OK && r.value == 3.0f);
+    /* damaged: corrupt, the least-squares start */
+    FILE *f = fopen(wpath, "r+b");
+    assert_non_null(f);
+    fseek(f, 150, SEEK_SET);
+    fputc(0xA5, f);
+    fclose(f);
+    p.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_ADALINE;
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(node.weights.boot_result, PLUMB_WEIGHTS_E_CRC);
+    assert_memory_equal(w_lsq, adaline_w(), 3u * k * sizeof(float));
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_CORRUPT);
+    assert_int_equal(wv, 0);
+    assert_int_equal(wc, 0);
+    r = cmd(139, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f); /* a save repairs it */
+    assert_true(r.result == PLUMB_RESULT_OK && r.value == 1.0f);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_SAVED);
+    /* nothing stored */
+    unlink(wpath);
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(node.weights.boot_result, PLUMB_NODE_BOOT_NONE);
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_NONE);
+    drop_weights_file();
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -538,6 +940,9 @@ int main(void)
         cmocka_unit_test_setup(ekf_params_round_trip, setup),
         cmocka_unit_test(kf_default_memory_is_16_periods),
         cmocka_unit_test_setup(status_pages_carry_the_ekf, setup),
+        cmocka_unit_test_setup(train_modes_stop_and_abort, setup),
+        cmocka_unit_test_setup(save_and_load_weights, setup),
+        cmocka_unit_test_setup(boot_load_match_mismatch_corrupt, setup),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

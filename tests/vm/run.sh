@@ -2,12 +2,13 @@
 # The integration tests that need a real kernel CAN stack (vcan): natively
 # when this kernel has vcan and we may create interfaces (root), otherwise in
 # one QEMU VM started by virtme-ng, booting the installed Debian kernel with
-# this tree shared in. Needs the Release build and the venv (scripts/test.sh
-# builds both; scripts/setup.sh --vm installs qemu, the kernel, virtme-ng).
+# this tree shared in. Needs the Release build (build/host-release, or
+# PLUMB_HOSTSIM=path/to/plumb-hostsim) and the venv (scripts/test.sh builds
+# both; scripts/setup.sh --vm installs qemu, the kernel, virtme-ng).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$PWD
-HOSTSIM=$ROOT/build/host-release/plumb-hostsim
+HOSTSIM=${PLUMB_HOSTSIM:-$ROOT/build/host-release/plumb-hostsim}
 [ -x "$HOSTSIM" ] || { echo "vm tests: build first (cmake --preset host-release && cmake --build --preset host-release)" >&2; exit 2; }
 
 load_gpio_sim() {
@@ -64,7 +65,7 @@ args=""
 [ $# -eq 0 ] || args=$(printf ' %q' "$@")
 PATH=$ROOT/.venv/bin:$PATH vng --run "$kernel" --disable-kvm --cpus 2 --memory 2G \
   --rwdir "$ROOT/build" \
-  --exec "PLUMB_IN_VM=1 $ROOT/tests/vm/run.sh$args; echo \$? > $status" </dev/null
+  --exec "PLUMB_IN_VM=1 PLUMB_HOSTSIM=$(printf %q "$HOSTSIM") $ROOT/tests/vm/run.sh$args; echo \$? > $status" </dev/null
 rc=$(cat "$status" 2>/dev/null || echo 1)
 report
 echo "vm tests: exit $rc"

@@ -314,8 +314,10 @@ PERIOD = int(round(RATE / F0))           # 500 samples
 GROWING = ("ekf", "ekf-q31", "kf-q0")    # memory of every sample seen (since a restart)
 TRACK_ROWS = ("ekf", "ekf-q31", "kf", "kf-q0", "lsq", "adaline")
 NUM_ROWS = ("kf-q31", "lsq-q31")         # fixed-point variants checked against float64 only
-VERDICT_FROM_S = 5.0      # growing memory: PASS/MISS from 10 periods on (as after the step);
-                          # the 5-period figure (acquisition) is shown, not judged
+VERDICT_FROM_S = 10.0     # growing memory: PASS/MISS from 20 periods on (as after the step,
+                          # whose judged times are 10 and 20 periods after it); the 5- and
+                          # 10-period figures (still acquiring w: ekf.h's start-up forgets
+                          # the samples before w converged) are shown, not judged
 FALSE_ALARM_TARGET = 1.0                 # per 1e5 samples
 
 
@@ -832,8 +834,8 @@ def markdown_track(rows, fa, cal, meta):
         f"per run, at t = {', '.join(f'{c:g}' for c in CHECKPOINTS_S)} s (the step: "
         f"{' and '.join(str(k) for k in STEP_EVAL_PERIODS)} periods after it); efficiency = RMS over "
         "the runs / bound. Growing memory: the worst of the times from "
-        f"{VERDICT_FROM_S:g} s (10 periods) on, as after the step; the figure at 2.5 s (5 periods, "
-        "still acquiring w) is shown but not judged; windowed: pooled over all times "
+        f"{VERDICT_FROM_S:g} s (20 periods) on; the figures at 2.5 s and 5 s (5 and 10 periods, "
+        "still acquiring w) are shown but not judged; windowed: pooled over all times "
         "(independent). 95 % chi-square interval. PASS: efficiency <= target (the issue's "
         "targets, given for ekf; ekf-q31 is held to the same); * marks a time above the target.",
         "",

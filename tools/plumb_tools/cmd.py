@@ -18,12 +18,15 @@ from .busio import (EXIT_SILENT, EXIT_USAGE, Protocol, ToolError, add_bus_args, 
 RESULT_EXIT_BASE = 10  # exit code of a refusal = 10 + the RESPONSE result code
 EXIT_NOT_TRAINED, EXIT_STILL_TRAINING = 5, 6  # train status --wait
 
-# What the calibration verbs need from the DBC beyond protocol 1.1 (the
-# firmware hooks of docs/calibration.md); looked up by name, so these verbs
-# say which hook is missing instead of sending an opcode the node does not know.
+# What the calibration verbs need from the DBC (protocol 1.3,
+# docs/calibration.md) is looked up by name, so against an older DBC these
+# verbs say what is missing instead of sending an opcode the node does not know.
 TRAIN_TEACHER = {"bus": 0, "ekf": 1}  # TRAIN_START value: where alpha_c, alpha_s come from
 MODE_TRAINING = 2
-WEIGHTS_STATE = {0: "none", 1: "loaded at boot", 2: "trained, not saved", 3: "saved"}
+# STATUS weights_state (the DBC's names) in words
+WEIGHTS_WORDS = {"none": "none", "loaded": "loaded from storage", "trained": "trained, not saved",
+                 "saved": "saved", "mismatch": "the stored image is for another design",
+                 "corrupt": "the stored image is corrupt"}
 
 EPILOG = """verbs:
   ping [VALUE]             the node echoes VALUE
@@ -47,10 +50,13 @@ calibration (docs/calibration.md):
                            tolerance, the current errors against it; --wait: until
                            training ends (exit 0 trained, 5 stopped untrained,
                            6 still training after S seconds)
-  train save               store the frozen weights (the node's weights store)
-  weights info [FILE]      version and checksum of the node's weights, or of a
-                           weights image FILE (the simulator's --weights file)
-  weights load             reload the stored weights
+  train save               store the frozen weights (the node's weights store;
+                           refused while training); the new version is printed
+  weights info [FILE]      version, checksum and state of the node's weights (none,
+                           loaded from storage, trained not saved, saved; or why the
+                           stored image was refused at start), or of a weights
+                           image FILE (the simulator's --weights file)
+  weights load             reload the stored weights (refused for another design)
 
 exit status: 0 done; 1 bus error (interface missing or down, port absent);
 2 usage (also: a calibration verb whose opcode or STATUS page this DBC does
@@ -65,6 +71,8 @@ examples:
   plumb-cmd --can vcan0 --node 2 set window 500
   plumb-cmd --can vcan0 select kf-q31
   plumb-cmd --slcan socket://127.0.0.1:5555 get --all
+  plumb-cmd --can vcan0 train start ekf && plumb-cmd --can vcan0 train status --wait 600
+  plumb-cmd --can vcan0 train save && plumb-cmd --can vcan0 weights info
 """
 
 
@@ -281,7 +289,8 @@ def _need_signals(proto: Protocol, what: str, names: list[str]) -> None:
                         f"version)", EXIT_USAGE)
 
 
-TRAIN_SIGNALS = ["train_updates", "train_within", "train_err_r", "train_err_c", "train_err_s"]
+TRAIN_SIGNALS = ["train_updates", "train_within", "train_err_r", "train_err_c", "train_err_s",
+                 "train_state"]
 WEIGHTS_SIGNALS = ["weights_version", "weights_state", "weights_crc"]
 
 
@@ -293,15 +302,19 @@ def _train_words(node: Node, st: dict, tol, hold) -> str:
     if info:
         s += f", estimator {est.get(int(info['estimator']), '?')}"
         s += ", trained" if info.get("trained") else ""
+    if "train_state" in st:
+        s += f", training {node.p.choices('STATUS', 'train_state').get(int(st['train_state']), '?')}"
     if "train_updates" in st:
         s += f"; {int(st['train_updates'])} steps"
         s += f", {int(st['train_within'])}" + (f"/{int(hold)}" if hold else "") + \
             " samples within tolerance"
         s += "; |error| alpha_r {}, alpha_c {}, alpha_s {} rad".format(
-            *(fmt32(st[f"train_err_{c}"]) for c in "rcs"))
+            *(fmt32(abs(st[f"train_err_{c}"])) for c in "rcs"))
         if tol is not None:
             s += f" (stops at <= {fmt32(tol)} for {int(hold)} samples)" if hold else \
                 f" (tolerance {fmt32(tol)})"
+        if int(st.get("train_no_teacher", 0)):
+            s += f"; {int(st['train_no_teacher'])} samples waited for the ekf teacher"
     return s
 
 
@@ -312,23 +325,36 @@ def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> 
               "save": "SAVE_WEIGHTS"}[sub]
         teacher = rest[1] if len(rest) > 1 else "ekf"
         value = float(TRAIN_TEACHER[teacher]) if sub == "start" else 0.0
-        res, _ = node.command(node.op(op, f"train {sub}"), 0, value)
+        res, got = node.command(node.op(op, f"train {sub}"), 0, value)
         desc = f"train {sub}" + (f" (teacher {teacher})" if sub == "start" else "")
+        if sub == "save" and res == 0:
+            desc += f": version {int(got)}"
     elif verb == "weights" and sub == "load":
-        res, _ = node.command(node.op("LOAD_WEIGHTS", "weights load"))
-        desc = "weights load"
+        res, got = node.command(node.op("LOAD_WEIGHTS", "weights load"))
+        desc = "weights load" + (f": version {int(got)}" if res == 0 else "")
     elif verb == "weights":  # info, from the node
         _need_signals(proto, "weights info", WEIGHTS_SIGNALS)
         st = node.status(_status_seconds(proto))
         if not all(k in st for k in WEIGHTS_SIGNALS):
             raise ToolError(f"node {a.node} sent no weights STATUS pages within "
                             f"{_status_seconds(proto):.1f} s", EXIT_SILENT)
-        state = WEIGHTS_STATE.get(int(st["weights_state"]), f"state {int(st['weights_state'])}")
-        if int(st["weights_state"]) == 0:
+        name = proto.choices("STATUS", "weights_state").get(int(st["weights_state"]),
+                                                             f"state {int(st['weights_state'])}")
+        words = WEIGHTS_WORDS.get(name, name)
+        version, crc = int(st["weights_version"]), int(st["weights_crc"])
+        if name == "none":
             print(f"node {a.node}: weights: none (the least-squares design)")
+        elif name == "corrupt":
+            print(f"node {a.node}: weights: none (the least-squares design); {words}")
+        elif name == "mismatch":
+            print(f"node {a.node}: weights: none (the least-squares design); {words} "
+                  f"(version {version}, crc 0x{crc:08X})")
+        elif name == "trained":
+            start = (f"version {version} (crc 0x{crc:08X})" if version
+                     else "the least-squares design")
+            print(f"node {a.node}: weights: trained from {start}, not saved")
         else:
-            print(f"node {a.node}: weights: version {int(st['weights_version'])}, "
-                  f"crc 0x{int(st['weights_crc']):08X} ({state})")
+            print(f"node {a.node}: weights: version {version}, crc 0x{crc:08X} ({words})")
         return 0
     else:  # train status
         _need_signals(proto, "train status", TRAIN_SIGNALS)
@@ -352,8 +378,9 @@ def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> 
                 print(f"node {a.node}: {_train_words(node, st, tol, hold)}")
                 return 0
             if not training:
-                trained = bool((st.get("info") or {}).get("trained")) or \
-                    int(st.get("weights_state", 0)) == 2
+                state = node.p.choices("STATUS", "train_state").get(
+                    int(st.get("train_state", -1)), "") if "train_state" in st else ""
+                trained = bool((st.get("info") or {}).get("trained")) or state == "rule"
                 print(f"node {a.node}: training ended: {_train_words(node, st, tol, hold)}")
                 if trained:
                     return 0

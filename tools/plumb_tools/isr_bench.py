@@ -17,7 +17,8 @@ CPI of the variant's dominant code (cost.h: Cortex-M4 TRM timings).
 Fails (exit 1) when any row's maximum exceeds 1.25 x its mean (a
 once-per-window spike), or when max x CPI exceeds the cost model's bound for
 the row (the model went stale: refit firmware/src/cost.c). The rows with a
-worst-case target (TARGETS: ekf 700, ekf-q31 1000 instructions) show it in a
+worst-case target (TARGETS: ekf 700, ekf-q31 1000 instructions, also with
+a step detected inside the timed calls: ekf+step, ekf-q31+step) show it in a
 last column, with "over" when the measured maximum exceeds it. Exit 3: the bench
 could not run (no QEMU, no image, a fault, a timeout); 2: usage.
 """
@@ -48,7 +49,7 @@ CMSIS = {"arm_lms_norm_f32": 867, "arm_lms_norm_q31": 1690, "arm_lms_norm_q15": 
 # cost.c holds the same figures as the rows' model lines until they are fitted
 # to measurements). Printed beside the measured maximum; the failure is the
 # cost model's bound, as for every row.
-TARGETS = {"ekf": 700, "ekf-q31": 1000}
+TARGETS = {"ekf": 700, "ekf-q31": 1000, "ekf+step": 700, "ekf-q31+step": 1000}
 
 
 @dataclass

@@ -95,7 +95,7 @@ def nlms64(x: np.ndarray, truth: np.ndarray, k: int, dt: float, w: float, sigma:
 
 EKF_QW_FRAC = 3e-6   # PLUMB_EKF_QW_FRAC (ekf.h)
 EKF_ARM_BLOCKS = 4   # blocks after the re-open before the step test arms (ekf_core.c)
-EKF_VALID_AFTER = 16  # PLUMB_EKF_VALID_AFTER: valid from B + this many samples after a (re)start
+EKF_VALID_AFTER = 25  # PLUMB_EKF_VALID_AFTER: valid from B + this many samples after a (re)start
 STEP_WINDOWS = (1, 2, 4, 8, 16)  # blocks (periods); PLUMB_EKF_STEP_BLOCKS = 16 kept
 
 
@@ -175,19 +175,19 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **
                 if st["best_n"]:
                     st.update(loc_k=1, loc_sa=0.0, loc_sy=0.0, loc_v=-1.0, loc_best=1, loc_y=0.0)
             return False
-        for _ in range(2):                          # two candidate change points per sample
-            k = st["loc_k"]
-            if k > st["best_n"]:
-                break
+        if st["loc_k"] == "apply":                  # the restart's second unit: alpha_r
+            st["loc_k"] = 0
+            return "apply"
+        k = st["loc_k"]                             # one candidate change point per sample
+        if k <= st["best_n"]:
             st["loc_sa"] += st["blocks"][-k][0]
             st["loc_sy"] += st["blocks"][-k][1]
             if st["loc_v"] < 0.0 or st["loc_sa"] ** 2 / k > st["loc_v"] / st["loc_best"]:
                 st["loc_v"], st["loc_best"], st["loc_y"] = st["loc_sa"] ** 2, k, st["loc_sy"]
             st["loc_k"] = k + 1
-        if st["loc_k"] <= st["best_n"]:
             return False
-        st["loc_k"] = 0
-        return True
+        st["loc_k"] = "apply"                       # the first unit: the mean and P
+        return "mean"
 
     start()
     for i in range(n):
@@ -242,9 +242,10 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **
                     if st["pww_last"] > 0.0 and P[3, 3] >= 0.97 * st["pww_last"]:
                         settled = True
                     st["pww_last"] = P[3, 3]
-            if settled:                      # forget the leak of the w error
-                P[0, 0] = c["p0"][0]
-                P[0, 1:] = P[1:, 0] = 0.0
+            if settled:                      # forget the leak of the w error, if w moved
+                if (xs[3] - w0) ** 2 * (xs[1] ** 2 + xs[2] ** 2) > 9.0 * reopen_var:
+                    P[0, 0] = c["p0"][0]
+                    P[0, 1:] = P[1:, 0] = 0.0
                 st.update(acquired=True, since=0, blocks=[], nblocks=0, in_block=0, cur_e=0.0,
                           cur_y=0.0, arm=EKF_ARM_BLOCKS)
                 res["acquired_at"].append(i)
@@ -255,14 +256,19 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **
             if st["in_block"] == B:          # handed over, stored by the next sample
                 st["stored"] = (st["cur_e"], st["cur_y"])
                 st.update(cur_e=0.0, cur_y=0.0, in_block=0)
-            elif (st["stored"] is not None or st["test_n"] or st["loc_k"]) and detector_unit():
-                m = st["loc_best"] * B + st["in_block"]   # since the change, this partial block too
-                xs[0] = (st["loc_y"] + st["cur_y"]) / m
-                P[0, 0] = L / m
-                P[0, 1:] = P[1:, 0] = 0.0
-                res["steps"] += 1
-                res["step_at"].append(i)
-                st.update(since=0, blocks=[], nblocks=0, in_block=0, cur_e=0.0, cur_y=0.0)
+            elif st["stored"] is not None or st["test_n"] or st["loc_k"]:
+                unit = detector_unit()
+                if unit == "mean":               # since the change, this partial block too
+                    m = st["loc_best"] * B + st["in_block"]
+                    st["rs_mean"] = (st["loc_y"] + st["cur_y"]) / m
+                    P[0, 0] = L / m
+                    P[0, 1:] = P[1:, 0] = 0.0
+                    st.update(blocks=[], nblocks=0, in_block=0, cur_e=0.0, cur_y=0.0)
+                elif unit == "apply":            # alpha_r with the next sample
+                    xs[0] = st["rs_mean"]
+                    res["steps"] += 1
+                    res["step_at"].append(i)
+                    st.update(since=0)
         valid[i] = (st["acquired"] and st["since"] >= B + EKF_VALID_AFTER
                     and P[0, 0] <= c["valid_std"] ** 2 and abs(xs[1]) <= c["alpha_v_max"])
         out[i] = xs[0]

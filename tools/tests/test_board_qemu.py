@@ -203,7 +203,7 @@ def test_tools_over_slcan(tmp_path):
                                capture_output=True, text=True, timeout=60)
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("version")
-        assert rc == 0 and "firmware 0.1.0, protocol 1.2 (DBC: 1.2)" in out, out
+        assert rc == 0 and "firmware 0.1.0, protocol 1.3 (DBC: 1.3)" in out, out
         assert cmd("set", "window", "321")[0] == 0
         rc, out = cmd("get", "window")
         assert rc == 0 and "window = 321" in out
@@ -214,4 +214,4 @@ def test_tools_over_slcan(tmp_path):
         r = subprocess.run([os.path.join(bindir, "plumb-monitor"), "--slcan", url, "--headless",
                             "--duration-s", "2.5"], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
-        assert "protocol  1.2 (DBC 1.2)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout
+        assert "protocol  1.3 (DBC 1.3)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout

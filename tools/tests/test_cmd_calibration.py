@@ -1,9 +1,10 @@
 """plumb-cmd's calibration verbs (train ..., weights ...) against a scripted
-node on python-can's virtual bus, with the DBC additions the workflow asks
-for (calib_dbc.py: applied to a copy of tools/plumb.dbc); and what they say
-with the DBC as it is (the hooks not there yet)."""
+node on python-can's virtual bus, with tools/plumb.dbc (protocol 1.3: the
+opcodes, parameters and STATUS pages of docs/calibration.md); and what they
+say against an older DBC without them."""
 from __future__ import annotations
 
+import re
 import struct
 import threading
 
@@ -11,10 +12,33 @@ import can
 import cantools
 import pytest
 
-from calib_dbc import draft
 from plumb_tools import cmd
 from plumb_tools.busio import DBC_PATH, dbc_protocol
 from test_weights import VECTOR
+
+
+def numbers(db) -> dict:
+    """{name: number} of the calibration opcodes, parameters and weights states."""
+    out = {}
+    for msg, sig in (("COMMAND", "opcode"), ("COMMAND", "index"), ("STATUS", "weights_state")):
+        out.update({str(v): int(k) for k, v in
+                    db.get_message_by_name(msg).get_signal_by_name(sig).choices.items()})
+    return out
+
+
+def older_dbc(path) -> str:
+    """tools/plumb.dbc without the calibration additions (as protocol 1.2 had it)."""
+    t = open(DBC_PATH).read()
+    t = re.sub(r' 1[1-3] "(TRAIN_ABORT|SAVE_WEIGHTS|LOAD_WEIGHTS)"', "", t)
+    t = re.sub(r' 1[6-9] "(train_tol|train_hold|retune|step_restart)"', "", t)
+    t = re.sub(r'^(SG_ (train|weights)_\w+ m\d+ .*|CM_ SG_ 768 (train|weights)_.*|'
+               r'SIG_VALTYPE_ 768 train_.*|VAL_ 768 (weights|train)_state .*)\n', "", t, flags=re.M)
+    t = re.sub(r'^ SG_ (train|weights)_\w+ m\d+ .*\n', "", t, flags=re.M)
+    t = re.sub(r' 1[4-9] "(train|weights)_\w+"', "", t)
+    t = t.replace(' SG_ page M : 0|8@1+ (1,0) [0|19]', ' SG_ page M : 0|8@1+ (1,0) [0|13]')
+    t = t.replace('VERSION "plumb protocol 1.3"', 'VERSION "plumb protocol 1.2"')
+    path.write_text(t)
+    return str(path)
 
 
 class TrainingNode(threading.Thread):
@@ -55,8 +79,9 @@ class TrainingNode(threading.Thread):
                 res = 5
             else:
                 self.wstate, self.wversion, self.wcrc = 3, self.wversion + 1, 0xCAFEF00D
+                out = float(self.wversion)
         elif op == self.n["LOAD_WEIGHTS"]:
-            self.wstate = 1
+            self.wstate, out = 1, float(self.wversion)
         elif op == 5:
             out = {self.n["train_tol"]: self.tol, self.n["train_hold"]: float(self.hold)}.get(idx, 0.0)
         self.bus.send(can.Message(arbitration_id=0x090, data=bytes([seq, op, res, idx]) +
@@ -70,6 +95,7 @@ class TrainingNode(threading.Thread):
         sig.update({"mode": self.mode, "train_updates": self.updates, "train_within": self.within,
                     "train_err_r": 2e-6, "train_err_c": 3e-6, "train_err_s": 1e-6,
                     "weights_version": self.wversion, "weights_state": self.wstate,
+                    "train_state": {2: 1}.get(self.mode, 2 if self.trained else 3),
                     "weights_crc": self.wcrc})
         sig = {k: v for k, v in sig.items() if k == "page" or k in {
             s.name for s in self.status.signals if s.multiplexer_ids and p in s.multiplexer_ids}}
@@ -101,14 +127,12 @@ class TrainingNode(threading.Thread):
 
 
 @pytest.fixture
-def calib(monkeypatch, request, tmp_path):
+def calib(monkeypatch, request):
     monkeypatch.setenv("PLUMB_TEST_VIRTUAL_BUS", "1")
-    text, nums = draft()
-    path = tmp_path / "plumb-calibration.dbc"
-    path.write_text(text)
-    node = TrainingNode(request.node.name, cantools.database.load_file(str(path)), nums,
+    db = cantools.database.load_file(DBC_PATH)
+    node = TrainingNode(request.node.name, db, numbers(db),
                         rule_met="untrained" not in request.node.name)
-    yield request.node.name, str(path), node
+    yield request.node.name, DBC_PATH, node
     node.close()
 
 
@@ -133,9 +157,9 @@ def test_train_start_status_wait_save_info(calib, capsys):
     rc, out = run(capsys, *base, "train", "status", "--wait", "30")
     assert rc == 0 and "training ended" in out and "trained" in out, out
     rc, out = run(capsys, *base, "weights", "info")
-    assert rc == 0 and "version 4, crc 0x1234ABCD (trained, not saved)" in out, out
+    assert rc == 0 and "trained from version 4 (crc 0x1234ABCD), not saved" in out, out
     rc, out = run(capsys, *base, "train", "save")
-    assert rc == 0 and "ok: train save" in out
+    assert rc == 0 and "ok: train save: version 5" in out
     rc, out = run(capsys, *base, "weights", "info")
     assert rc == 0 and "version 5, crc 0xCAFEF00D (saved)" in out, out
     rc, out = run(capsys, *base, "train", "start", "bus")
@@ -143,7 +167,7 @@ def test_train_start_status_wait_save_info(calib, capsys):
     rc, out = run(capsys, *base, "train", "abort")
     assert rc == 0 and "ok: train abort" in out and node.mode == 1
     rc, out = run(capsys, *base, "weights", "load")
-    assert rc == 0 and "ok: weights load" in out
+    assert rc == 0 and "ok: weights load: version 5" in out
 
 
 def test_wait_untrained_and_timeout(calib, capsys):
@@ -177,22 +201,34 @@ def test_weights_info_of_a_file(tmp_path, capsys):
     assert rc == 2 and "No such file" in out
 
 
-def test_the_dbc_as_it_is_names_the_missing_hook(monkeypatch, request, capsys):
-    """Against tools/plumb.dbc without the additions: the verbs say which
-    opcode or STATUS signal is missing (usage, nothing sent but GET_VERSION)."""
+def test_the_real_dbc_has_the_calibration_numbers():
+    """The numbers docs/calibration.md and the firmware (node.h) use."""
+    n = numbers(cantools.database.load_file(DBC_PATH))
+    assert (n["TRAIN_ABORT"], n["SAVE_WEIGHTS"], n["LOAD_WEIGHTS"]) == (11, 12, 13)
+    assert [n[k] for k in ("train_tol", "train_hold", "retune", "step_restart")] == [16, 17, 18, 19]
+    assert [n[k] for k in ("none", "loaded", "trained", "saved", "mismatch", "corrupt")] == \
+        list(range(6))
+
+
+def test_an_older_dbc_names_what_is_missing(monkeypatch, request, capsys, tmp_path):
+    """Against a DBC without the calibration additions (protocol 1.2): the
+    verbs say which opcode or STATUS signal is missing (usage, nothing sent
+    but GET_VERSION)."""
     monkeypatch.setenv("PLUMB_TEST_VIRTUAL_BUS", "1")
-    db = cantools.database.load_file(DBC_PATH)
-    ops = db.get_message_by_name("COMMAND").get_signal_by_name("opcode").choices.values()
-    if "TRAIN_ABORT" in {str(v) for v in ops}:
-        pytest.skip("the DBC has the calibration hooks now")
-    text, nums = draft()
-    node = TrainingNode(request.node.name, db, nums)  # answers GET_VERSION with the DBC's version
+    dbc = older_dbc(tmp_path / "plumb-1.2.dbc")
+    db = cantools.database.load_file(dbc)
+    assert "TRAIN_ABORT" not in {str(v) for v in db.get_message_by_name("COMMAND")
+                                 .get_signal_by_name("opcode").choices.values()}
+    assert "train_updates" not in {s.name for s in db.get_message_by_name("STATUS").signals}
+    nums = numbers(cantools.database.load_file(DBC_PATH))
+    node = TrainingNode(request.node.name, db, nums)  # answers GET_VERSION with 1.2
     try:
-        rc, out = run(capsys, "--can", request.node.name, "train", "abort")
+        rc, out = run(capsys, "--can", request.node.name, "--dbc", dbc, "train", "abort")
         assert rc == 2 and "no opcode TRAIN_ABORT" in out and "docs/calibration.md" in out
-        rc, out = run(capsys, "--can", request.node.name, "train", "status")
+        rc, out = run(capsys, "--can", request.node.name, "--dbc", dbc, "train", "status")
         assert rc == 2 and "STATUS has no train_updates" in out
-        rc, out = run(capsys, "--can", request.node.name, "train", "start")  # opcode 3 exists
+        rc, out = run(capsys, "--can", request.node.name, "--dbc", dbc, "train",
+                      "start")  # opcode 3 exists
         assert rc == 0 and node.teacher == 1
     finally:
         node.close()

@@ -107,3 +107,40 @@ def test_ekf_options_in_help_and_refused_values():
                         "ekf", "--omega-hz", "2", "--sigma", "1e-5", "--q-w", "-1"],
                        capture_output=True, text=True)
     assert p.returncode == 2 and "--q-w must be >= 0" in p.stderr
+
+
+@needs
+@pytest.mark.parametrize("teacher", [None, "ekf"])
+def test_offline_train_save_and_load_weights(tmp_path, teacher):
+    """offline --train [--teacher ekf] --save-weights, then --weights on a
+    held-out recording of the same instrument (w 2 % off the model): the
+    loaded weights keep the trained accuracy; the image reads back in Python
+    with the design it was made for (docs/calibration.md)."""
+    from plumb_tools import weights
+    tr, held = tmp_path / "t.csv", tmp_path / "h.csv"
+    assert gen.main(["w-offset", "-o", str(tr), "--duration-s", "8", "--seed", "1",
+                     "--alpha-r", "1e-3"]) == 0
+    assert gen.main(["w-offset", "-o", str(held), "--duration-s", "4", "--seed", "2",
+                     "--alpha-r", "2.5e-3", "--phase-deg", "120"]) == 0
+    w = tmp_path / "w.bin"
+    opts = dict(window=500, lsb_rad=1e-8, rate_hz=1000)
+    err = run_offline(HOSTSIM, str(tr), str(tmp_path / "te.csv"), "adaline", 2.0, 1e-5,
+                      train=True, teacher=teacher, save_weights=str(w), **opts)
+    assert f"weights written to {w}: version 1" in err and ", trained" in err, err
+    img = weights.read(str(w))
+    assert img.trained and img.window == 500 and img.version == 1 and img.dt_s == 1e-3
+    rh = read_recording(str(held))
+
+    def held_rms(**extra):
+        out = tmp_path / "he.csv"
+        run_offline(HOSTSIM, str(held), str(out), "adaline", 2.0, 1e-5, **opts, **extra)
+        e = read_estimates(str(out))
+        v = e["valid"] > 0
+        return float(np.sqrt(np.mean((e["alpha_r"][v] - rh.truth[v, 0]) ** 2)))
+
+    untrained, loaded = held_rms(), held_rms(weights=str(w))
+    assert loaded < 0.2 * untrained, (loaded, untrained)
+    # a second training from the first one's weights: version 2
+    err = run_offline(HOSTSIM, str(tr), str(tmp_path / "te.csv"), "adaline", 2.0, 1e-5,
+                      train=True, teacher=teacher, weights=str(w), save_weights=str(w), **opts)
+    assert "version 2," in err and weights.read(str(w)).version == 2

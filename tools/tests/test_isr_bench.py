@@ -79,5 +79,5 @@ def test_ekf_targets_beside_the_figures():
     q = next(ln for ln in t.splitlines() if ln.startswith("| ekf-q31 | 64 |"))
     assert q.endswith(" 1000 over |")
     assert next(ln for ln in t.splitlines() if ln.startswith("| lsq | 512 |")).endswith(" - |")
-    assert "ekf <= 700, ekf-q31 <= 1000; over: ekf-q31 K=64 1010." in t
+    assert "ekf <= 700, ekf-q31 <= 1000, ekf+step <= 700, ekf-q31+step <= 1000; over: ekf-q31 K=64 1010." in t
     assert not isr_bench.failures(b)  # 1010 x 2.0 <= 2400: within the model

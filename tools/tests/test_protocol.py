@@ -97,7 +97,7 @@ def test_estimators_and_parameters_match_the_firmware():
     src = open(os.path.join(ROOT, "firmware", "src", "params.c")).read()
     body = src[src.index("names[PLUMB_P_COUNT] = {"):].split("};")[0]
     names = re.findall(r"\"(\w+)\"", body)
-    assert names[14:] == ["q_w", "step_threshold"]
+    assert names[14:] == ["q_w", "step_threshold", "train_tol", "train_hold", "retune", "step_restart"]
     for msg in ("COMMAND", "RESPONSE"):
         assert _choices(msg, "index") == dict(enumerate(names)), msg
     proto = open(os.path.join(ROOT, "firmware", "include", "plumb", "proto.h")).read()

@@ -29,6 +29,23 @@
  * 0 = the first sample after the swap). A refused configuration changes
  * nothing: the active slot and the configuration stay byte-identical.
  *
+ * The companion ekf. Beside a window estimator (lsq, adaline and their q31
+ * variants) the app can run one plumb_ekf_f32 on the same samples (the
+ * angle in rad), before the active estimator, for three uses: retuning
+ * (cfg.retune: the window estimator follows the companion's w, see
+ * plumb_app_poll), window restart on steps (cfg.step_restart: an alarm of
+ * the companion, PLUMB_EST_STEP, empties the active window) and ADALINE
+ * training with the companion as teacher (plumb_app_train_start mode 1).
+ * It runs only while one of them wants it (the slot's `comp` bits); it is
+ * built from cfg.ekf when a configuration is swapped in (so its sample 0 is
+ * the slot's), reset with the slot (plumb_app_reset), and carried on
+ * unchanged across a retune. A companion that starts later than its slot
+ * (a use switched on at run time) is reset there: its own alpha_c, alpha_s
+ * are never used (the teacher takes its local u, v and references them by
+ * the ADALINE's phase), so its time origin does not matter. An ekf as the
+ * active estimator has no companion (it detects its own steps and tracks
+ * its own w; retune and step_restart do nothing there, nor for kf).
+ *
  * Fixed-point estimators take the ADC code as it is (a sample given in rad
  * is first quantised with lsb_rad, in float: code = floor(angle/lsb + 1/2),
  * saturated), and their Q.8 outputs are converted to rad for the record
@@ -76,19 +93,26 @@ typedef struct {
     plumb_kf_config kf;
     plumb_lsq_config lsq;
     plumb_adaline_config adaline;
-    plumb_ekf_config ekf;
+    plumb_ekf_config ekf;      /**< the ekf, and the companion of a window estimator */
     double scale_mps2_per_rad; /**< S */
     double null_rad;           /**< alpha_0 */
     double lsb_rad;            /**< angle of one ADC code, rad (> 0) */
+    uint8_t retune;            /**< 0/1: a window estimator follows the companion's w */
+    uint8_t step_restart;      /**< 0/1: a window estimator restarts its window on a step */
 } plumb_app_config;
 
-/** Counters, all since init (written by the sample path only). */
+/** Counters, all since init (written by the sample path, except retunes:
+ *  the main loop's). */
 typedef struct {
     uint32_t processed;       /**< samples run through the estimator */
     uint32_t queue_full;      /**< records dropped because the queue was full */
     uint32_t targets_used;    /**< training targets given to the estimator */
     uint32_t targets_dropped; /**< targets for a sample already past, or the ring full */
     uint32_t nonfinite;       /**< non-finite estimates (estimator reset, not published valid) */
+    uint32_t retunes;         /**< redesigns to the companion's w swapped in (main loop) */
+    uint32_t step_restarts;   /**< window restarts on a companion step alarm */
+    uint32_t teacher_missing; /**< teacher training: samples with a target not trained
+                                   because the companion was not valid */
 } plumb_app_counters;
 
 /** One estimator of any kind: a slot holds whichever is selected. */
@@ -103,12 +127,18 @@ typedef union {
     plumb_ekf_q31 ekf_q31;
 } plumb_est_any;
 
+/** The slot's `comp` bits: what wants the companion ekf (0: it does not run). */
+#define PLUMB_APP_COMP_RETUNE 1u  /**< cfg.retune (stable equilibrium only) */
+#define PLUMB_APP_COMP_STEPS 2u   /**< cfg.step_restart */
+#define PLUMB_APP_COMP_TEACHER 4u /**< ADALINE training in mode 1 */
+
 /** What the sample path reads: one built estimator and its conversions. */
 typedef struct {
     plumb_estimator_id id;
     float scale, null_rad, lsb_rad;
     float inv_lsb;     /**< 1 / lsb_rad */
     float lsb_q8;      /**< lsb_rad / 256: one unit of the Q.8 outputs, rad */
+    uint8_t comp;      /**< PLUMB_APP_COMP_* bits */
     plumb_est_any est;
 } plumb_app_slot;
 
@@ -131,16 +161,55 @@ typedef struct {
     } w;
 } plumb_app_weights;
 
+/** Training progress (plumb_app_train_progress_get). */
+typedef struct plumb_app_train_progress {
+    uint32_t updates;         /**< NLMS updates since plumb_app_train_start */
+    uint32_t within;          /**< consecutive samples within tol now */
+    uint32_t teacher_missing; /**< mode 1: samples not trained, companion not valid (since start) */
+    float err[3];             /**< target - output of the last trained sample, rad (t = 0) */
+    float tol;                /**< the stopping rule's tolerance, rad */
+    uint32_t hold;            /**< ... held for this many samples */
+    uint8_t state;            /**< PLUMB_APP_TRAIN_* */
+} plumb_app_train_progress;
+
+#define PLUMB_APP_TRAIN_IDLE 0u    /**< not trained since this ADALINE was swapped in */
+#define PLUMB_APP_TRAIN_RUNNING 1u /**< training */
+#define PLUMB_APP_TRAIN_RULE 2u    /**< stopped by the rule: |err| <= tol, all three, `hold` samples */
+#define PLUMB_APP_TRAIN_STOPPED 3u /**< stopped by the user (plumb_app_train_stop) */
+#define PLUMB_APP_TRAIN_ABORTED 4u /**< aborted: back to the weights from before the start */
+
+/** Retuning (plumb_app_poll): redesign when the companion's w is off the
+ *  design's by more than this fraction of it ... */
+#define PLUMB_APP_RETUNE_TOL 1e-3
+/** ... with the companion acquired and its sd(w) at most this fraction of
+ *  the tolerance, for one whole period of w (a new excess is armed above
+ *  the tolerance and disarmed below half of it: hysteresis) ... */
+#define PLUMB_APP_RETUNE_SD_FRAC 0.5
+/** ... and at most one redesign per this many periods. */
+#define PLUMB_APP_RETUNE_PERIODS 4u
+
 typedef struct {
     plumb_app_config cfg;            /**< the active configuration */
     plumb_app_slot slot[2];
     plumb_app_slot *_Atomic active;  /**< read once per sample by the sample path */
     /* the reconfiguration job (main loop only) */
-    uint8_t job;                     /**< 0 idle, 1 designing, 2 ready to swap */
+    uint8_t job;                     /**< 0 idle, 1 begin, 2 designing, 3 finish and swap */
+    uint8_t job_retune;              /**< the job is plumb_app_poll's redesign to the companion's w */
     plumb_app_config job_cfg;
     plumb_lsq_designer designer;
-    double scratch[PLUMB_MAX_WINDOW];
-    plumb_app_weights weights;
+    union {
+        double scratch[PLUMB_MAX_WINDOW]; /**< the q31 designs' DC correction (job 2) */
+        plumb_ekf_f32 comp_next;          /**< the new companion, built in job 3 */
+    } work;
+    plumb_ekf_f32 comp;              /**< the companion ekf (run by the sample path when wanted) */
+    /* retuning (main loop) */
+    uint8_t rt_armed, rt_held;       /**< an excess is armed; rt_last holds off the next */
+    uint32_t rt_armed_at, rt_last;   /**< `processed` when armed, at the last redesign (or failure) */
+    /* training (main loop; err written by the sample path) */
+    uint8_t train_state, train_backup; /**< PLUMB_APP_TRAIN_*; `weights` holds the backup */
+    uint32_t train_updates0, train_teacher0;
+    float train_err[3];
+    plumb_app_weights weights;       /**< kept apart; also the backup for plumb_app_train_abort */
     /* training targets: main loop -> sample path (SPSC ring) */
     plumb_app_target target[PLUMB_TARGET_RING];
     _Atomic uint32_t target_head, target_tail;
@@ -169,14 +238,62 @@ plumb_status plumb_app_configure_begin(plumb_app *app, const plumb_app_config *c
  * the design's error (nothing changed). PLUMB_OK also when no job runs.
  */
 int plumb_app_configure_step(plumb_app *app, uint32_t budget);
-/** 1 while a job runs. */
+/** 1 while a job begun by plumb_app_configure_begin runs (a retune job of
+ *  plumb_app_poll does not count: configure_begin cancels it, nothing of it
+ *  having changed anything yet). */
 int plumb_app_busy(const plumb_app *app);
 /** begin + step to the end (start-up, tests, the offline runner). */
 plumb_status plumb_app_configure(plumb_app *app, const plumb_app_config *cfg);
 
+/**
+ * The app's own main-loop work; call it on every main-loop pass (the node,
+ * the simulators). Retuning: when the active estimator is a window
+ * estimator with cfg.retune set (stable equilibrium), not training, and
+ * the companion is acquired with sd(w) <= PLUMB_APP_RETUNE_SD_FRAC times
+ * the tolerance, an excess |w_ekf - w_design| > PLUMB_APP_RETUNE_TOL
+ * w_design (armed above it, disarmed below half of it) held for one period
+ * of w starts a redesign with omega = w_ekf (lsq and adaline models; at
+ * most one per PLUMB_APP_RETUNE_PERIODS periods) through the shadow slot,
+ * which this function then advances by `budget` design units per call (as
+ * plumb_app_configure_step). At its swap the new slot continues the old
+ * one's delay line and the phase of its time reference (the window is not
+ * restarted, valid does not drop; only the coefficients change), and the
+ * companion runs on; `retunes` counts it. An ADALINE starts from the new
+ * design's least-squares weights: trained weights belong to their design
+ * (the old ones stay kept apart, for it). Returns PLUMB_PENDING while a
+ * retune job runs, PLUMB_OK otherwise (also while a configure_begin job
+ * runs: that one is the caller's to step), or a failed redesign's error
+ * (nothing changed; no new try for PLUMB_APP_RETUNE_PERIODS periods).
+ */
+int plumb_app_poll(plumb_app *app, uint32_t budget);
+
+/**
+ * Apply what needs no redesign from `cfg` to the running configuration:
+ * scale, null, the ADALINE stopping rule (adaline.tol, adaline.hold),
+ * retune, step_restart; the other fields must be those of a configuration
+ * plumb_app_configure would build for them (they are not looked at). A
+ * companion that these switch on starts at the next sample (reset). Errors
+ * (nothing changed): plumb_app_config_check's, PLUMB_ERR_ESTIMATOR for
+ * another estimator, PLUMB_ERR_FIXED when adaline-q31 cannot hold tol.
+ */
+plumb_status plumb_app_set_live(plumb_app *app, const plumb_app_config *cfg);
+
+/** 1 when a configuration may run the companion ekf: a window estimator
+ *  with retune or step_restart, or any ADALINE (teacher training may start
+ *  at any time, as training itself is counted). */
+int plumb_app_config_companion(const plumb_app_config *cfg);
+/** The sample ISR of `cfg` fits half the sample period at sysclk_hz and
+ *  rate_hz (cost.h: ADALINE counted as training, the companion when
+ *  plumb_app_config_companion): 1, else 0. */
+int plumb_app_config_fits(const plumb_app_config *cfg, uint32_t sysclk_hz, uint32_t rate_hz);
+/** The companion's health (a consistent copy): 0, or -1 (nothing written)
+ *  when the companion is not running. */
+int plumb_app_companion_health(const plumb_app *app, plumb_ekf_health *h);
+
 /** Change scale, null (no redesign): applied at once. */
 void plumb_app_set_scale(plumb_app *app, double scale_mps2_per_rad, double null_rad);
-/** Reset the active estimator (window emptied, filter back to x0, P0). */
+/** Reset the active estimator (window emptied, filter back to x0, P0) and
+ *  the companion with it. */
 void plumb_app_reset(plumb_app *app);
 /** Hand a training target (alpha_r, alpha_c, alpha_s) for the sample with
  *  sequence number `seq` (compared on 16 bits) to the sample path, through
@@ -184,9 +301,50 @@ void plumb_app_reset(plumb_app *app);
  *  counts it). Targets for samples already past are dropped by the sample
  *  path (targets_dropped). */
 int plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq);
-/** ADALINE (either variant, whichever is selected): start training /
- *  freeze; PLUMB_ERR_ESTIMATOR when the selected estimator is not ADALINE. */
+/** ADALINE (either variant, whichever is selected): start training
+ *  (plumb_app_train_start mode 0) / freeze (plumb_app_train_stop);
+ *  PLUMB_ERR_ESTIMATOR when the selected estimator is not ADALINE. */
 plumb_status plumb_app_train(plumb_app *app, int start);
+/**
+ * Start (or restart) training the active ADALINE. Mode 0: the three
+ * targets from plumb_app_set_target (TRAINING_TARGET). Mode 1: alpha_r from
+ * plumb_app_set_target, alpha_c and alpha_s from the companion ekf (the
+ * teacher: its local u, v referenced by the ADALINE's phase), only once the
+ * companion is valid: a sample with a target and no valid teacher is not
+ * trained and is counted (teacher_missing). The current weights are backed
+ * up first (into the kept-apart copy, which then holds this design's
+ * weights: a set kept from another design is replaced) for
+ * plumb_app_train_abort. PLUMB_ERR_ESTIMATOR when the active estimator is
+ * not ADALINE, PLUMB_ERR_VALUE for another mode (nothing changed).
+ */
+plumb_status plumb_app_train_start(plumb_app *app, int mode);
+/** Freeze, keeping the trained weights (state STOPPED, or RULE when the
+ *  rule had stopped it). PLUMB_ERR_ESTIMATOR when not ADALINE. */
+plumb_status plumb_app_train_stop(plumb_app *app);
+/** Back to the weights backed up by plumb_app_train_start, frozen (state
+ *  ABORTED, the TRAINED flag cleared). PLUMB_ERR_ESTIMATOR when not
+ *  ADALINE, PLUMB_ERR_VALUE when this ADALINE was never started (nothing
+ *  changed). */
+plumb_status plumb_app_train_abort(plumb_app *app);
+/** Progress of the active ADALINE's training (a consistent copy): 0, or -1
+ *  (nothing written) when it is not an ADALINE. */
+int plumb_app_train_progress_get(const plumb_app *app, plumb_app_train_progress *p);
+/** Main loop: a consistent copy of the active ADALINE's current weights
+ *  with their design (id, cfg = the active adaline config, lsb_rad, shift;
+ *  valid = 1): 0, or -1 (nothing written) when it is not an ADALINE. */
+int plumb_app_weights_get(const plumb_app *app, plumb_app_weights *w);
+/**
+ * Load weights into the active ADALINE and the kept-apart copy. They must
+ * be of its variant (w->id) and design: PLUMB_ERR_SIZE for another window,
+ * PLUMB_ERR_VALUE for another variant, model (dt, omega, xi, equilibrium;
+ * t0 is not compared), for adaline-q31 another lsb_rad or shifts, or a
+ * weight not finite (float) or outside the training clamp (q31);
+ * PLUMB_ERR_ESTIMATOR when the active estimator is not ADALINE. A refusal
+ * changes nothing. The copy into the active ADALINE is made with the
+ * sample level masked (3 K words: 6 KB at K = 512, about 2000 cycles), as
+ * are plumb_app_train_abort's and, while training, plumb_app_weights_get's.
+ */
+plumb_status plumb_app_weights_set(plumb_app *app, const plumb_app_weights *w);
 /** 1 when the selected estimator is an ADALINE in training. */
 int plumb_app_training(const plumb_app *app);
 /** The selected ADALINE's NLMS updates since init and whether its stopping

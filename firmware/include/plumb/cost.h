@@ -85,6 +85,15 @@
  * At 1 kHz (84000 cycles) every estimator fits at K = 512; at 4 kHz, ADALINE
  * training at K = 512 does not (about 50 % of the period measured, above
  * half with the safety factor) and is refused.
+ *
+ * The companion ekf (app.h: retune, step restart, teacher training) runs a
+ * float ekf step beside the estimator: a configuration that enables it adds
+ * the ekf's step bound (1680 cycles) and PLUMB_COST_COMPANION_GLUE_CYCLES (150)
+ * for the app's part (the call, the flag tests, the teacher's rotation of
+ * the companion's u, v by the ADALINE's phase: one integer sincos and two
+ * float rotations, about 60 instructions at 2.0, times 1.2, rounded up; a
+ * static count, not measured yet). E.g. adaline+train with the companion
+ * at 4 kHz: K <= 358 (float), 341 (q31); lsq with it: K <= 824.
  */
 #ifndef PLUMB_COST_H
 #define PLUMB_COST_H
@@ -110,6 +119,8 @@ typedef enum {
 
 #define PLUMB_COST_SAFETY_X100 120u
 #define PLUMB_COST_ISR_OVERHEAD_CYCLES 1050u
+/** The app's own cycles around a companion ekf step (see above). */
+#define PLUMB_COST_COMPANION_GLUE_CYCLES 150u
 
 /** One variant's line: instructions <= a + b K (b in 1/1000 instruction). */
 typedef struct {
@@ -137,6 +148,16 @@ uint32_t plumb_cost_isr_cycles(plumb_cost_est est, uint32_t k, int training);
  */
 int plumb_cost_fits(plumb_cost_est est, uint32_t k, int training, uint32_t sysclk_hz,
                     uint32_t rate_hz);
+
+/** Cycles the companion ekf adds to the sample ISR: the ekf's step bound
+ *  plus PLUMB_COST_COMPANION_GLUE_CYCLES. */
+uint32_t plumb_cost_companion_cycles(void);
+/** plumb_cost_isr_cycles, plus plumb_cost_companion_cycles() when
+ *  `companion`. 0 for an unknown id. */
+uint32_t plumb_cost_isr_cycles_with(plumb_cost_est est, uint32_t k, int training, int companion);
+/** plumb_cost_fits with the companion counted when `companion`. */
+int plumb_cost_fits_with(plumb_cost_est est, uint32_t k, int training, int companion,
+                         uint32_t sysclk_hz, uint32_t rate_hz);
 
 #ifdef __cplusplus
 }

@@ -31,13 +31,15 @@
  * the oscillation, whatever their size against the prior; then P_ww =
  * p0_w and w is free. While w is uncertain its error leaks into alpha_r,
  * which has no process noise by default (q_r = 0: the memory of every
- * sample seen). So once w has converged, the variance of alpha_r is
- * re-opened to its prior and its cross terms zeroed (once per start):
- * converged = the w uncertainty moves the prediction over one period by
+ * sample seen). So once w has converged, if w has moved from w0 enough
+ * to have leaked (dw^2 (u^2 + v^2) T^2 > (3 reopen_frac sigma_0)^2), the
+ * variance of alpha_r is re-opened to its prior and its cross terms zeroed
+ * (once per start; with w at w0 the samples are kept). Converged =
+ * the w uncertainty moves the prediction over one period by
  * at most reopen_frac sigma_0 (P_ww (u^2 + v^2) T^2 <= (reopen_frac
  * sigma_0)^2), or P_ww fell by less than 3 % over the last period (large
  * amplitudes, where q_w holds P_ww above the first rule). The estimate is
- * valid one period (+ 16 samples) after that.
+ * valid one period (+ PLUMB_EKF_VALID_AFTER samples) after that.
  *
  * Steps. The normalised innovations e = nu / sqrt(S) are summed over
  * blocks of one period (B = round(2 pi / (w0 dt)) samples, at least 32;
@@ -55,9 +57,9 @@
  * catches: such a step counts 2 alarms); `steps` counts alarms. A residual
  * oscillation cancels over whole periods, which is why blocks are periods.
  * The tests and the placing are spread over the samples after a block end
- * (one window, or two candidate change points, per sample), so the
- * restart comes at most 14 samples after the block end; the mean then
- * includes those samples.
+ * (one window, or one candidate change point, per sample), so the
+ * restart comes at most 24 samples after the block end; its mean
+ * includes the samples up to the one before.
  * step_threshold = 0 turns the detector off.
  *
  * Health. NIS = nu^2 / S, averaged exponentially over nis_window samples
@@ -121,7 +123,7 @@ typedef struct {
  */
 void plumb_ekf_config_default(plumb_ekf_config *cfg, const plumb_model_config *m, double sigma0);
 /** Valid from this many samples after one block past a (re)start. */
-#define PLUMB_EKF_VALID_AFTER 16u
+#define PLUMB_EKF_VALID_AFTER 25u
 /** Default step threshold, sd. */
 #define PLUMB_EKF_STEP_THRESHOLD 5.5
 /** Relative sd of the per-sample random walk of w in the default. */
@@ -158,7 +160,8 @@ typedef struct {
     float crm1, sr;          /**< undamped R(theta0) - I for the phase reference */
     float C, S, C0, S0;      /**< cos/sin (ch/sh) of w1 t_n; at sample 0 */
     float dw;                /**< w - w0, rad/s */
-    float reopen_var;        /**< reopen when P_ww <= this */
+    float reopen_var;        /**< acquired when P_ww (u^2 + v^2) <= this */
+    float leak_var;          /**< re-open alpha_r when dw^2 (u^2 + v^2) > this */
     float thr2, thrB;        /**< step_threshold^2; times B */
     float nis, nis_a, nis_lim;
     uint32_t nis_over, nis_window;
@@ -168,6 +171,7 @@ typedef struct {
     float best_s2, loc_sa, loc_sy, loc_y, loc_v; /**< the detector's pending work */
     uint32_t test_n, best_n, loc_k, loc_best, stored;
     float done_e, done_y;    /**< the block just ended, stored by the next sample */
+    float rs_mean;           /**< a restart waiting to be applied */
     float cur_e, cur_y;
     uint32_t since, steps, divergences, warm, arm;
     float sg, sg2, sg6;      /**< -1 stable, +1 unstable; sg/2, sg/6 */
@@ -180,6 +184,7 @@ typedef struct {
     float xr_hi, xr_lo;     /**< alpha_r as hi + lo (compensated) */
     float u, v;
     float y_ref;            /**< alpha_r at the last (re)start: detector origin */
+    float x0f[4];           /**< x0 as alpha_r hi, lo, u, v (no double in _step) */
 } plumb_ekf_f32;
 
 plumb_status plumb_ekf_f32_init(plumb_ekf_f32 *s, const plumb_ekf_config *cfg);

@@ -8,8 +8,17 @@
  * estimators only through plumb_app calls (which mask the sample ISR for
  * the few stores that need it), and read the ISR's counters as plain 32-bit
  * loads. Commands that redesign (SET_PARAM of a redesigning parameter,
- * SELECT_ESTIMATOR, LOAD_CONFIG) and SAVE_CONFIG are answered when their
- * job completes; another such command meanwhile is answered REJECTED.
+ * SELECT_ESTIMATOR, LOAD_CONFIG), SAVE_CONFIG and SAVE_WEIGHTS are answered
+ * when their job completes; another such command meanwhile is refused.
+ *
+ * Calibration (docs/calibration.md): TRAIN_START (value: the mode, 0 all
+ * targets from the bus, 1 the ekf teaches alpha_c and alpha_s), TRAIN_STOP,
+ * TRAIN_ABORT go to the app's training API; SAVE_WEIGHTS encodes the
+ * running ADALINE's weights (weights.h) into hal_weights_buffer() and
+ * saves them as a job; LOAD_WEIGHTS reloads them. plumb_node_init loads the
+ * stored image when the configured estimator is an ADALINE of the image's
+ * design. What the node knows of the weights is in plumb_node_weights
+ * (STATUS pages 18, 19).
  */
 #ifndef PLUMB_NODE_H
 #define PLUMB_NODE_H
@@ -43,8 +52,52 @@ enum {
     PLUMB_OP_SAVE_CONFIG = 7,
     PLUMB_OP_LOAD_CONFIG = 8,
     PLUMB_OP_GET_VERSION = 9,
-    PLUMB_OP_PING = 10
+    PLUMB_OP_PING = 10,
+    PLUMB_OP_TRAIN_ABORT = 11,
+    PLUMB_OP_SAVE_WEIGHTS = 12,
+    PLUMB_OP_LOAD_WEIGHTS = 13
 };
+
+/** TRAIN_START's value: where the training targets come from. */
+enum { PLUMB_TRAIN_MODE_BUS = 0, PLUMB_TRAIN_MODE_EKF = 1 };
+
+/** STATUS weights_state: the running ADALINE's weights, or why the stored
+ *  image was refused at boot. */
+enum {
+    PLUMB_WSTATE_NONE = 0,     /**< the least-squares design (or not an ADALINE) */
+    PLUMB_WSTATE_LOADED = 1,   /**< the stored image (at boot or LOAD_WEIGHTS) */
+    PLUMB_WSTATE_TRAINED = 2,  /**< trained since TRAIN_START, not saved */
+    PLUMB_WSTATE_SAVED = 3,    /**< the image SAVE_WEIGHTS stored */
+    PLUMB_WSTATE_MISMATCH = 4, /**< the stored image is for another design (boot) */
+    PLUMB_WSTATE_CORRUPT = 5   /**< the stored image failed its checks (boot) */
+};
+
+/** The ADALINE design weights belong to (what plumb_weights_same_design
+ *  compares, the q31 shifts following from it). */
+typedef struct {
+    uint8_t id;        /**< estimator id (adaline, adaline-q31), 0xFF none */
+    uint8_t eq;
+    uint32_t window;
+    double dt_s, omega_rad_s, xi_per_s, lsb_rad;
+} plumb_node_design;
+
+/** What the node knows of the weights (STATUS pages 18, 19). */
+typedef struct {
+    uint8_t state;           /**< PLUMB_WSTATE_* */
+    uint8_t trained;         /**< the named image's trained flag */
+    uint32_t version, crc;   /**< the image the running weights are, or started from */
+    uint32_t stored_version; /**< newest version known in storage: a save stores + 1 */
+    int32_t boot_result;     /**< the boot load: a plumb_weights_result, or
+                                  PLUMB_NODE_BOOT_NONE / _NOT_ADALINE / _REFUSED */
+    uint32_t gen;            /**< changes of the running weights (a save that
+                                  began before one does not mark them saved) */
+    plumb_node_design design;/**< the design state/version/crc are about */
+} plumb_node_weights;
+
+/** plumb_node_weights.boot_result besides the plumb_weights_result codes. */
+#define PLUMB_NODE_BOOT_NONE 1          /**< no image stored (or no storage) */
+#define PLUMB_NODE_BOOT_NOT_ADALINE 2   /**< the configured estimator takes none */
+#define PLUMB_NODE_BOOT_REFUSED 3       /**< the app refused the decoded weights */
 
 /** What the node reports: its own counter and the target's (hal_counters),
  *  copied in each poll; the node is the only writer of both. */
@@ -57,8 +110,9 @@ typedef struct {
 
 /** STATUS pages, sent in turn (0 .. PLUMB_NODE_STATUS_PAGES - 1), one every
  *  100 ms: 0 state and flags, 1..11 counters, 12 the ekf's NIS and step
- *  alarms, 13 its w estimate and divergence resets (docs/protocol.md). */
-#define PLUMB_NODE_STATUS_PAGES 14u
+ *  alarms, 13 its w estimate and divergence resets, 14..17 training
+ *  progress, 18, 19 the weights' version, state and CRC (docs/protocol.md). */
+#define PLUMB_NODE_STATUS_PAGES 20u
 
 /** Default design work per plumb_node_poll (plumb_app_configure_step units:
  *  one basis evaluation, a few thousand Cortex-M4 instructions each). */
@@ -76,11 +130,16 @@ typedef struct {
     uint32_t cpu_hz;            /**< > 0: refuse estimators that would not fit half a period */
     uint16_t tgt_seq;
     uint8_t tgt_mask;
+    uint8_t train_mode;         /**< the last accepted TRAIN_START's mode */
     float tgt[3];
     uint8_t status_page, hb_counter, config_error;
     /* a command whose answer waits for main-loop work (a redesign, a save) */
-    uint8_t pending;            /**< 0 none, 1 reconfiguration, 2 storage write */
+    uint8_t pending;            /**< 0 none, 1 reconfiguration, 2 configuration
+                                     write, 3 weights write */
     uint8_t pend_seq, pend_opcode, pend_index;
+    plumb_node_weights weights, weights_before_train; /**< (TRAIN_ABORT restores) */
+    uint32_t save_version, save_crc, save_gen; /**< the weights write under way */
+    uint8_t save_trained;
     plumb_params pend_params;
     plumb_can_frame pend_resp;  /**< the answer, once known (sent by poll) */
     uint8_t have_resp;
@@ -97,6 +156,15 @@ typedef struct {
  */
 plumb_status plumb_node_init(plumb_node *n, plumb_app *app, const plumb_params *params,
                              double dt_s, uint32_t node);
+
+/**
+ * The parameters last saved with SAVE_CONFIG (the same checks as
+ * LOAD_CONFIG: magic, count, checksum), for the start-up: 0 and *p set, or
+ * -1 with *p unchanged (nothing stored, damaged, another version). The
+ * board builds its application from them, so a saved ADALINE comes up with
+ * its design and plumb_node_init loads its stored weights.
+ */
+int plumb_node_stored_params(plumb_params *p);
 
 /**
  * One received frame for this node: the one routing function of the board's

@@ -28,7 +28,11 @@ typedef enum {
     PLUMB_P_TELEMETRY_DIVIDER = 13,
     PLUMB_P_Q_W = 14,
     PLUMB_P_STEP_THRESHOLD = 15,
-    PLUMB_P_COUNT = 16
+    PLUMB_P_TRAIN_TOL = 16,
+    PLUMB_P_TRAIN_HOLD = 17,
+    PLUMB_P_RETUNE = 18,
+    PLUMB_P_STEP_RESTART = 19,
+    PLUMB_P_COUNT = 20
 } plumb_param_index;
 
 /** The Kalman filter's default memory, in periods of w: q_r = q_v =
@@ -44,8 +48,11 @@ typedef struct {
  *  stable, form 1, q_r = q_v = -1 (= the Kalman default for a memory of
  *  PLUMB_PARAMS_KF_MEMORY_PERIODS periods), mu 0.02, scale 1, null 0, lsb
  *  1e-8 rad, divider 1, q_w = -1 (= PLUMB_EKF_QW_FRAC), step_threshold = -1
- *  (= the ekf's default). The user gives omega_hz, sigma and, if known, xi;
- *  the rest is the field configuration. */
+ *  (= the ekf's default), train_tol = -1 (= sigma / sqrt(3), ALGORITHMS.md
+ *  s. 4; else rad, > 0), train_hold = 0 (= one window; else samples, >= 1),
+ *  retune 0, step_restart 0 (0/1: app.h). The user gives omega_hz, sigma
+ *  and, if known, xi; the rest is the field configuration. train_tol,
+ *  train_hold, retune and step_restart need no redesign (plumb_app_set_live). */
 void plumb_params_default(plumb_params *p);
 
 /** Name of a parameter ("omega_hz"), NULL if the index is unknown. */
@@ -71,7 +78,9 @@ uint32_t plumb_params_window(const plumb_params *p, double dt_s);
  *  estimator's config is filled: kf from plumb_kf_config_default with a
  *  memory of PLUMB_PARAMS_KF_MEMORY_PERIODS periods (q_r, q_v when >= 0),
  *  lsq and adaline with the window, ekf from plumb_ekf_config_default(model,
- *  sigma) with q_w = (q_w * w)^2 and step_threshold when they are >= 0. */
+ *  sigma) with q_w = (q_w * w)^2 and step_threshold when they are >= 0;
+ *  the ADALINE stopping rule from train_tol (when > 0) and train_hold (when
+ *  >= 1), retune and step_restart. */
 void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
                             plumb_app_config *cfg);
 

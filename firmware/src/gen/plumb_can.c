@@ -1071,6 +1071,9 @@ int plumb_can_status_pack(
 {
     uint32_t ekf_nis;
     uint32_t ekf_w_hz;
+    uint32_t train_err_c;
+    uint32_t train_err_r;
+    uint32_t train_err_s;
 
     if (size < 8u) {
         return (-EINVAL);
@@ -1201,6 +1204,59 @@ int plumb_can_status_pack(
         dst_p[7] |= pack_right_shift_u32(src_p->ekf_divergences, 16u, 0xffu);
         break;
 
+    case 14:
+        dst_p[1] |= pack_left_shift_u32(src_p->train_updates, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(src_p->train_updates, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(src_p->train_updates, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(src_p->train_updates, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u32(src_p->train_within, 0u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->train_within, 8u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->train_within, 16u, 0xffu);
+        break;
+
+    case 15:
+        memcpy(&train_err_r, &src_p->train_err_r, sizeof(train_err_r));
+        dst_p[1] |= pack_left_shift_u32(train_err_r, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(train_err_r, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(train_err_r, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(train_err_r, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u32(src_p->train_no_teacher, 0u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->train_no_teacher, 8u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->train_no_teacher, 16u, 0xffu);
+        break;
+
+    case 16:
+        memcpy(&train_err_c, &src_p->train_err_c, sizeof(train_err_c));
+        dst_p[1] |= pack_left_shift_u32(train_err_c, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(train_err_c, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(train_err_c, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(train_err_c, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u8(src_p->train_state, 0u, 0xffu);
+        break;
+
+    case 17:
+        memcpy(&train_err_s, &src_p->train_err_s, sizeof(train_err_s));
+        dst_p[1] |= pack_left_shift_u32(train_err_s, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(train_err_s, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(train_err_s, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(train_err_s, 24u, 0xffu);
+        break;
+
+    case 18:
+        dst_p[1] |= pack_left_shift_u32(src_p->weights_version, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(src_p->weights_version, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(src_p->weights_version, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(src_p->weights_version, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u8(src_p->weights_state, 0u, 0xffu);
+        break;
+
+    case 19:
+        dst_p[1] |= pack_left_shift_u32(src_p->weights_crc, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(src_p->weights_crc, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(src_p->weights_crc, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(src_p->weights_crc, 24u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -1215,6 +1271,9 @@ int plumb_can_status_unpack(
 {
     uint32_t ekf_nis;
     uint32_t ekf_w_hz;
+    uint32_t train_err_c;
+    uint32_t train_err_r;
+    uint32_t train_err_s;
 
     if (size < 8u) {
         return (-EINVAL);
@@ -1343,6 +1402,59 @@ int plumb_can_status_unpack(
         dst_p->ekf_divergences |= unpack_left_shift_u32(src_p[7], 16u, 0xffu);
         break;
 
+    case 14:
+        dst_p->train_updates = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        dst_p->train_updates |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        dst_p->train_updates |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        dst_p->train_updates |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        dst_p->train_within = unpack_right_shift_u32(src_p[5], 0u, 0xffu);
+        dst_p->train_within |= unpack_left_shift_u32(src_p[6], 8u, 0xffu);
+        dst_p->train_within |= unpack_left_shift_u32(src_p[7], 16u, 0xffu);
+        break;
+
+    case 15:
+        train_err_r = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        train_err_r |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        train_err_r |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        train_err_r |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        memcpy(&dst_p->train_err_r, &train_err_r, sizeof(dst_p->train_err_r));
+        dst_p->train_no_teacher = unpack_right_shift_u32(src_p[5], 0u, 0xffu);
+        dst_p->train_no_teacher |= unpack_left_shift_u32(src_p[6], 8u, 0xffu);
+        dst_p->train_no_teacher |= unpack_left_shift_u32(src_p[7], 16u, 0xffu);
+        break;
+
+    case 16:
+        train_err_c = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        train_err_c |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        train_err_c |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        train_err_c |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        memcpy(&dst_p->train_err_c, &train_err_c, sizeof(dst_p->train_err_c));
+        dst_p->train_state = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+        break;
+
+    case 17:
+        train_err_s = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        train_err_s |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        train_err_s |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        train_err_s |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        memcpy(&dst_p->train_err_s, &train_err_s, sizeof(dst_p->train_err_s));
+        break;
+
+    case 18:
+        dst_p->weights_version = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        dst_p->weights_version |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        dst_p->weights_version |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        dst_p->weights_version |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        dst_p->weights_state = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+        break;
+
+    case 19:
+        dst_p->weights_crc = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        dst_p->weights_crc |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        dst_p->weights_crc |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        dst_p->weights_crc |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -1371,12 +1483,12 @@ double plumb_can_status_page_decode(uint8_t value)
 
 bool plumb_can_status_page_is_in_range(uint8_t value)
 {
-    return (value <= 13u);
+    return (value <= 19u);
 }
 
 bool plumb_can_status_page_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 13.0));
+    return ((value >= 0.0) && (value <= 19.0));
 }
 
 uint8_t plumb_can_status_mode_encode(double value)
@@ -1681,6 +1793,132 @@ bool plumb_can_status_ekf_w_hz_is_in_phys_range(double value)
     return ((value >= -3.4e+38) && (value <= 3.4e+38));
 }
 
+uint32_t plumb_can_status_train_updates_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_train_updates_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_train_updates_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_train_updates_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
+}
+
+float plumb_can_status_train_err_r_encode(double value)
+{
+    return (float)(value);
+}
+
+double plumb_can_status_train_err_r_decode(float value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_train_err_r_is_in_range(float value)
+{
+    return ((value >= -3.4e+38f) && (value <= 3.4e+38f));
+}
+
+bool plumb_can_status_train_err_r_is_in_phys_range(double value)
+{
+    return ((value >= -3.4e+38) && (value <= 3.4e+38));
+}
+
+float plumb_can_status_train_err_c_encode(double value)
+{
+    return (float)(value);
+}
+
+double plumb_can_status_train_err_c_decode(float value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_train_err_c_is_in_range(float value)
+{
+    return ((value >= -3.4e+38f) && (value <= 3.4e+38f));
+}
+
+bool plumb_can_status_train_err_c_is_in_phys_range(double value)
+{
+    return ((value >= -3.4e+38) && (value <= 3.4e+38));
+}
+
+float plumb_can_status_train_err_s_encode(double value)
+{
+    return (float)(value);
+}
+
+double plumb_can_status_train_err_s_decode(float value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_train_err_s_is_in_range(float value)
+{
+    return ((value >= -3.4e+38f) && (value <= 3.4e+38f));
+}
+
+bool plumb_can_status_train_err_s_is_in_phys_range(double value)
+{
+    return ((value >= -3.4e+38) && (value <= 3.4e+38));
+}
+
+uint32_t plumb_can_status_weights_version_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_weights_version_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_weights_version_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_weights_version_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
+}
+
+uint32_t plumb_can_status_weights_crc_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_weights_crc_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_weights_crc_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_weights_crc_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
+}
+
 uint8_t plumb_can_status_estimator_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(value));
@@ -1979,6 +2217,86 @@ bool plumb_can_status_ekf_divergences_is_in_range(uint32_t value)
 bool plumb_can_status_ekf_divergences_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 16777215.0));
+}
+
+uint32_t plumb_can_status_train_within_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_train_within_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_train_within_is_in_range(uint32_t value)
+{
+    return (value <= 16777215u);
+}
+
+bool plumb_can_status_train_within_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 16777215.0));
+}
+
+uint32_t plumb_can_status_train_no_teacher_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_train_no_teacher_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_train_no_teacher_is_in_range(uint32_t value)
+{
+    return (value <= 16777215u);
+}
+
+bool plumb_can_status_train_no_teacher_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 16777215.0));
+}
+
+uint8_t plumb_can_status_train_state_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_train_state_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_train_state_is_in_range(uint8_t value)
+{
+    return (value <= 4u);
+}
+
+bool plumb_can_status_train_state_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4.0));
+}
+
+uint8_t plumb_can_status_weights_state_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_weights_state_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_weights_state_is_in_range(uint8_t value)
+{
+    return (value <= 5u);
+}
+
+bool plumb_can_status_weights_state_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 5.0));
 }
 
 uint16_t plumb_can_status_isr_load_encode(double value)

@@ -13,7 +13,7 @@ typedef struct {
     const char *name; unsigned frame_id; unsigned length; size_t size;
     int (*pack)(uint8_t *dst, const void *src, size_t size);
     int (*unpack)(void *dst, const uint8_t *src, size_t size);
-    pt_field fields[32];  /* NULL-terminated */
+    pt_field fields[42];  /* NULL-terminated */
 } pt_message;
 
 static int pt_pack_sensor_sample(uint8_t *d, const void *s, size_t z)
@@ -117,6 +117,12 @@ static const pt_message PT_MESSAGES[] = {
         {"rx_overruns", offsetof(struct plumb_can_status_t, rx_overruns), PT_TYPE(((struct plumb_can_status_t *)0)->rx_overruns)},
         {"ekf_nis", offsetof(struct plumb_can_status_t, ekf_nis), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_nis)},
         {"ekf_w_hz", offsetof(struct plumb_can_status_t, ekf_w_hz), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_w_hz)},
+        {"train_updates", offsetof(struct plumb_can_status_t, train_updates), PT_TYPE(((struct plumb_can_status_t *)0)->train_updates)},
+        {"train_err_r", offsetof(struct plumb_can_status_t, train_err_r), PT_TYPE(((struct plumb_can_status_t *)0)->train_err_r)},
+        {"train_err_c", offsetof(struct plumb_can_status_t, train_err_c), PT_TYPE(((struct plumb_can_status_t *)0)->train_err_c)},
+        {"train_err_s", offsetof(struct plumb_can_status_t, train_err_s), PT_TYPE(((struct plumb_can_status_t *)0)->train_err_s)},
+        {"weights_version", offsetof(struct plumb_can_status_t, weights_version), PT_TYPE(((struct plumb_can_status_t *)0)->weights_version)},
+        {"weights_crc", offsetof(struct plumb_can_status_t, weights_crc), PT_TYPE(((struct plumb_can_status_t *)0)->weights_crc)},
         {"estimator", offsetof(struct plumb_can_status_t, estimator), PT_TYPE(((struct plumb_can_status_t *)0)->estimator)},
         {"clock_fault", offsetof(struct plumb_can_status_t, clock_fault), PT_TYPE(((struct plumb_can_status_t *)0)->clock_fault)},
         {"can_down", offsetof(struct plumb_can_status_t, can_down), PT_TYPE(((struct plumb_can_status_t *)0)->can_down)},
@@ -132,6 +138,10 @@ static const pt_message PT_MESSAGES[] = {
         {"telemetry_divider", offsetof(struct plumb_can_status_t, telemetry_divider), PT_TYPE(((struct plumb_can_status_t *)0)->telemetry_divider)},
         {"ekf_steps", offsetof(struct plumb_can_status_t, ekf_steps), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_steps)},
         {"ekf_divergences", offsetof(struct plumb_can_status_t, ekf_divergences), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_divergences)},
+        {"train_within", offsetof(struct plumb_can_status_t, train_within), PT_TYPE(((struct plumb_can_status_t *)0)->train_within)},
+        {"train_no_teacher", offsetof(struct plumb_can_status_t, train_no_teacher), PT_TYPE(((struct plumb_can_status_t *)0)->train_no_teacher)},
+        {"train_state", offsetof(struct plumb_can_status_t, train_state), PT_TYPE(((struct plumb_can_status_t *)0)->train_state)},
+        {"weights_state", offsetof(struct plumb_can_status_t, weights_state), PT_TYPE(((struct plumb_can_status_t *)0)->weights_state)},
         {"isr_load", offsetof(struct plumb_can_status_t, isr_load), PT_TYPE(((struct plumb_can_status_t *)0)->isr_load)},
     }},
     {"HEARTBEAT", 0x700u, 8u, sizeof(struct plumb_can_heartbeat_t), pt_pack_heartbeat, pt_unpack_heartbeat, {

@@ -1,20 +1,16 @@
 """The calibration workflow of docs/calibration.md on a real bus (vcan),
-end to end: replay a training recording of an instrument with reference
-frames, train ADALINE in the simulator, save the weights, restart the
-simulator, and show that the weights it loads give the trained accuracy
-on a held-out recording of the same instrument.
+end to end, with the commands a user types: replay a training recording of
+one instrument with its reference (`plumb-replay --targets alpha_r`), train
+the simulator's ADALINE with the ekf as teacher for alpha_c, alpha_s
+(`plumb-cmd train start ekf`), wait for the stopping rule (`train status
+--wait`), save (`train save`), restart the simulator with the same
+`--weights` file, and show that the weights it loads at start give the
+trained accuracy on a held-out recording of the same instrument (another
+alpha_r, phase and noise), replayed without targets.
 
-DRAFT (issue 10, phase 1). Part A runs today, with the hooks that exist:
-training with all three targets from the bus (TRAIN_START + plumb-replay
---targets), the stopping rule seen in ESTIMATE_INFO, the accuracy gained.
-Part B needs the hooks listed in docs/calibration.md ("Hooks"): the ekf
-teacher (TRAIN_START value 1, plumb-replay --targets alpha_r), the
-training and weights STATUS pages, SAVE_WEIGHTS, the boot load and
-`plumb-hostsim run --weights FILE`; until they are all there it is
-skipped, naming the ones missing. Thresholds: from the offline runner on
-the same scenario (w 2 % off the nominal: the least-squares start leaks the
-oscillation into alpha_r, 1.4e-5 rad RMS; trained 1.4e-6), to be confirmed
-when part B first runs.
+The instrument's natural frequency is 2 % above the nominal 2 Hz the
+simulator is configured with: the least-squares start leaks the oscillation
+into alpha_r (about 1.4e-5 rad RMS at K = 500), the trained weights do not.
 """
 from __future__ import annotations
 
@@ -22,7 +18,6 @@ import os
 import subprocess
 import sys
 
-import cantools
 import numpy as np
 import pytest
 
@@ -38,29 +33,14 @@ assert end_leftovers  # autouse here too
 pytestmark = pytest.mark.skipif(
     not IFACE or not os.path.exists(f"/sys/class/net/{IFACE or 'none'}"),
     reason="needs PLUMB_CAN_IFACE (a vcan interface that is up); see tests/vm/run.sh")
-ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "..")
-DBC = os.path.join(ROOT, "tools", "plumb.dbc")
 SIM = ["--lockstep", "--estimator", "adaline", "--omega-hz", "2", "--sigma", "1e-5",
        "--window", "500", "--lsb-rad", str(LSB), "--rate-hz", "1000"]
 # one instrument (w 2 % above the nominal 2 Hz): a training run on the stand
 # and a held-out run (another alpha_r, phase and noise)
-TRAIN = ["w-offset", "--duration-s", "6", "--seed", "1", "--alpha-r", "1e-3"]
+TRAIN = ["w-offset", "--duration-s", "8", "--seed", "1", "--alpha-r", "1e-3"]
 HELD = ["w-offset", "--duration-s", "4", "--seed", "2", "--alpha-r", "2.5e-3",
         "--phase-deg", "120"]
-
-
-def missing_hooks() -> list[str]:
-    db = cantools.database.load_file(DBC)
-    ops = {str(v) for v in db.get_message_by_name("COMMAND").get_signal_by_name("opcode")
-           .choices.values()}
-    sigs = {s.name for s in db.get_message_by_name("STATUS").signals}
-    miss = [f"opcode {o}" for o in ("TRAIN_ABORT", "SAVE_WEIGHTS", "LOAD_WEIGHTS") if o not in ops]
-    miss += [f"STATUS {s}" for s in ("train_updates", "train_err_r", "weights_version",
-                                     "weights_crc") if s not in sigs]
-    helptext = subprocess.run([HOSTSIM, "run", "--help"], capture_output=True, text=True)
-    if "--weights" not in helptext.stdout + helptext.stderr:
-        miss.append("plumb-hostsim run --weights FILE")
-    return miss
+TEACHER = "ekf"  # TRAIN_START mode 1: the stand sends alpha_r only
 
 
 def tool(name, *args, timeout=1200):
@@ -70,6 +50,7 @@ def tool(name, *args, timeout=1200):
 
 def cmd(*args):
     r = tool("plumb-cmd", "--can", IFACE, "--timeout", "60", *args)
+    print(f"$ plumb-cmd {' '.join(args)}\n{r.stdout}{r.stderr}", end="")
     return r.returncode, r.stdout + r.stderr
 
 
@@ -101,20 +82,21 @@ def test_train_save_restart_load_accuracy(tmp_path):
     rec_t, rec_h = read_recording(str(tr)), read_recording(str(held))
     # the untrained network on the held-out run (the least-squares start), offline
     off = tmp_path / "untrained.csv"
-    run_offline(HOSTSIM, str(held), str(off), "adaline", 2.0, 1e-5, window=500, lsb_rad=LSB)
+    run_offline(HOSTSIM, str(held), str(off), "adaline", 2.0, 1e-5, window=500, lsb_rad=LSB,
+                rate_hz=1000)
     o = read_estimates(str(off))
     untrained = rms(o["alpha_r"], rec_h.truth[:, 0], o["valid"] > 0)
-
-    hooks = missing_hooks()
     wfile = tmp_path / "weights.bin"
-    sim_args = SIM + (["--weights", str(wfile)] if not hooks else [])
+    sim_args = SIM + ["--weights", str(wfile)]
 
-    # ---- part A: train (runs today) ------------------------------------------
+    # ---- train on the stand: the reference alpha_r, the ekf as teacher ------
     cap = Capture([{"can_id": 0x200, "can_mask": 0x7C0}])
     sim = start_sim(*sim_args)
-    rc, out = cmd("train", "start", "ekf" if not hooks else "bus")
-    assert rc == 0, out
-    replay(tr, "--targets", "alpha_r" if not hooks else "all")
+    rc, out = cmd("weights", "info")
+    assert rc == 0 and "weights: none" in out, out
+    rc, out = cmd("train", "start", TEACHER)
+    assert rc == 0 and f"ok: train start (teacher {TEACHER})" in out, out
+    replay(tr, "--targets", "alpha_r" if TEACHER == "ekf" else "all")
     n = len(rec_t.t)
     cap.wait(lambda fr: sum(m.arbitration_id == 0x220 for m in fr) >= n,
              f"the telemetry of all {n} training samples", timeout=2 * WAIT_S)
@@ -128,34 +110,42 @@ def test_train_save_restart_load_accuracy(tmp_path):
           f"{untrained:.3g} rad")
     assert tail < 0.3 * untrained
 
-    if hooks:
-        stop_sim(sim)
-        pytest.skip("part B (save, restart, load, held-out accuracy) needs the hooks of "
-                    "docs/calibration.md: missing " + ", ".join(hooks))
-
-    # ---- part B: save, restart, load, held-out accuracy (needs the hooks) -----
+    # ---- the rule met; save; what the node and the file say -----------------
     rc, out = cmd("train", "status", "--wait", "600")
-    assert rc == 0, out
+    assert rc == 0 and "training ended" in out and "training rule" in out, out
     rc, out = cmd("train", "save")
-    assert rc == 0, out
+    assert rc == 0 and "ok: train save: version 1" in out, out
     rc, info = cmd("weights", "info")
     assert rc == 0 and "(saved)" in info, info
     img = weights.read(str(wfile))  # the simulator's file, atomically written
-    assert img.trained and img.variant == "adaline" and img.window == 500
-    assert f"crc 0x{img.crc:08X}" in info and f"version {img.version}" in info
+    assert img.trained and img.variant == "adaline" and img.window == 500 and img.version == 1
+    assert f"crc 0x{img.crc:08X}" in info and "version 1," in info
+    rc, out = cmd("weights", "info", str(wfile))
+    assert rc == 0 and f"crc 0x{img.crc:08X}, trained" in out, out
     stop_sim(sim)
 
+    # ---- restart with the same file: loaded at start; the held-out run ------
     cap = Capture([{"can_id": 0x200, "can_mask": 0x7C0}])
-    sim = start_sim(*sim_args)  # the same file: loaded at boot
+    sim = start_sim(*sim_args)
     rc, info2 = cmd("weights", "info")
-    assert rc == 0 and "loaded at boot" in info2 and f"crc 0x{img.crc:08X}" in info2, info2
+    assert rc == 0 and "loaded from storage" in info2 and f"crc 0x{img.crc:08X}" in info2, info2
     replay(held)
     n = len(rec_h.t)
     cap.wait(lambda fr: sum(m.arbitration_id == 0x220 for m in fr) >= n,
              f"the telemetry of all {n} held-out samples", timeout=2 * WAIT_S)
-    stop_sim(sim)
+    err = stop_sim(sim)
+    assert f"weights {wfile} loaded: version 1, crc 0x{img.crc:08X}, trained" in err, err
     a, valid, _ = estimates(cap.stop())
     got = rms(a, rec_h.truth[:, 0], valid)
     print(f"held-out with the loaded weights: alpha_r RMS {got:.3g} rad (trained {tail:.3g}, "
           f"untrained {untrained:.3g})")
     assert got <= 2.0 * tail and got < 0.3 * untrained
+
+    # ---- the same weights offline (--weights) give the same estimates -------
+    off2 = tmp_path / "loaded.csv"
+    run_offline(HOSTSIM, str(held), str(off2), "adaline", 2.0, 1e-5, window=500, lsb_rad=LSB,
+                rate_hz=1000, weights=str(wfile))
+    o2 = read_estimates(str(off2))
+    m = min(len(a), len(o2["alpha_r"]))
+    assert np.array_equal(np.float32(o2["alpha_r"][:m]), np.float32(a[:m])), \
+        "offline --weights and the simulator loading the same file differ"

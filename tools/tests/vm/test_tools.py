@@ -167,7 +167,7 @@ def test_cmd_verbs_and_refusals(tmp_path):
             r = tool("plumb-cmd", "--can", IFACE, "--timeout", "30", *a)
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("version")
-        assert rc == 0 and "protocol 1.2 (DBC: 1.2)" in out and "firmware 0.1.0" in out
+        assert rc == 0 and "protocol 1.3 (DBC: 1.3)" in out and "firmware 0.1.0" in out
         assert cmd("ping", "7") == (0, "node 0: ok: ping 7 -> 7\n")
         assert cmd("select", "adaline-q31")[0] == 0
         rc, out = cmd("get", "estimator")

@@ -97,6 +97,9 @@ extern "C" {
 #define PLUMB_CAN_COMMAND_OPCODE_LOAD_CONFIG_CHOICE (8u)
 #define PLUMB_CAN_COMMAND_OPCODE_GET_VERSION_CHOICE (9u)
 #define PLUMB_CAN_COMMAND_OPCODE_PING_CHOICE (10u)
+#define PLUMB_CAN_COMMAND_OPCODE_TRAIN_ABORT_CHOICE (11u)
+#define PLUMB_CAN_COMMAND_OPCODE_SAVE_WEIGHTS_CHOICE (12u)
+#define PLUMB_CAN_COMMAND_OPCODE_LOAD_WEIGHTS_CHOICE (13u)
 
 #define PLUMB_CAN_COMMAND_INDEX_ESTIMATOR_CHOICE (0u)
 #define PLUMB_CAN_COMMAND_INDEX_OMEGA_HZ_CHOICE (1u)
@@ -114,6 +117,10 @@ extern "C" {
 #define PLUMB_CAN_COMMAND_INDEX_TELEMETRY_DIVIDER_CHOICE (13u)
 #define PLUMB_CAN_COMMAND_INDEX_Q_W_CHOICE (14u)
 #define PLUMB_CAN_COMMAND_INDEX_STEP_THRESHOLD_CHOICE (15u)
+#define PLUMB_CAN_COMMAND_INDEX_TRAIN_TOL_CHOICE (16u)
+#define PLUMB_CAN_COMMAND_INDEX_TRAIN_HOLD_CHOICE (17u)
+#define PLUMB_CAN_COMMAND_INDEX_RETUNE_CHOICE (18u)
+#define PLUMB_CAN_COMMAND_INDEX_STEP_RESTART_CHOICE (19u)
 
 #define PLUMB_CAN_RESPONSE_OPCODE_SELECT_ESTIMATOR_CHOICE (1u)
 #define PLUMB_CAN_RESPONSE_OPCODE_RESET_CHOICE (2u)
@@ -125,6 +132,9 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_OPCODE_LOAD_CONFIG_CHOICE (8u)
 #define PLUMB_CAN_RESPONSE_OPCODE_GET_VERSION_CHOICE (9u)
 #define PLUMB_CAN_RESPONSE_OPCODE_PING_CHOICE (10u)
+#define PLUMB_CAN_RESPONSE_OPCODE_TRAIN_ABORT_CHOICE (11u)
+#define PLUMB_CAN_RESPONSE_OPCODE_SAVE_WEIGHTS_CHOICE (12u)
+#define PLUMB_CAN_RESPONSE_OPCODE_LOAD_WEIGHTS_CHOICE (13u)
 
 #define PLUMB_CAN_RESPONSE_RESULT_OK_CHOICE (0u)
 #define PLUMB_CAN_RESPONSE_RESULT_UNKNOWN_OPCODE_CHOICE (1u)
@@ -150,6 +160,10 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_INDEX_TELEMETRY_DIVIDER_CHOICE (13u)
 #define PLUMB_CAN_RESPONSE_INDEX_Q_W_CHOICE (14u)
 #define PLUMB_CAN_RESPONSE_INDEX_STEP_THRESHOLD_CHOICE (15u)
+#define PLUMB_CAN_RESPONSE_INDEX_TRAIN_TOL_CHOICE (16u)
+#define PLUMB_CAN_RESPONSE_INDEX_TRAIN_HOLD_CHOICE (17u)
+#define PLUMB_CAN_RESPONSE_INDEX_RETUNE_CHOICE (18u)
+#define PLUMB_CAN_RESPONSE_INDEX_STEP_RESTART_CHOICE (19u)
 
 #define PLUMB_CAN_TRAINING_TARGET_COMPONENT_ALPHA_R_CHOICE (0u)
 #define PLUMB_CAN_TRAINING_TARGET_COMPONENT_ALPHA_C_CHOICE (1u)
@@ -178,6 +192,12 @@ extern "C" {
 #define PLUMB_CAN_STATUS_PAGE_RX_OVERRUNS_CHOICE (11u)
 #define PLUMB_CAN_STATUS_PAGE_EKF_NIS_CHOICE (12u)
 #define PLUMB_CAN_STATUS_PAGE_EKF_W_CHOICE (13u)
+#define PLUMB_CAN_STATUS_PAGE_TRAIN_STEPS_CHOICE (14u)
+#define PLUMB_CAN_STATUS_PAGE_TRAIN_ERR_R_CHOICE (15u)
+#define PLUMB_CAN_STATUS_PAGE_TRAIN_ERR_C_CHOICE (16u)
+#define PLUMB_CAN_STATUS_PAGE_TRAIN_ERR_S_CHOICE (17u)
+#define PLUMB_CAN_STATUS_PAGE_WEIGHTS_VERSION_CHOICE (18u)
+#define PLUMB_CAN_STATUS_PAGE_WEIGHTS_CRC_CHOICE (19u)
 
 #define PLUMB_CAN_STATUS_MODE_IDLE_CHOICE (0u)
 #define PLUMB_CAN_STATUS_MODE_RUN_CHOICE (1u)
@@ -192,6 +212,19 @@ extern "C" {
 #define PLUMB_CAN_STATUS_ESTIMATOR_ADALINE_Q31_CHOICE (5u)
 #define PLUMB_CAN_STATUS_ESTIMATOR_EKF_CHOICE (6u)
 #define PLUMB_CAN_STATUS_ESTIMATOR_EKF_Q31_CHOICE (7u)
+
+#define PLUMB_CAN_STATUS_TRAIN_STATE_IDLE_CHOICE (0u)
+#define PLUMB_CAN_STATUS_TRAIN_STATE_RUNNING_CHOICE (1u)
+#define PLUMB_CAN_STATUS_TRAIN_STATE_RULE_CHOICE (2u)
+#define PLUMB_CAN_STATUS_TRAIN_STATE_STOPPED_CHOICE (3u)
+#define PLUMB_CAN_STATUS_TRAIN_STATE_ABORTED_CHOICE (4u)
+
+#define PLUMB_CAN_STATUS_WEIGHTS_STATE_NONE_CHOICE (0u)
+#define PLUMB_CAN_STATUS_WEIGHTS_STATE_LOADED_CHOICE (1u)
+#define PLUMB_CAN_STATUS_WEIGHTS_STATE_TRAINED_CHOICE (2u)
+#define PLUMB_CAN_STATUS_WEIGHTS_STATE_SAVED_CHOICE (3u)
+#define PLUMB_CAN_STATUS_WEIGHTS_STATE_MISMATCH_CHOICE (4u)
+#define PLUMB_CAN_STATUS_WEIGHTS_STATE_CORRUPT_CHOICE (5u)
 
 #define PLUMB_CAN_HEARTBEAT_STATE_IDLE_CHOICE (0u)
 #define PLUMB_CAN_HEARTBEAT_STATE_RUN_CHOICE (1u)
@@ -263,6 +296,12 @@ extern "C" {
 #define PLUMB_CAN_STATUS_RX_OVERRUNS_NAME "rx_overruns"
 #define PLUMB_CAN_STATUS_EKF_NIS_NAME "ekf_nis"
 #define PLUMB_CAN_STATUS_EKF_W_HZ_NAME "ekf_w_hz"
+#define PLUMB_CAN_STATUS_TRAIN_UPDATES_NAME "train_updates"
+#define PLUMB_CAN_STATUS_TRAIN_ERR_R_NAME "train_err_r"
+#define PLUMB_CAN_STATUS_TRAIN_ERR_C_NAME "train_err_c"
+#define PLUMB_CAN_STATUS_TRAIN_ERR_S_NAME "train_err_s"
+#define PLUMB_CAN_STATUS_WEIGHTS_VERSION_NAME "weights_version"
+#define PLUMB_CAN_STATUS_WEIGHTS_CRC_NAME "weights_crc"
 #define PLUMB_CAN_STATUS_ESTIMATOR_NAME "estimator"
 #define PLUMB_CAN_STATUS_CLOCK_FAULT_NAME "clock_fault"
 #define PLUMB_CAN_STATUS_CAN_DOWN_NAME "can_down"
@@ -278,6 +317,10 @@ extern "C" {
 #define PLUMB_CAN_STATUS_TELEMETRY_DIVIDER_NAME "telemetry_divider"
 #define PLUMB_CAN_STATUS_EKF_STEPS_NAME "ekf_steps"
 #define PLUMB_CAN_STATUS_EKF_DIVERGENCES_NAME "ekf_divergences"
+#define PLUMB_CAN_STATUS_TRAIN_WITHIN_NAME "train_within"
+#define PLUMB_CAN_STATUS_TRAIN_NO_TEACHER_NAME "train_no_teacher"
+#define PLUMB_CAN_STATUS_TRAIN_STATE_NAME "train_state"
+#define PLUMB_CAN_STATUS_WEIGHTS_STATE_NAME "weights_state"
 #define PLUMB_CAN_STATUS_ISR_LOAD_NAME "isr_load"
 #define PLUMB_CAN_HEARTBEAT_UPTIME_MS_NAME "uptime_ms"
 #define PLUMB_CAN_HEARTBEAT_STATE_NAME "state"
@@ -341,6 +384,8 @@ struct plumb_can_command_t {
     uint8_t cmd_seq;
 
     /**
+     * What to do (docs/protocol.md). 11 TRAIN_ABORT: stop training and go back to the weights from before TRAIN_START. 12 SAVE_WEIGHTS: store the frozen ADALINE weights (answered when written). 13 LOAD_WEIGHTS: reload the stored weights into the running ADALINE (refused for another design).
+     *
      * Range: 0..255 (0..255 -)
      * Scale: 1
      * Offset: 0
@@ -348,7 +393,7 @@ struct plumb_can_command_t {
     uint8_t opcode;
 
     /**
-     * Parameter index for GET_PARAM and SET_PARAM, else 0.
+     * Parameter index for GET_PARAM and SET_PARAM, else 0. 16 train_tol: the ADALINE stopping rule's tolerance, rad (> 0, or -1: sigma/sqrt(3)). 17 train_hold: samples in a row within train_tol that stop training (>= 1, or 0: the window K). 18 retune: 1 a window estimator (lsq, adaline) follows the companion ekf's w by redesigns, 0 off. 19 step_restart: 1 a window estimator empties its window on a step alarm of the companion ekf, 0 off.
      *
      * Range: 0..255 (0..255 -)
      * Scale: 1
@@ -357,7 +402,7 @@ struct plumb_can_command_t {
     uint8_t index;
 
     /**
-     * Argument: estimator id, parameter value, ...
+     * Argument: estimator id, parameter value, TRAIN_START mode (0 all three targets from TRAINING_TARGET frames, 1 alpha_r from the bus and alpha_c, alpha_s from the ekf teacher), ...
      *
      * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 -)
      * Scale: 1
@@ -405,7 +450,7 @@ struct plumb_can_response_t {
     uint8_t index;
 
     /**
-     * Result value: the parameter read, the value now in force after SET_PARAM.
+     * Result value: the parameter read, the value now in force after SET_PARAM, the weights version stored by SAVE_WEIGHTS or loaded by LOAD_WEIGHTS.
      *
      * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 -)
      * Scale: 1
@@ -559,13 +604,13 @@ struct plumb_can_estimate_info_t {
 /**
  * Signals in message STATUS.
  *
- * Status (board to host), multiplexed: one page per frame, page 0 to 13 in turn, one frame every 100 ms.
+ * Status (board to host), multiplexed: one page per frame, page 0 to 19 in turn, one frame every 100 ms.
  *
  * All signal values are as on the CAN bus.
  */
 struct plumb_can_status_t {
     /**
-     * Range: 0..13 (0..13 -)
+     * Range: 0..19 (0..19 -)
      * Scale: 1
      * Offset: 0
      */
@@ -696,6 +741,60 @@ struct plumb_can_status_t {
     float ekf_w_hz;
 
     /**
+     * NLMS weight updates of the running ADALINE since the last TRAIN_START; 0 for the other estimators.
+     *
+     * Range: 0..4294967295 (0..4294967295 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t train_updates;
+
+    /**
+     * target - output of alpha_r at the last sample trained on (amplitudes referenced to t = 0), rad; NaN for the other estimators.
+     *
+     * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 rad)
+     * Scale: 1
+     * Offset: 0
+     */
+    float train_err_r;
+
+    /**
+     * As train_err_r, for alpha_c.
+     *
+     * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 rad)
+     * Scale: 1
+     * Offset: 0
+     */
+    float train_err_c;
+
+    /**
+     * As train_err_r, for alpha_s.
+     *
+     * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 rad)
+     * Scale: 1
+     * Offset: 0
+     */
+    float train_err_s;
+
+    /**
+     * Version of the weights image the running ADALINE uses (loaded, saved), started from (trained) or refused (mismatch); 0 when none. Every SAVE_WEIGHTS stores the newest stored version + 1.
+     *
+     * Range: 0..4294967295 (0..4294967295 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t weights_version;
+
+    /**
+     * CRC-32 (zlib) of the weights image that weights_version names; 0 when none.
+     *
+     * Range: 0..4294967295 (0..4294967295 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t weights_crc;
+
+    /**
      * Range: 0..7 (0..7 -)
      * Scale: 1
      * Offset: 0
@@ -730,7 +829,7 @@ struct plumb_can_status_t {
     uint8_t diverged;
 
     /**
-     * An ISR found no new sample since the previous page 0 (about 1.4 s).
+     * An ISR found no new sample since the previous page 0 (about 2 s).
      *
      * Range: 0..1 (0..1 -)
      * Scale: 1
@@ -813,6 +912,42 @@ struct plumb_can_status_t {
      * Offset: 0
      */
     uint32_t ekf_divergences;
+
+    /**
+     * Samples in a row, up to now, with all three |target - output| within train_tol (the stopping rule ends training at train_hold; saturates at 16777215).
+     *
+     * Range: 0..16777215 (0..16777215 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t train_within;
+
+    /**
+     * Mode 1: samples with a target not trained on because the ekf teacher was not yet valid, since the last TRAIN_START (saturates at 16777215).
+     *
+     * Range: 0..16777215 (0..16777215 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t train_no_teacher;
+
+    /**
+     * The running ADALINE's training: idle (not trained since it was configured), running, rule (stopped by the stopping rule: trained), stopped (by TRAIN_STOP), aborted (TRAIN_ABORT: the weights from before TRAIN_START).
+     *
+     * Range: 0..4 (0..4 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t train_state;
+
+    /**
+     * The running ADALINE's weights: none (the least-squares design), loaded from storage (at boot or by LOAD_WEIGHTS), trained since (not saved), saved; or why the stored image was refused at boot: mismatch (made for another design), corrupt (failed its checks).
+     *
+     * Range: 0..5 (0..5 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t weights_state;
 
     /**
      * Share of the sample period spent in the ISR, mean since start.
@@ -2876,6 +3011,246 @@ bool plumb_can_status_ekf_w_hz_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint32_t plumb_can_status_train_updates_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_train_updates_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_updates_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_updates_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+float plumb_can_status_train_err_r_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_train_err_r_decode(float value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_err_r_is_in_range(float value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_err_r_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+float plumb_can_status_train_err_c_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_train_err_c_decode(float value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_err_c_is_in_range(float value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_err_c_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+float plumb_can_status_train_err_s_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_train_err_s_decode(float value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_err_s_is_in_range(float value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_err_s_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_weights_version_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_weights_version_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_version_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_version_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_weights_crc_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_weights_crc_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_crc_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_crc_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint8_t plumb_can_status_estimator_encode(double value);
 
 /**
@@ -3468,6 +3843,166 @@ bool plumb_can_status_ekf_divergences_is_in_range(uint32_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_ekf_divergences_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_train_within_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_train_within_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_within_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_within_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_train_no_teacher_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_train_no_teacher_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_no_teacher_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_no_teacher_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_status_train_state_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_train_state_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_state_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_train_state_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_status_weights_state_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_weights_state_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_state_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_state_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
