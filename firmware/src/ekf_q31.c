@@ -93,7 +93,8 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     const float upf = uf + incu, vpf = vf + incv; /* for the Jacobian */
     float K[4], S, invS;
     ekf_cov_step(c, &r, fm, upf, vpf, K, &S, &invS);
-    const int64_t nu = clamp_state(z - s->x[0] - up);
+    /* |z| < 2^55, |x| <= 2^60, |up| < 2^61: |nu| < 2^62, no clamp needed */
+    const int64_t nu = z - s->x[0] - up;
     const float nuf = to_codes(nu);
     const float y = nuf + to_codes(s->x[0] - s->y_ref); /* z - u(k|k-1) - y_ref */
     s->x[0] = clamp_state(s->x[0] + gain_times(K[0], nu));
