@@ -869,6 +869,12 @@ MAIN_LOOP plumb_status plumb_app_train_start(plumb_app *app, int mode)
     plumb_app_slot *s = adaline_slot(app);
     if (s == NULL) return PLUMB_ERR_ESTIMATOR;
     if (mode != 0 && mode != 1) return PLUMB_ERR_VALUE;
+    /* a reconfiguration under way would end the training at its swap */
+    if (app->job != 0 && !app->job_retune) return PLUMB_ERR_BUSY;
+    if (app->job != 0) { /* a retune: dropped (none starts while training) */
+        app->job = 0;
+        app->job_retune = 0;
+    }
     const plumb_estimator_desc *e = &estimators[s->id];
     adaline_view v;
     e->view(&s->est, &v);

@@ -75,6 +75,20 @@ plumb_status plumb_ekf_config_validate(const plumb_ekf_config *cfg)
     /* the Taylor series of R(delta) holds for |delta| <= 0.05 rad: the
      * clamped w (+-50 %) at this rate must stay within it */
     if (0.5 * w0 * cfg->model.dt_s > 0.05) return PLUMB_ERR_NYQUIST;
+    /* the tracked w ranges over +-50 % of w0: w1 must stay real (stable:
+     * xi < w0 / 2, with a margin) and the step angle's change within the
+     * Taylor series' range at both ends */
+    {
+        const double xi = cfg->model.xi_per_s, dt = cfg->model.dt_s;
+        const int stable = cfg->model.equilibrium == PLUMB_EQ_STABLE;
+        if (stable && xi >= 0.45 * w0) return PLUMB_ERR_XI;
+        const double w10 = plumb_model_w1(&cfg->model);
+        for (int k = -1; k <= 1; k += 2) {
+            const double w = w0 * (1.0 + 0.5 * k);
+            const double w1 = stable ? sqrt(w * w - xi * xi) : sqrt(w * w + xi * xi);
+            if (fabs(w1 - w10) * dt > 0.05) return PLUMB_ERR_NYQUIST;
+        }
+    }
     return PLUMB_OK;
 }
 
@@ -263,6 +277,9 @@ static int detector_work(plumb_ekf_core *c, float *restart_mean, uint32_t *flags
     }
     c->loc_k = 0;
     *restart_mean = c->rs_mean;
+    /* the samples since the first unit were measured against the old
+     * origin; the variant moves it by the mean now */
+    c->cur_y -= c->rs_mean * (float)c->in_block;
     c->steps++;
     c->since = 0;
     *flags |= PLUMB_EST_STEP;

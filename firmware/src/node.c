@@ -348,6 +348,7 @@ static uint8_t save_weights(plumb_node *n)
     n->save_crc = m.crc;
     n->save_trained = m.trained;
     n->save_gen = n->weights.gen;
+    n->save_design = d;
     n->pending = 3;
     return RESULT_PENDING;
 }
@@ -358,14 +359,19 @@ static uint8_t weights_saved(plumb_node *n, int rc)
     if (rc != 0) return PLUMB_RESULT_STORAGE_ERROR;
     plumb_node_weights *w = &n->weights;
     w->stored_version = n->save_version;
-    if (w->gen == n->save_gen) { /* the running weights are what was written */
+    const plumb_node_design d = design_now(n);
+    if (w->gen == n->save_gen && same_design(&n->save_design, &d)) {
+        /* the running weights are what was written (same generation, and
+         * no retune swapped the design during the write) */
         w->state = PLUMB_WSTATE_SAVED;
         w->version = n->save_version;
         w->crc = n->save_crc;
         w->trained = n->save_trained;
-        w->design = design_now(n);
+        w->design = n->save_design;
+        /* what is saved is kept: no abort goes back past it */
+        n->app->train_backup = 0;
+        n->weights_before_train = *w;
     }
-    n->weights_before_train = *w;
     return PLUMB_RESULT_OK;
 }
 

@@ -689,6 +689,17 @@ static void train_start_stop_abort_progress(void **st)
         assert_int_equal(plumb_app_train_start(&app, 2), PLUMB_ERR_VALUE);
         assert_int_equal(plumb_app_train_start(&app, -1), PLUMB_ERR_VALUE);
         assert_false(plumb_app_training(&app));
+        { /* regression: a reconfiguration under way would end the training at
+           * its swap, silently: refused while it runs, nothing changed */
+            plumb_app_config c2 = c;
+            c2.adaline.model.omega_rad_s *= 1.01;
+            assert_int_equal(plumb_app_configure_begin(&app, &c2), PLUMB_OK);
+            assert_int_equal(plumb_app_train_start(&app, 0), PLUMB_ERR_BUSY);
+            assert_false(plumb_app_training(&app));
+            assert_int_equal(plumb_app_configure(&app, &c), PLUMB_ERR_BUSY);
+            while (plumb_app_configure_step(&app, 1000000u) == PLUMB_PENDING) {}
+            assert_int_equal(plumb_app_configure(&app, &c), PLUMB_OK); /* back */
+        }
         static plumb_app_weights w0, w1, w2;
         assert_int_equal(plumb_app_weights_get(&app, &w0), 0);
         assert_int_equal(plumb_app_train_start(&app, 0), PLUMB_OK);

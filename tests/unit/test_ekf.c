@@ -128,6 +128,14 @@ static void config_each_bad_field(void **st)
     assert_int_equal(plumb_ekf_q31_init(NULL, &c, LSB), PLUMB_ERR_NULL);
     assert_int_equal(plumb_ekf_q31_init(&eq, NULL, LSB), PLUMB_ERR_NULL);
     assert_int_equal(plumb_ekf_config_validate(NULL), PLUMB_ERR_NULL);
+    { /* regression: heavy damping made w1 imaginary at the -50 % clamp
+       * (sqrtf of a negative: NaN in the phase reference) */
+        plumb_ekf_config d = c;
+        d.model.xi_per_s = 0.46 * d.model.omega_rad_s;
+        assert_int_equal(plumb_ekf_config_validate(&d), PLUMB_ERR_XI);
+        d.model.xi_per_s = 0.4 * d.model.omega_rad_s;
+        assert_int_equal(plumb_ekf_config_validate(&d), PLUMB_OK);
+    }
 
     /* the model */
     c = cfg_default(); c.model.dt_s = 0.0; expect_bad(&c, PLUMB_ERR_RATE, "dt 0");

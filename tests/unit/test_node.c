@@ -750,6 +750,12 @@ static void save_and_load_weights(void **st)
     assert_int_equal(file_image(&m, w_file), plumb_weights_size(k));
     assert_int_equal(m.version, 2);
     const uint32_t crc2 = m.crc;
+    /* regression: an abort after the save went back past the saved weights
+     * while STATUS still reported them saved: refused, nothing changes */
+    assert_int_equal(cmd(145, PLUMB_OP_TRAIN_ABORT, 0, 0.0f).result, PLUMB_RESULT_REJECTED);
+    assert_memory_equal(w_saved, adaline_w(), 3u * k * sizeof(float));
+    weights_status(&ws, &wv, &wc);
+    assert_int_equal(ws, PLUMB_WSTATE_SAVED);
     /* train on: the running weights differ from the stored ones; load them back */
     assert_int_equal(cmd(112, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
     for (uint32_t i = 700; i < 800; i++) train_sample(i, 3);

@@ -130,7 +130,9 @@ void plumb_ekf_config_default(plumb_ekf_config *cfg, const plumb_model_config *m
 #define PLUMB_EKF_QW_FRAC 3e-6
 
 /** Validate without building; the same checks as `_init`: the model
- *  (plumb_model_validate), then PLUMB_ERR_NYQUIST if w0 dt > 0.1,
+ *  (plumb_model_validate), then PLUMB_ERR_NYQUIST if w0 dt > 0.1 or the
+ *  step angle would move by more than 0.05 over w = w0 +- 50 %,
+ *  PLUMB_ERR_XI if stable and xi >= 0.45 w0 (w1 must stay real there),
  *  PLUMB_ERR_SIGMA, PLUMB_ERR_X0, PLUMB_ERR_P0 (p0 not in (0, 1e4
  *  sigma_0^2], p0_w not in (0, (0.2 w0)^2]), PLUMB_ERR_Q (negative, q_r or
  *  q_v > sigma_0^2, q_w > p0_w), PLUMB_ERR_TOL (reopen_frac, step_threshold

@@ -140,6 +140,7 @@ typedef struct {
     plumb_node_weights weights, weights_before_train; /**< (TRAIN_ABORT restores) */
     uint32_t save_version, save_crc, save_gen; /**< the weights write under way */
     uint8_t save_trained;
+    plumb_node_design save_design;  /**< the design the write holds */
     plumb_params pend_params;
     plumb_can_frame pend_resp;  /**< the answer, once known (sent by poll) */
     uint8_t have_resp;
