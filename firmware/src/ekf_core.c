@@ -174,6 +174,7 @@ static void soft_reset(plumb_ekf_core *c)
     c->nblocks = 0;
     c->cur_e = 0.0f;
     c->cur_y = 0.0f;
+    c->pww_last = 0.0f;
     c->arm = 0;
     c->test_n = 0;
     c->loc_k = 0;
@@ -231,7 +232,7 @@ static void block_store(plumb_ekf_core *c)
 
 /* The detector's pending store or placing; EKF_RESTART when a step is
  * placed (P set, *restart_mean for the variant). */
-static int detector_work(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
+int plumb_ekf_core_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
 {
     const uint32_t nb = PLUMB_EKF_STEP_BLOCKS;
     if (c->stored) {
@@ -303,8 +304,8 @@ int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2)
          * above the first rule): within 3 % over a period */
         if (++c->in_block >= c->block_len) {
             c->in_block = 0;
-            if (c->cur_e > 0.0f && c->P[9] >= 0.97f * c->cur_e) settled = 1;
-            c->cur_e = c->P[9];
+            if (c->pww_last > 0.0f && c->P[9] >= 0.97f * c->pww_last) settled = 1;
+            c->pww_last = c->P[9];
         }
     }
     if (!settled) return EKF_NONE;
@@ -324,15 +325,9 @@ int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2)
     return EKF_REOPEN;
 }
 
-int plumb_ekf_core_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
-{
-    return detector_work(c, restart_mean, flags);
-}
 
-
-void plumb_ekf_core_health(const plumb_ekf_core *c, float unit, plumb_ekf_health *h)
+void plumb_ekf_core_health(const plumb_ekf_core *c, plumb_ekf_health *h)
 {
-    (void)unit;
     h->w = c->w0 + c->dw;
     h->sd_w = sqrtf(c->P[9] > 0.0f ? c->P[9] : 0.0f);
     h->nis = c->nis;

@@ -244,6 +244,6 @@ static inline float ekf_clamp_dw(const plumb_ekf_core *c, float dw)
     return dw > lim ? lim : (dw < -lim ? -lim : dw);
 }
 
-void plumb_ekf_core_health(const plumb_ekf_core *c, float unit, plumb_ekf_health *h);
+void plumb_ekf_core_health(const plumb_ekf_core *c, plumb_ekf_health *h);
 
 #endif /* PLUMB_EKF_CORE_H */

@@ -86,5 +86,5 @@ void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
 
 void plumb_ekf_f32_health(const plumb_ekf_f32 *s, plumb_ekf_health *h)
 {
-    plumb_ekf_core_health(&s->c, 1.0f, h);
+    plumb_ekf_core_health(&s->c, h);
 }

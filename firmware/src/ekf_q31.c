@@ -35,8 +35,6 @@ void plumb_ekf_q31_reset(plumb_ekf_q31 *s)
     plumb_ekf_core_reset(&s->c);
 }
 
-/* Q31.32 state -> codes * 2^-8, and the same as a float in codes */
-static int32_t to_q8(int64_t x, uint32_t *sat) { return plumb_round_sat32(x, 32u - PLUMB_Q_FRAC, sat); }
 /* codes (integer part, |x| < 2^28 codes) + fraction (24 bits), one
  * rounding in the sum */
 static float to_codes(int64_t x)
@@ -140,5 +138,5 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
 
 void plumb_ekf_q31_health(const plumb_ekf_q31 *s, plumb_ekf_health *h)
 {
-    plumb_ekf_core_health(&s->c, (float)s->lsb, h);
+    plumb_ekf_core_health(&s->c, h);
 }

@@ -55,8 +55,6 @@ void plumb_kf_q31_reset(plumb_kf_q31 *s)
     plumb_osc_ref_reset(&s->ref);
 }
 
-/* Q31.32 state -> codes * 2^-8 */
-static int32_t to_q8(int64_t x, uint32_t *sat) { return plumb_round_sat32(x, 32u - PLUMB_Q_FRAC, sat); }
 
 void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out)
 {

@@ -19,6 +19,10 @@ _Static_assert((int)PLUMB_COST_EKF == (int)PLUMB_ESTIMATOR_EKF &&
                    (int)PLUMB_COST_EKF_Q31 == (int)PLUMB_ESTIMATOR_EKF_Q31 &&
                    (int)PLUMB_COST_ADALINE_Q31 == (int)PLUMB_ESTIMATOR_ADALINE_Q31,
                "cost ids follow the estimator ids");
+/* design_of: a weights variant is its ADALINE's estimator id (weights.h) */
+_Static_assert(PLUMB_WEIGHTS_F32 == (unsigned)PLUMB_ESTIMATOR_ADALINE &&
+                   PLUMB_WEIGHTS_Q31 == (unsigned)PLUMB_ESTIMATOR_ADALINE_Q31,
+               "a weights variant is its ADALINE's estimator id");
 #define CONFIG_MAGIC 0x424d4c50u /* "PLMB" */
 
 /* The weights in transit between the app and an image (SAVE_WEIGHTS,
@@ -184,36 +188,39 @@ static uint8_t load_config(plumb_node *n)
 
 /* ---- weights (calibration) ----------------------------------------------- */
 
+/* The design weights belong to: the variant (an ADALINE's estimator id,
+ * equal to its PLUMB_WEIGHTS_* variant), the model and window, and the
+ * lsb for the fixed-point one. */
+static plumb_node_design design_of(uint8_t id, const plumb_adaline_config *a, double lsb_rad)
+{
+    plumb_node_design d;
+    memset(&d, 0, sizeof d);
+    d.id = id;
+    d.eq = (uint8_t)a->model.equilibrium;
+    d.window = a->window;
+    d.dt_s = a->model.dt_s;
+    d.omega_rad_s = a->model.omega_rad_s;
+    d.xi_per_s = a->model.xi_per_s;
+    d.lsb_rad = id == PLUMB_WEIGHTS_Q31 ? lsb_rad : 0.0;
+    return d;
+}
+
 /* The ADALINE design of the active configuration (id 0xFF: not an ADALINE). */
 static plumb_node_design design_now(const plumb_node *n)
 {
     const plumb_app_config *c = &n->app->cfg;
-    plumb_node_design d;
-    memset(&d, 0, sizeof d);
-    d.id = 0xFFu;
-    if (!plumb_estimator_is_adaline(c->estimator)) return d;
-    d.id = (uint8_t)c->estimator;
-    d.eq = (uint8_t)c->adaline.model.equilibrium;
-    d.window = c->adaline.window;
-    d.dt_s = c->adaline.model.dt_s;
-    d.omega_rad_s = c->adaline.model.omega_rad_s;
-    d.xi_per_s = c->adaline.model.xi_per_s;
-    d.lsb_rad = c->estimator == PLUMB_ESTIMATOR_ADALINE_Q31 ? c->lsb_rad : 0.0;
-    return d;
+    if (!plumb_estimator_is_adaline(c->estimator)) {
+        plumb_node_design d;
+        memset(&d, 0, sizeof d);
+        d.id = 0xFFu;
+        return d;
+    }
+    return design_of((uint8_t)c->estimator, &c->adaline, c->lsb_rad);
 }
 
 static plumb_node_design design_of_meta(const plumb_weights_meta *m)
 {
-    plumb_node_design d;
-    memset(&d, 0, sizeof d);
-    d.id = m->variant;
-    d.eq = (uint8_t)m->cfg.model.equilibrium;
-    d.window = m->cfg.window;
-    d.dt_s = m->cfg.model.dt_s;
-    d.omega_rad_s = m->cfg.model.omega_rad_s;
-    d.xi_per_s = m->cfg.model.xi_per_s;
-    d.lsb_rad = m->variant == PLUMB_WEIGHTS_Q31 ? m->lsb_rad : 0.0;
-    return d;
+    return design_of(m->variant, &m->cfg, m->lsb_rad);
 }
 
 /* bit for bit, as plumb_weights_same_design */

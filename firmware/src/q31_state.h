@@ -67,4 +67,10 @@ static inline int64_t gain_times(float k, int64_t nu)
 }
 
 
+/* Q31.32 state -> codes * 2^-8 (the outputs), rounded, saturated. */
+static inline int32_t to_q8(int64_t x, uint32_t *sat)
+{
+    return plumb_round_sat32(x, 32u - PLUMB_Q_FRAC, sat);
+}
+
 #endif /* PLUMB_Q31_STATE_H */

@@ -175,6 +175,7 @@ typedef struct {
     float done_e, done_y;    /**< the block just ended, stored by the next sample */
     float rs_mean;           /**< a restart waiting to be applied */
     float cur_e, cur_y;
+    float pww_last;          /**< before acquisition: P_ww a period ago (3 % rule) */
     uint32_t since, steps, divergences, warm, arm;
     float sg, sg2, sg6;      /**< -1 stable, +1 unstable; sg/2, sg/6 */
     uint8_t stable, acquired, detect;
