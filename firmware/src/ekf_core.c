@@ -208,8 +208,6 @@ void plumb_ekf_core_reset(plumb_ekf_core *c)
  */
 /* The block ended (in_block reached B): the sums go to the ring in the
  * next unit of work (a block end itself costs nothing). */
-/* loc_k when the restart's mean is ready and waits to be applied */
-#define EKF_LOC_APPLY 0xFFFFFFFFu
 
 static void block_store(plumb_ekf_core *c)
 {
@@ -230,25 +228,19 @@ static void block_store(plumb_ekf_core *c)
     c->best_s2 = 0.0f;
 }
 
-/* The detector's pending store or placing; EKF_RESTART when a step is
- * placed (P set, *restart_mean for the variant). */
-int plumb_ekf_core_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
+/* The detector's pending store, placing or the restart's first unit. */
+void plumb_ekf_core_detector(plumb_ekf_core *c)
 {
     const uint32_t nb = PLUMB_EKF_STEP_BLOCKS;
     if (c->stored) {
         c->stored = 0;
         block_store(c);
-        return EKF_NONE;
+        return;
     }
     /* the change: the block boundary maximising sum_after^2 / n_after,
      * one candidate per sample; the restart in the unit after the last */
     if (c->loc_k <= c->best_n) { /* (EKF_LOC_APPLY is larger than any n) */
         const uint32_t k = c->loc_k, i = (c->nblocks - k) % nb;
-        if (k == 1u) { /* the first candidate */
-            c->loc_sa = c->loc_sy = c->loc_y = 0.0f;
-            c->loc_v = -1.0f;
-            c->loc_best = 1;
-        }
         c->loc_sa += c->blk_e[i];
         c->loc_sy += c->blk_y[i];
         const float v = c->loc_sa * c->loc_sa;
@@ -258,33 +250,21 @@ int plumb_ekf_core_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *fl
             c->loc_y = c->loc_sy;
         }
         c->loc_k = k + 1u;
-        return EKF_NONE;
+        return;
     }
-    if (c->loc_k != EKF_LOC_APPLY) {
-        /* the mean since the change, this partial block included; the
-         * blocks start again with the next sample; applied by the next unit
-         * (the work of a restart split in two) */
-        const float inv_m = 1.0f / ((float)(c->loc_best * c->block_len + c->in_block));
-        c->rs_mean = (c->loc_y + c->cur_y) * inv_m;
-        /* alpha_r's variance now (its value follows with the next unit) */
-        c->P[0] = c->L * inv_m;
-        c->P[1] = c->P[2] = c->P[3] = 0.0f;
-        c->nblocks = 0;
-        c->in_block = 0;
-        c->cur_e = 0.0f;
-        c->cur_y = 0.0f;
-        c->loc_k = EKF_LOC_APPLY;
-        return EKF_NONE;
-    }
-    c->loc_k = 0;
-    *restart_mean = c->rs_mean;
-    /* the samples since the first unit were measured against the old
-     * origin; the variant moves it by the mean now */
-    c->cur_y -= c->rs_mean * (float)c->in_block;
-    c->steps++;
-    c->since = 0;
-    *flags |= PLUMB_EST_STEP;
-    return EKF_RESTART;
+    /* the mean since the change, this partial block included; the blocks
+     * start again with the next sample; applied by the next unit (the work
+     * of a restart split in two: ekf_detector) */
+    const float inv_m = 1.0f / ((float)(c->loc_best * c->block_len + c->in_block));
+    c->rs_mean = (c->loc_y + c->cur_y) * inv_m;
+    /* alpha_r's variance now (its value follows with the next unit) */
+    c->P[0] = c->L * inv_m;
+    c->P[1] = c->P[2] = c->P[3] = 0.0f;
+    c->nblocks = 0;
+    c->in_block = 0;
+    c->cur_e = 0.0f;
+    c->cur_y = 0.0f;
+    c->loc_k = EKF_LOC_APPLY;
 }
 
 void plumb_ekf_core_nis_diverged(plumb_ekf_core *c)

@@ -73,40 +73,48 @@ static inline void ekf_cov_step(plumb_ekf_core *c, const ekf_rot *r, const float
     const float a = 1.0f + fm[0], b = fm[1], cc = fm[2], e = 1.0f + fm[3];
     const float j1 = r->g * vp, j2 = r->sg * r->g * up;
     {
-        /* rows 1 and 2 of F P */
-        const float p1[4] = {P[1], P[4], P[5], P[6]};
-        const float p2[4] = {P[2], P[5], P[7], P[8]};
-        const float p3[4] = {P[3], P[6], P[8], P[9]};
-        float m1[4], m2[4];
-        for (int k = 0; k < 4; k++) {
-            m1[k] = (a * p1[k] + b * p2[k]) + j1 * p3[k];
-            m2[k] = (cc * p1[k] + e * p2[k]) + j2 * p3[k];
-        }
+        /* rows 1 and 2 of F P (written out: no loop, no copy on the stack) */
+#define EKF_FP_ROW(k, p1k, p2k, p3k)                  \
+    const float m1_##k = (a * (p1k) + b * (p2k)) + j1 * (p3k); \
+    const float m2_##k = (cc * (p1k) + e * (p2k)) + j2 * (p3k)
+        EKF_FP_ROW(0, P[1], P[2], P[3]);
+        EKF_FP_ROW(1, P[4], P[5], P[6]);
+        EKF_FP_ROW(2, P[5], P[7], P[8]);
+        EKF_FP_ROW(3, P[6], P[8], P[9]);
+#undef EKF_FP_ROW
         P[0] = P[0] + c->q[0];
-        P[1] = m1[0];
-        P[2] = m2[0];
+        P[1] = m1_0;
+        P[2] = m2_0;
         /* P[3] unchanged */
-        P[4] = ((m1[1] * a + m1[2] * b) + m1[3] * j1) + c->q[1];
-        P[5] = (m1[1] * cc + m1[2] * e) + m1[3] * j2;
-        P[6] = m1[3];
-        P[7] = ((m2[1] * cc + m2[2] * e) + m2[3] * j2) + c->q[1];
-        P[8] = m2[3];
+        P[4] = ((m1_1 * a + m1_2 * b) + m1_3 * j1) + c->q[1];
+        P[5] = (m1_1 * cc + m1_2 * e) + m1_3 * j2;
+        P[6] = m1_3;
+        P[7] = ((m2_1 * cc + m2_2 * e) + m2_3 * j2) + c->q[1];
+        P[8] = m2_3;
         if (!c->warm) P[9] = P[9] + c->q[2];
     }
-    const float h[4] = {P[0] + P[1], P[1] + P[4], P[2] + P[5], P[3] + P[6]};
-    const float S = (h[0] + h[1]) + c->L;
+    const float h0 = P[0] + P[1], h1 = P[1] + P[4], h2 = P[2] + P[5], h3 = P[3] + P[6];
+    const float S = (h0 + h1) + c->L;
     const float invS = 1.0f / S;
-    float rr[4];
-    for (int i = 0; i < 4; i++) {
-        K[i] = h[i] * invS;
-        rr[i] = h[i] - S * K[i];
-    }
-    int n = 0;
-    for (int i = 0; i < 4; i++)
-        for (int j = i; j < 4; j++) {
-            P[n] = P[n] - (K[i] * h[j] + rr[i] * K[j]);
-            n++;
-        }
+    const float k0 = h0 * invS, k1 = h1 * invS, k2 = h2 * invS, k3 = h3 * invS;
+    const float r0 = h0 - S * k0, r1 = h1 - S * k1, r2 = h2 - S * k2, r3 = h3 - S * k3;
+    /* upper triangle, row by row (written out) */
+#define EKF_JOSEPH(n, i, j) P[n] = P[n] - (k##i * h##j + r##i * k##j)
+    EKF_JOSEPH(0, 0, 0);
+    EKF_JOSEPH(1, 0, 1);
+    EKF_JOSEPH(2, 0, 2);
+    EKF_JOSEPH(3, 0, 3);
+    EKF_JOSEPH(4, 1, 1);
+    EKF_JOSEPH(5, 1, 2);
+    EKF_JOSEPH(6, 1, 3);
+    EKF_JOSEPH(7, 2, 2);
+    EKF_JOSEPH(8, 2, 3);
+    EKF_JOSEPH(9, 3, 3);
+#undef EKF_JOSEPH
+    K[0] = k0;
+    K[1] = k1;
+    K[2] = k2;
+    K[3] = k3;
     *S_out = S;
     *invS_out = invS;
 }
@@ -148,15 +156,19 @@ static inline void ekf_phase_advance(plumb_ekf_core *c, const ekf_rot *r)
 /* The rare paths of ekf_after (ekf_core.c). */
 void plumb_ekf_core_nis_diverged(plumb_ekf_core *c);
 int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2);
-int plumb_ekf_core_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags);
+void plumb_ekf_core_detector(plumb_ekf_core *c);
+
+/* loc_k when the restart's mean is ready and waits to be applied */
+#define EKF_LOC_APPLY 0xFFFFFFFFu
 
 #define EKF_CUM_MASK (2u * PLUMB_EKF_STEP_BLOCKS - 1u)
 /* Samples after a block end until its tests and a placing are done
  * (store 1 + windows 5 + candidates 16 + restart 2), plus one. */
 #define EKF_VALID_AFTER PLUMB_EKF_VALID_AFTER
 
-/* One unit of the detector's work: a window test inline (the samples
- * after a block end), the store and the placing out of line. A window of
+/* One unit of the detector's work: a window test and the restart's
+ * second unit inline (the samples after a block end), the store, the
+ * placing and the restart's first unit out of line. A window of
  * n blocks alarms when sum^2 > threshold^2 n B. */
 static inline int ekf_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
 {
@@ -175,11 +187,28 @@ static inline int ekf_detector(plumb_ekf_core *c, float *restart_mean, uint32_t 
         c->test_n = n << 1;
         if (c->test_n > PLUMB_EKF_STEP_BLOCKS || c->test_n > c->nblocks) {
             c->test_n = 0;
-            if (c->best_n) c->loc_k = 1; /* an alarm: place the change */
+            if (c->best_n) { /* an alarm: place the change, from the last block */
+                c->loc_k = 1;
+                c->loc_sa = c->loc_sy = c->loc_y = 0.0f;
+                c->loc_v = -1.0f;
+                c->loc_best = 1;
+            }
         }
         return EKF_NONE;
     }
-    return plumb_ekf_core_detector(c, restart_mean, flags);
+    if (c->loc_k == EKF_LOC_APPLY) { /* the restart's second unit */
+        c->loc_k = 0;
+        *restart_mean = c->rs_mean;
+        /* the samples since the first unit were measured against the old
+         * origin; the variant moves it by the mean now */
+        c->cur_y -= c->rs_mean * (float)c->in_block;
+        c->steps++;
+        c->since = 0;
+        *flags |= PLUMB_EST_STEP;
+        return EKF_RESTART;
+    }
+    plumb_ekf_core_detector(c);
+    return EKF_NONE;
 }
 
 /*

@@ -41,25 +41,25 @@ static float to_codes(int64_t x)
 {
     return (float)(int32_t)(x >> 32) + (float)(uint32_t)((uint32_t)x >> 8) * 0x1p-24f;
 }
-/* x (codes, float) -> codes * 2^-32: below 2^15 codes rounded to 2^-16
- * code, above exact (its ulp is then at least 2^-8 code); saturated at the
- * state limit (2^28 codes). */
-static int64_t float_to_state(float x)
+/* x (codes, float) -> codes * 2^-32 from its IEEE bits: x 2^32 =
+ * +-M 2^(E - 118) with the 24-bit significand M and the biased exponent E,
+ * exact for |x| >= 2^-9 code, below that rounded half away from zero to
+ * 2^-32 code; saturated at the state limit (2^28 codes; inf, NaN too).
+ * Integer operations only: the same on every target. */
+static inline int64_t float_to_state(float x)
 {
-    if (x > -32768.0f && x < 32768.0f) { /* most increments: to 2^-16 code */
-        const float t = x * 65536.0f;
-        return (int64_t)(int32_t)(t + (t >= 0.0f ? 0.5f : -0.5f)) * 65536;
-    }
-    if (x > -8388608.0f && x < 8388608.0f) { /* |x| >= 2^15: its ulp >= 2^-8, exact */
-        return (int64_t)(int32_t)(x * 256.0f) * 16777216;
-    }
     uint32_t b;
     memcpy(&b, &x, sizeof b);
     const int ex = (int)((b >> 23) & 0xFFu);
-    const int64_t m = (int64_t)((b & 0x7FFFFFu) | 0x800000u);
-    /* x = m 2^(ex - 150); x 2^32 = m 2^(ex - 118); here |x| >= 2^23: sh >= 32 */
+    if (ex == 0) return 0; /* zero, subnormal */
+    const uint32_t m = (b & 0x7FFFFFu) | 0x800000u;
     const int sh = ex - 118;
-    const int64_t v = (sh >= 36 || ex == 0xFF) ? STATE_LIMIT : m << sh; /* inf, NaN: limit */
+    int64_t v;
+    if (sh >= 0) {
+        v = sh > 36 ? STATE_LIMIT : (int64_t)((uint64_t)m << sh); /* < 2^60 */
+    } else {
+        v = sh < -24 ? 0 : (int64_t)((m + (1u << (-sh - 1))) >> -sh);
+    }
     return (b >> 31) ? -v : v;
 }
 

@@ -14,7 +14,7 @@
  * here. A file that defines it (e.g. tests/board/isr_bench_app.c, linked
  * into the image with plumb_app) can time plumb_app_process(app, &sample)
  * per call with bench_measure() and print each result with bench_print_isr(),
- * which puts the model's whole-ISR bound (plumb_cost_isr_cycles) beside it;
+ * which puts the model's whole-ISR bound (plumb_cost_isr_cycles_with) beside it;
  * plumb-isr-bench then adds an ISR column and fails when a measured maximum
  * exceeds that bound. cmake/Board.cmake compiles that file into the image
  * (and links plumb_app) when it exists. Sketch:
@@ -29,7 +29,7 @@
  *     {
  *         ... configure app for (estimator, K), fill the window ...
  *         const bench_stats st = bench_measure(call, NULL, 2u * k);
- *         bench_print_isr("lsq", PLUMB_COST_LSQ, k, 0, &st);
+ *         bench_print_isr("lsq", PLUMB_COST_LSQ, k, 0, 0, &st);
  *     }
  *
  * Row names must be the estimator rows' ("lsq", "adaline+train", ...) so
@@ -60,9 +60,11 @@ bench_stats bench_measure(bench_call fn, void *ctx, uint32_t n);
 int32_t bench_code(uint32_t i);
 float bench_angle(uint32_t i);
 
-/** Print one whole-ISR row: "BENCH isr NAME K n mean_x10 max_x10 bound". */
+/** Print one whole-ISR row: "BENCH isr NAME K n mean_x10 max_x10 bound";
+ *  `companion`: the companion ekf runs beside the estimator (its cost in
+ *  the bound). */
 void bench_print_isr(const char *name, plumb_cost_est est, uint32_t k, int training,
-                     const bench_stats *st);
+                     int companion, const bench_stats *st);
 
 /** The whole-ISR rows (weak, empty by default; see above). */
 void isr_bench_app_rows(void);

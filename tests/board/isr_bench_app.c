@@ -69,31 +69,39 @@ static void drain(void)
 }
 
 /* A row: an estimator (its name from the app's table, plumb_estimator_name)
- * and a variant: "+train" (an ADALINE training on every call) or "+steady"
- * (a Kalman filter timed once its gains are steady: `steady` says when). */
+ * and a variant: "+train" (an ADALINE training on every call), "+steady"
+ * (a Kalman filter timed once its gains are steady: `steady` says when) or
+ * "+companion" (a window estimator with retune and step_restart set, so the
+ * companion ekf runs in the ISR beside it: timed once the companion's step
+ * detector is armed, app.h). */
 typedef struct {
     plumb_estimator_id id;
     const char *variant;
     int train;
     int (*steady)(const plumb_est_any *e);
+    int companion;
 } app_row;
 
 static int kf_steady(const plumb_est_any *e) { return (int)(e->kf.steady >> 31); }
 static int kf_q31_steady(const plumb_est_any *e) { return (int)(e->kf_q31.steady >> 31); }
 
 static const app_row rows[] = {
-    {PLUMB_ESTIMATOR_KF, "", 0, NULL},
-    {PLUMB_ESTIMATOR_KF, "+steady", 0, kf_steady},
-    {PLUMB_ESTIMATOR_LSQ, "", 0, NULL},
-    {PLUMB_ESTIMATOR_ADALINE, "", 0, NULL},
-    {PLUMB_ESTIMATOR_ADALINE, "+train", 1, NULL},
-    {PLUMB_ESTIMATOR_EKF, "", 0, NULL},
-    {PLUMB_ESTIMATOR_KF_Q31, "", 0, NULL},
-    {PLUMB_ESTIMATOR_KF_Q31, "+steady", 0, kf_q31_steady},
-    {PLUMB_ESTIMATOR_LSQ_Q31, "", 0, NULL},
-    {PLUMB_ESTIMATOR_ADALINE_Q31, "", 0, NULL},
-    {PLUMB_ESTIMATOR_ADALINE_Q31, "+train", 1, NULL},
-    {PLUMB_ESTIMATOR_EKF_Q31, "", 0, NULL},
+    {PLUMB_ESTIMATOR_KF, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_KF, "+steady", 0, kf_steady, 0},
+    {PLUMB_ESTIMATOR_LSQ, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_ADALINE, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_ADALINE, "+train", 1, NULL, 0},
+    {PLUMB_ESTIMATOR_EKF, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_KF_Q31, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_KF_Q31, "+steady", 0, kf_q31_steady, 0},
+    {PLUMB_ESTIMATOR_LSQ_Q31, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_ADALINE_Q31, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_ADALINE_Q31, "+train", 1, NULL, 0},
+    {PLUMB_ESTIMATOR_EKF_Q31, "", 0, NULL, 0},
+    {PLUMB_ESTIMATOR_LSQ, "+companion", 0, NULL, 1},
+    {PLUMB_ESTIMATOR_ADALINE, "+companion", 0, NULL, 1},
+    {PLUMB_ESTIMATOR_LSQ_Q31, "+companion", 0, NULL, 1},
+    {PLUMB_ESTIMATOR_ADALINE_Q31, "+companion", 0, NULL, 1},
 };
 
 /* "kf+steady", "ekf-q31", ...: the estimator rows' names */
@@ -106,6 +114,13 @@ static const char *row_name(const app_row *r)
     memcpy(buf, n, a);
     memcpy(buf + a, r->variant, b + 1u);
     return buf;
+}
+
+/* the companion's step detector armed and idle (as the ekf+step rows) */
+static int comp_armed(void)
+{
+    const plumb_ekf_core *c = &app.comp.c;
+    return c->acquired && c->arm == 0u && c->nblocks >= 1u && !c->stored && !c->test_n;
 }
 
 static int kf_steady_now(const app_row *r)
@@ -126,6 +141,7 @@ static uint32_t setup(const app_row *r, uint32_t k, const char **why)
     /* Kalman memory K as in the estimator rows (the default is 16 periods) */
     const double sigma = p.v[PLUMB_P_SIGMA], m = 2.0 / (double)k;
     p.v[PLUMB_P_Q_R] = p.v[PLUMB_P_Q_V] = sigma * sigma * m * m;
+    if (r->companion) p.v[PLUMB_P_RETUNE] = p.v[PLUMB_P_STEP_RESTART] = 1.0;
     plumb_app_config cfg;
     plumb_params_to_config(&p, 1.0 / RATE_HZ, 0.0, &cfg);
     cfg.adaline.hold = 0xFFFFFFFFu; /* never stop: every +train call trains */
@@ -147,6 +163,14 @@ static uint32_t setup(const app_row *r, uint32_t k, const char **why)
     for (; n < k + 8u; n++) {
         process(n);
         drain();
+    }
+    if (r->companion) { /* and the companion's detector armed (retunes run in the poll) */
+        for (; n < 400000u && !comp_armed(); n++) {
+            process(n);
+            drain();
+            (void)plumb_app_poll(&app, 64u);
+        }
+        if (!comp_armed()) *why = "companion not armed within 400000 samples";
     }
     if (r->train && plumb_app_train(&app, 1) != PLUMB_OK) *why = "training refused";
     return n;
@@ -207,7 +231,7 @@ void isr_bench_app_rows(void)
                 continue;
             }
             /* the cost model's ids are the estimator ids (cost.h) */
-            bench_print_isr(row_name(r), (plumb_cost_est)r->id, k, r->train, &st);
+            bench_print_isr(row_name(r), (plumb_cost_est)r->id, k, r->train, r->companion, &st);
         }
     }
 }

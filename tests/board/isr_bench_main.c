@@ -304,11 +304,11 @@ static void parts(void)
 static unsigned long x10(double v) { return v <= 0.0 ? 0ul : (unsigned long)(v * 10.0 + 0.5); }
 
 void bench_print_isr(const char *name, plumb_cost_est e, uint32_t k, int training,
-                     const bench_stats *st)
+                     int companion, const bench_stats *st)
 {
     bench_printf("BENCH isr %s %lu %lu %lu %lu %lu\n", name, (unsigned long)k,
                  (unsigned long)st->n, x10(st->mean), x10(st->max),
-                 (unsigned long)plumb_cost_isr_cycles(e, k, training));
+                 (unsigned long)plumb_cost_isr_cycles_with(e, k, training, companion));
 }
 
 __attribute__((weak)) void isr_bench_app_rows(void) {}

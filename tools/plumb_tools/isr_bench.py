@@ -19,7 +19,8 @@ once-per-window spike), or when max x CPI exceeds the cost model's bound for
 the row (the model went stale: refit firmware/src/cost.c). The rows with a
 worst-case target (TARGETS: ekf 700, ekf-q31 1000 instructions, also with
 a step detected inside the timed calls: ekf+step, ekf-q31+step) show it in a
-last column, with "over" when the measured maximum exceeds it. Exit 3: the bench
+last column, with "over" when the measured maximum exceeds it, and fail
+(exit 1) then. Exit 3: the bench
 could not run (no QEMU, no image, a fault, a timeout); 2: usage.
 """
 from __future__ import annotations
@@ -45,10 +46,9 @@ SPIKE = 1.25  # largest allowed max / mean
 # CMSIS-DSP's single-output NLMS, 64 taps, block size 1, -O2, counted the
 # same way (figures given in issue 4, not measured here).
 CMSIS = {"arm_lms_norm_f32": 867, "arm_lms_norm_q31": 1690, "arm_lms_norm_q15": 920}
-# Worst-case instructions per `_step` call the implementation aims at (issue 10;
-# cost.c holds the same figures as the rows' model lines until they are fitted
-# to measurements). Printed beside the measured maximum; the failure is the
-# cost model's bound, as for every row.
+# Worst-case instructions per `_step` call (issue 10): printed beside the
+# measured maximum; a row above its target fails the bench, as a row above
+# the cost model's bound does.
 TARGETS = {"ekf": 700, "ekf-q31": 1000, "ekf+step": 700, "ekf-q31+step": 1000}
 
 
@@ -174,10 +174,30 @@ def check_failures(b: Bench, host: dict) -> list:
             if host.get(k) != d]
 
 
+COMPANION = "+companion"  # whole-ISR rows of a window estimator with the companion ekf
+
+
+def isr_cpi(b: Bench, r: "IsrRow") -> float:
+    """The CPI a whole-ISR row's cycles are estimated with: its estimator
+    row's; for a +companion row the larger of the window estimator's and
+    the ekf's (0 when the rows are missing)."""
+    def cpi(name):
+        return next((x.cpi for x in b.rows if x.name == name and x.k == r.k), 0.0)
+    if r.name.endswith(COMPANION):
+        base, ekf = cpi(r.name[:-len(COMPANION)]), cpi("ekf")
+        return max(base, ekf) if base and ekf else 0.0
+    return cpi(r.name)
+
+
 def failures(b: Bench) -> list:
-    """What the bench refuses: spikes, and measurements above the model."""
+    """What the bench refuses: spikes, measurements above the model, and a
+    row above its worst-case target (TARGETS)."""
     out = []
     for r in b.rows:
+        t = TARGETS.get(r.name)
+        if t is not None and r.max > t:
+            out.append(f"{r.name} K={r.k}: max {r.max:.0f} instructions (call {r.max_at}) > "
+                       f"the worst-case target {t}")
         if r.max > SPIKE * r.mean:
             out.append(f"{r.name} K={r.k}: max {r.max:.0f} > {SPIKE} x mean {r.mean:.0f} "
                        f"(call {r.max_at} of {r.n}): a spike")
@@ -187,7 +207,7 @@ def failures(b: Bench) -> list:
     for r in b.isr:
         if r.max > SPIKE * r.mean:
             out.append(f"ISR {r.name} K={r.k}: max {r.max:.0f} > {SPIKE} x mean {r.mean:.0f}")
-        cpi = next((x.cpi for x in b.rows if x.name == r.name and x.k == r.k), 0.0)
+        cpi = isr_cpi(b, r)
         if cpi and r.max * cpi > r.bound:
             out.append(f"ISR {r.name} K={r.k}: {r.max * cpi:.0f} cycles > the model's {r.bound}")
     if not b.rows:
@@ -220,6 +240,15 @@ def table(b: Bench) -> str:
             t = TARGETS.get(r.name)
             line += (f" {t}{' over' if r.max > t else ''} |" if t else " - |")
         lines.append(line)
+    extra = [r for r in b.isr if (r.name, r.k) not in {(x.name, x.k) for x in b.rows}]
+    if extra:  # whole-ISR rows with no estimator row: the companion ekf beside one
+        lines += ["", "| whole ISR | K | ISR mean | ISR max | max/mean | M4 cycles | "
+                  "% of 1 kHz | % of 4 kHz | model bound |", "|" + "---|" * 9]
+        for r in extra:
+            cyc = r.max * isr_cpi(b, r)
+            lines.append(f"| {r.name} | {r.k} | {r.mean:.0f} | {r.max:.0f} | "
+                         f"{r.max / r.mean if r.mean > 0 else float('inf'):.3f} | {cyc:.0f} | "
+                         f"{_pct(cyc, 1000)} | {_pct(cyc, 4000)} | {r.bound} |")
     cpis = sorted({(r.cpi, r.name.split("+")[0]) for r in b.rows})
     by_cpi: dict = {}
     for c, n in cpis:
@@ -233,7 +262,11 @@ def table(b: Bench) -> str:
         f"Shares of the period at 168 MHz. Model bound: cost.h's step bound (cycles, safety "
         f"{b.safety:g} included); 'fits 4 kHz': bound + {b.overhead} cycles of ISR overhead "
         f"<= half the 4 kHz period ({half[4000]:.0f} cycles), what the parameter check "
-        f"asks. Every row: max <= {SPIKE} x mean and max x CPI <= bound."]
+        f"asks. Every row: max <= {SPIKE} x mean and max x CPI <= bound."
+        + (" Whole-ISR rows (plumb_app_process per sample; +companion: a window estimator "
+           "with retune and step_restart, the companion ekf armed beside it): M4 cycles = "
+           "max x the larger CPI of the estimator and the ekf; model bound: "
+           "plumb_cost_isr_cycles_with." if extra else "")]
     if has_target:
         over = [f"{r.name} K={r.k} {r.max:.0f}" for r in b.rows
                 if r.name in TARGETS and r.max > TARGETS[r.name]]
@@ -251,8 +284,8 @@ def table(b: Bench) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="plumb-isr-bench", description=__doc__.split("\n\n")[0],
-                                 epilog="exit status: 0 within budget, 1 a spike or a row above "
-                                        "the cost model, 3 could not run; about 30 s",
+                                 epilog="exit status: 0 within budget, 1 a spike, a row above "
+                                        "the cost model or above its target, 3 could not run; about 30 s",
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--elf", default=DEFAULT_ELF, help="the benchmark image")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")

@@ -179,6 +179,10 @@ def test_isr_bench_prints_every_estimator():
     for k in (64, 256, 512):
         for e in ESTIMATORS + ["adaline+train", "adaline-q31+train", "kf+steady"]:
             assert (e, k) in names
+        # the whole ISR with the companion ekf beside a window estimator, measured
+        isr = {(r.name, r.k) for r in b.isr}
+        for e in ("lsq", "adaline", "lsq-q31", "adaline-q31"):
+            assert (e + "+companion", k) in isr
     print(isr_bench.table(b))
     assert not isr_bench.failures(b), isr_bench.failures(b)
     # the Cortex-M4 NLMS kernels give the host C twins' bits (tests/board/nlms_check.h)

@@ -67,8 +67,9 @@ def test_nlms_check_compares_digests():
 
 def test_ekf_targets_beside_the_figures():
     """The ekf rows carry their worst-case targets (700 / 1000 instructions):
-    shown in the last column, "over" when the maximum exceeds it; the failure
-    stays the cost model's bound."""
+    shown in the last column, "over" when the maximum exceeds it, and a row
+    over its target fails the bench (regression: the ekf-q31 worst case was
+    1038 before the covariance update was written out)."""
     console = CONSOLE.replace("BENCH DONE\n", "BENCH row ekf 64 256 6500 6900 17 1680 200\n"
                               "BENCH row ekf-q31 64 256 9000 10100 3 2400 200\nBENCH DONE\n")
     b = isr_bench.parse(console)
@@ -80,4 +81,5 @@ def test_ekf_targets_beside_the_figures():
     assert q.endswith(" 1000 over |")
     assert next(ln for ln in t.splitlines() if ln.startswith("| lsq | 512 |")).endswith(" - |")
     assert "ekf <= 700, ekf-q31 <= 1000, ekf+step <= 700, ekf-q31+step <= 1000; over: ekf-q31 K=64 1010." in t
-    assert not isr_bench.failures(b)  # 1010 x 2.0 <= 2400: within the model
+    bad = isr_bench.failures(b)  # 1010 x 2.0 <= 2400: within the model, over the target
+    assert len(bad) == 1 and "ekf-q31 K=64: max 1010" in bad[0] and "target 1000" in bad[0]

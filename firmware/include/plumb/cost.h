@@ -91,8 +91,12 @@
  * the ekf's step bound (1680 cycles) and PLUMB_COST_COMPANION_GLUE_CYCLES (150)
  * for the app's part (the call, the flag tests, the teacher's rotation of
  * the companion's u, v by the ADALINE's phase: one integer sincos and two
- * float rotations, about 60 instructions at 2.0, times 1.2, rounded up; a
- * static count, not measured yet). E.g. adaline+train with the companion
+ * float rotations, about 60 instructions at 2.0, times 1.2, rounded up).
+ * Measured (plumb-isr-bench, whole-ISR "+companion" rows, retune and step
+ * restart on, the companion's detector armed): the companion adds about
+ * 470 instructions per sample to lsq / adaline and their q31 variants (the
+ * ekf's own ~430-500 with its glue), below the 1830 cycles the model
+ * charges. E.g. adaline+train with the companion
  * at 4 kHz: K <= 358 (float), 341 (q31); lsq with it: K <= 824.
  */
 #ifndef PLUMB_COST_H

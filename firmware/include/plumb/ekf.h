@@ -201,8 +201,9 @@ void plumb_ekf_f32_health(const plumb_ekf_f32 *s, plumb_ekf_health *h);
  * bits (as kf-q31); w in float (dw = w - w0: 24 bits of a few per cent of
  * w0). Every increment of u and v (the prediction's (F - I) x, the gain
  * times the innovation) is a float32 product of small numbers, added to
- * the int64 state rounded to 2^-16 code (beyond 2^15 codes: its 24-bit
- * significand exactly); alpha_r's gain, which falls to 1/n, multiplies
+ * the int64 state from its IEEE bits: exactly (its 24-bit significand)
+ * from 2^-9 code up, rounded half away from zero to 2^-32 code below, with
+ * integer operations only; alpha_r's gain, which falls to 1/n, multiplies
  * the exact int64 innovation by its 24-bit significand. So the state
  * never rounds to 24 bits as a float32 state does at full scale. The covariance, detector
  * and health are the float code above, in codes^2. Outputs Q.8 codes;
