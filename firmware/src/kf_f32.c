@@ -106,12 +106,8 @@ void plumb_kf_f32_reset(plumb_kf_f32 *s)
     s->xr_lo = (float)(c->x0[0] - (double)s->xr_hi);
     s->x2 = (float)c->x0[1];
     s->x3 = (float)c->x0[2];
-    s->P[0] = (float)c->p0[0];
-    s->P[1] = 0.0f;
-    s->P[2] = 0.0f;
-    s->P[3] = (float)c->p0[1];
-    s->P[4] = 0.0f;
-    s->P[5] = (float)c->p0[2];
+    const float p0[3] = {(float)c->p0[0], (float)c->p0[1], (float)c->p0[2]};
+    plumb_kf_ud_init(s->ud, p0);
     s->steady = 0;
     plumb_osc_ref_reset(&s->ref);
 }
@@ -123,7 +119,7 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
     const float x2 = F[0] * s->x2 + F[1] * s->x3;
     const float x3 = F[2] * s->x2 + F[3] * s->x3;
     float Kg[3], S;
-    plumb_kf_gains(F, s->q, s->L, s->P, &s->steady, s->kg, &s->S, Kg, &S);
+    plumb_kf_gains(F, s->q, s->L, s->ud, &s->steady, s->kg, &s->S, Kg, &S);
     const float nu = ((z - s->xr_hi) - s->xr_lo) - x2;
     plumb_fsum_add(&s->xr_hi, &s->xr_lo, Kg[0] * nu); /* alpha_r += K0 nu, compensated */
     s->x2 = x2 + Kg[1] * nu;
@@ -134,6 +130,18 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
     plumb_osc_ref_to_abs(&s->ref, s->x2, v, &out->alpha_c, &out->alpha_s);
     out->innovation = nu;
     out->innov_var = S;
-    out->flags = s->P[0] <= s->valid_var ? PLUMB_EST_VALID : 0u;
+    out->flags = plumb_kf_ud_p00(s->ud) <= s->valid_var ? PLUMB_EST_VALID : 0u;
     plumb_osc_ref_advance(&s->ref);
+}
+
+void plumb_kf_covariance(const float ud[6], double P[6])
+{
+    const double u01 = ud[0], u02 = ud[1], u12 = ud[2], d0 = ud[3], d1 = ud[4], d2 = ud[5];
+    /* P = U D U^T, U = [[1, u01, u02], [0, 1, u12], [0, 0, 1]] */
+    P[0] = d0 + u01 * u01 * d1 + u02 * u02 * d2;
+    P[1] = u01 * d1 + u02 * u12 * d2;
+    P[2] = u02 * d2;
+    P[3] = d1 + u12 * u12 * d2;
+    P[4] = u12 * d2;
+    P[5] = d2;
 }

@@ -45,12 +45,7 @@ plumb_status plumb_kf_q31_init(plumb_kf_q31 *s, const plumb_kf_config *cfg, doub
 void plumb_kf_q31_reset(plumb_kf_q31 *s)
 {
     for (int i = 0; i < 3; i++) s->x[i] = s->x0[i];
-    s->P[0] = s->p0[0];
-    s->P[1] = 0.0f;
-    s->P[2] = 0.0f;
-    s->P[3] = s->p0[1];
-    s->P[4] = 0.0f;
-    s->P[5] = s->p0[2];
+    plumb_kf_ud_init(s->ud, s->p0);
     s->steady = 0;
     plumb_osc_ref_reset(&s->ref);
 }
@@ -65,7 +60,7 @@ void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     const int64_t x2 = clamp_state(mul_coef(s->x[1], &F[0]) + mul_coef(s->x[2], &F[1]));
     const int64_t x3 = clamp_state(mul_coef(s->x[1], &F[2]) + mul_coef(s->x[2], &F[3]));
     float Kg[3], S;
-    plumb_kf_gains(s->fphi, s->q, s->L, s->P, &s->steady, s->kg, &s->S, Kg, &S);
+    plumb_kf_gains(s->fphi, s->q, s->L, s->ud, &s->steady, s->kg, &s->S, Kg, &S);
     const int64_t nu = clamp_state(z - s->x[0] - x2);
     s->x[0] = clamp_state(s->x[0] + gain_times(Kg[0], nu));
     s->x[1] = clamp_state(x2 + gain_times(Kg[1], nu));
@@ -76,6 +71,6 @@ void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     plumb_osc_ref_to_abs_q31(&s->ref, u, v, &out->alpha_c, &out->alpha_s, &sat);
     out->innovation = to_q8(nu, &sat);
     out->innov_var = S;
-    out->flags = (s->P[0] <= s->valid_var ? PLUMB_EST_VALID : 0u) | (sat ? PLUMB_EST_SATURATED : 0u);
+    out->flags = (plumb_kf_ud_p00(s->ud) <= s->valid_var ? PLUMB_EST_VALID : 0u) | (sat ? PLUMB_EST_SATURATED : 0u);
     plumb_osc_ref_advance(&s->ref);
 }

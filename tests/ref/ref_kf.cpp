@@ -197,6 +197,54 @@ void q31_filter_within_a_tenth_of_its_uncertainty(void **) {
     }
 }
 
+
+// A wrong model (regression, issue 10): the element's w 2 % and 5 % above
+// the nominal the filter is given, the field's default memory (16 periods),
+// the start-up prior P0 = 1e4 sigma_0^2. The gains then multiply large
+// innovations, so their float32 rounding shows: with the covariance as P
+// (Joseph form) kf-q31 drifted 0.45 and kf 0.09-0.19 of its uncertainty
+// from this float64 twin (RMS from the 2.5 s on); with the U-D factors both
+// stay within 0.1, kf-q31 within 0.03.
+void wrong_model_within_a_tenth_of_its_twin(void **) {
+    for (double off : {0.02, 0.05}) {
+        const Model m{PLUMB_KF_FORM_QUADRATURE, PLUMB_EQ_STABLE, 0.0};
+        const plumb_kf_config c = cfg_of(m, 16u * 500u);
+        const double lsb = 1e-8;
+        static plumb_kf_q31 fq;
+        static plumb_kf_f32 ff;
+        assert_int_equal(plumb_kf_q31_init(&fq, &c, lsb), PLUMB_OK);
+        assert_int_equal(plumb_kf_f32_init(&ff, &c), PLUMB_OK);
+        RefKf rq(c), rf(c);
+        const double w = c.model.omega_rad_s * (1.0 + off);
+        Rng rng{2024};
+        double sq = 0.0, sf = 0.0;
+        int n = 0;
+        for (int i = 0; i < 20000; i++) {
+            const double t = i * 1e-3;
+            const double zr = 1e-3 + 1e-3 * std::sin(w * t + 0.7) + 1e-5 * rng.gauss();
+            const int32_t code = static_cast<int32_t>(std::floor(zr / lsb + 0.5));
+            const float z = static_cast<float>(zr);
+            plumb_estimate_q31 eq;
+            plumb_estimate ef;
+            plumb_kf_q31_step(&fq, code, &eq);
+            plumb_kf_f32_step(&ff, z, &ef);
+            rq.step(code * lsb);
+            rf.step(static_cast<double>(z));
+            if (i < 2500) continue;
+            const double dq = std::ldexp(static_cast<double>(fq.x[0]), -32) * lsb - rq.x(0);
+            const double df = static_cast<double>(ff.xr_hi) + ff.xr_lo - rf.x(0);
+            sq += dq * dq / rq.p(0, 0);
+            sf += df * df / rf.p(0, 0);
+            n++;
+        }
+        const double rms_q = std::sqrt(sq / n), rms_f = std::sqrt(sf / n);
+        print_message("w %+.0f %%: RMS |x - x64| / sqrt(P00): kf-q31 %.3g, kf %.3g\n", off * 100,
+                      rms_q, rms_f);
+        assert_true(rms_q <= 0.03);
+        assert_true(rms_f <= 0.1);
+    }
+}
+
 } // namespace
 
 int main() {
@@ -204,6 +252,7 @@ int main() {
         cmocka_unit_test(phi_equals_matrix_exponential),
         cmocka_unit_test(f32_filter_within_a_tenth_of_its_uncertainty),
         cmocka_unit_test(q31_filter_within_a_tenth_of_its_uncertainty),
+        cmocka_unit_test(wrong_model_within_a_tenth_of_its_twin),
     };
     return cmocka_run_group_tests(tests, nullptr, nullptr);
 }

@@ -123,18 +123,23 @@ static void covariance_stays_symmetric_psd_and_gain_decays_with_q0(void **st)
     float p00_prev = INFINITY;
     for (int i = 0; i < 20000; i++) {
         plumb_kf_f32_step(&kf, (float)(1e-3 + 1e-5 * test_gauss(&rng)), &e);
-        const float *P = kf.P;
-        /* leading minors of [[P0 P1 P2][P1 P3 P4][P2 P4 P5]] */
-        assert_true(P[0] > 0.0f && P[3] > 0.0f && P[5] > 0.0f);
-        assert_true((double)P[0] * P[3] - (double)P[1] * P[1] >= -1e-6 * (double)P[0] * P[3]);
+        double P[6];
+        plumb_kf_covariance(kf.ud, P);
+        /* D > 0: P = U D U^T positive definite; leading minors of
+         * [[P0 P1 P2][P1 P3 P4][P2 P4 P5]] */
+        assert_true(kf.ud[3] > 0.0f && kf.ud[4] > 0.0f && kf.ud[5] > 0.0f);
+        assert_true(P[0] > 0.0 && P[3] > 0.0 && P[5] > 0.0);
+        assert_true(P[0] * P[3] - P[1] * P[1] >= -1e-6 * P[0] * P[3]);
         if (i > 1000) {
-            assert_true(P[0] <= p00_prev * (1.0f + 1e-3f)); /* never grows with Q = 0 */
+            assert_true(P[0] <= p00_prev * (1.0 + 1e-3)); /* never grows with Q = 0 */
         }
-        p00_prev = P[0];
+        p00_prev = (float)P[0];
     }
     /* P_rr ~ sigma^2 [(H^T H)^-1]_11 ~ sigma^2 / n */
-    assert_true(kf.P[0] < 1e-10f / 20000.0f * 3.0f);
-    assert_true(kf.P[0] > 1e-10f / 20000.0f / 3.0f);
+    double P[6];
+    plumb_kf_covariance(kf.ud, P);
+    assert_true(P[0] < 1e-10 / 20000.0 * 3.0);
+    assert_true(P[0] > 1e-10 / 20000.0 / 3.0);
     /* innovation variance tends to L = sigma^2 */
     assert_near(e.innov_var, 1e-10, 1e-12);
 }
@@ -164,7 +169,7 @@ static void reset_returns_to_x0(void **st)
     for (int i = 0; i < 50; i++) plumb_kf_f32_step(&kf, 1.0e-3f, &e);
     plumb_kf_f32_reset(&kf);
     assert_near((double)kf.xr_hi + (double)kf.xr_lo, 5e-4, 1e-12); /* hi + lo keeps x0 */
-    assert_true(kf.P[0] == (float)c.p0[0]);
+    assert_true(kf.ud[3] == (float)c.p0[0] && kf.ud[0] == 0.0f && kf.ud[1] == 0.0f);
     assert_int_equal(kf.ref.n, 0);
 }
 

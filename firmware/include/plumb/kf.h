@@ -18,18 +18,23 @@
  *     q_r = q_v = sigma_0^2 * (2/memory)^2
  * (form 2: q_3 = q_v * w1^2, the same in alpha_v'/w1 units).
  *
- * Numerics (float32): the covariance update is the Joseph form
- * P = (I-KC) P (I-KC)^T + K L K^T computed as the product, which keeps P
- * symmetric positive semi-definite; P is propagated exploiting the block
- * structure of Phi. alpha_r is held as an unevaluated sum hi + lo
+ * Numerics (float32): the covariance is held factorised, P = U D U^T (U
+ * unit upper triangular, D diagonal), updated by Thornton's weighted
+ * Gram-Schmidt (time) and Bierman's scalar update (measurement): P stays
+ * symmetric positive definite by construction, and the factors carry the
+ * square root of P's condition number, so float32 rounding moves the
+ * gains far less than a P recursion does (the start-up, where P0 cancels
+ * against L, and a wrong model, where the gains multiply large
+ * innovations: within 0.01 of the bound of the float64 twin where the P
+ * form drifted 0.2-0.5, docs/estimators.md). alpha_r is held as an unevaluated sum hi + lo
  * (compensated update, Fast2Sum) so that increments far below an ulp of
  * alpha_r are not lost when the gain becomes small (Q = 0, long runs).
  *
  * Steady state: the covariance recursion depends on nothing but P. Once a
- * step moves no entry of P by more than 2^-21 of itself (a few float32
- * ulps: it has converged as far as float32 can resolve, and then sits on
+ * step moves no factor by more than 2^-21 (D relative to itself, U
+ * absolutely; a few float32 ulps: it has converged as far as float32 can resolve, and then sits on
  * its fixed point or cycles between neighbouring floats), the filter keeps
- * that step's gains and stops updating P (flag `steady`): the gains are
+ * that step's gains and stops updating the factors (flag `steady`): the gains are
  * then within ~1e-5 (relative) of their limit, at a fraction of the cost.
  * With Q > 0 this happens after a few memories; with Q = 0, P keeps
  * shrinking and the full update runs every sample. reset() clears it.
@@ -98,7 +103,7 @@ typedef struct {
     /* state */
     float xr_hi, xr_lo; /**< alpha_r as hi + lo */
     float x2, x3;
-    float P[6];         /**< symmetric: P00 P01 P02 P11 P12 P22 */
+    float ud[6];        /**< P = U D U^T: U01 U02 U12 D0 D1 D2 (plumb_kf_covariance) */
     plumb_osc_ref ref;
     uint32_t steady;    /**< bit 31: the gains are steady (see above); low bits: steps */
     float kg[3], S;     /**< its gains and innovation variance, once steady */
@@ -108,6 +113,9 @@ plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg);
 /** Back to x0, P0 and sample 0. */
 void plumb_kf_f32_reset(plumb_kf_f32 *s);
 void plumb_kf_f32_step(plumb_kf_f32 *s, float angle, plumb_estimate *out);
+/** The covariance P = U D U^T (P00 P01 P02 P11 P12 P22) from a filter's
+ *  factors (`ud` of plumb_kf_f32 or plumb_kf_q31: rad^2 or codes^2). */
+void plumb_kf_covariance(const float ud[6], double P[6]);
 
 /*
  * kf-q31: float32 covariance, fixed-point state.
@@ -117,7 +125,7 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float angle, plumb_estimate *out);
  * bits, so their rotation and their small gain-times-innovation updates
  * round at ~0.5 LSB. The gains only need relative precision, which float32
  * has. So:
- *   - the covariance recursion is kf-f32's (Joseph form, float32, shared
+ *   - the covariance recursion is kf-f32's (U-D factors, float32, shared
  *     code, IEEE basic operations only: bit-identical on board and host),
  *     in codes^2 and, for form 2, in the scaled state x3' = x3 / w1;
  *   - the state is int64 in codes with 32 fractional bits ("Q31.32");
@@ -154,7 +162,7 @@ typedef struct {
     int64_t x[3];       /**< alpha_r, x2, x3 (scaled): codes * 2^-32 */
     int64_t x0[3];      /**< x0, same format */
     float p0[3];        /**< P0 diagonal, codes^2 */
-    float P[6];
+    float ud[6];        /**< P = U D U^T in codes^2, as plumb_kf_f32's */
     plumb_osc_ref ref;
     uint32_t steady;
     float kg[3], S;
