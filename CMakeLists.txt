@@ -67,15 +67,21 @@ if(PLUMB_TARGET STREQUAL "host")
   plumb_strict(plumb_hal_linux)
 
   # --- host simulator -------------------------------------------------------
-  add_executable(plumb-hostsim
-    host_sim/src/main.c
+  # everything but main(): the executable and the tests that drive its parts
+  # (tests/regression: the CSV reader, the options, the offline runner)
+  add_library(plumb_hostsim_core STATIC
     host_sim/src/offline.c
     host_sim/src/adc.c
     host_sim/src/options.c
     host_sim/src/run.c
     host_sim/src/csv.c)
+  target_include_directories(plumb_hostsim_core PUBLIC host_sim/src)
+  target_compile_definitions(plumb_hostsim_core PRIVATE _POSIX_C_SOURCE=200809L)
+  target_link_libraries(plumb_hostsim_core PUBLIC plumb_app plumb_hal_linux)
+  plumb_strict(plumb_hostsim_core)
+  add_executable(plumb-hostsim host_sim/src/main.c)
   target_compile_definitions(plumb-hostsim PRIVATE _POSIX_C_SOURCE=200809L)
-  target_link_libraries(plumb-hostsim PRIVATE plumb_app plumb_hal_linux)
+  target_link_libraries(plumb-hostsim PRIVATE plumb_hostsim_core)
   plumb_strict(plumb-hostsim)
 
   if(PLUMB_TESTS)

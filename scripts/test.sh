@@ -19,5 +19,5 @@ for preset in board board-qemu; do
   cmake --build --preset "$preset"
 done
 PLUMB_REQUIRE_QEMU=1 PLUMB_HOSTSIM="$PWD/build/host-debug/plumb-hostsim" \
-  .venv/bin/python -m pytest -q tools/tests
+  .venv/bin/python -m pytest -q tools/tests tests/regression
 tests/vm/run.sh

@@ -94,6 +94,9 @@ plumb_strict(plumb-floor)
 target_compile_options(plumb-floor PRIVATE -Wno-double-promotion)
 add_test(NAME bench.floor COMMAND plumb-floor --samples 50000)
 
+# One regression test per defect fixed (tests/regression/README.md).
+add_subdirectory(regression)
+
 # Device models and host-tested driver logic (tests/devices/).
 add_subdirectory(devices)
 
