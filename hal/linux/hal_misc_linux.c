@@ -5,9 +5,11 @@
  */
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -35,43 +37,89 @@ void hal_isr_unlock(void) { pthread_mutex_unlock(&isr_mutex); }
 
 /* ---- configuration and weights files ---- */
 
+/* What may be replaced at `path`: nothing yet (0), or a writable regular
+ * file (0). A symbolic link, a device, a FIFO, a directory, a read-only
+ * file are never replaced: -1 (errno ELOOP for a link, EINVAL for the
+ * others that are not regular files, EACCES for a read-only file). */
+static int replaceable(const char *path)
+{
+    struct stat st;
+    if (lstat(path, &st) != 0) return errno == ENOENT ? 0 : -1;
+    if (S_ISLNK(st.st_mode)) {
+        errno = ELOOP;
+        return -1;
+    }
+    if (!S_ISREG(st.st_mode)) {
+        errno = EINVAL;
+        return -1;
+    }
+    if ((st.st_mode & 0222) == 0 || access(path, W_OK) != 0) {
+        errno = EACCES;
+        return -1;
+    }
+    return 0;
+}
+
 /* Write `len` bytes to `path` atomically: a temporary file beside it,
  * fsync, rename over the old one, fsync of the directory (so the rename
  * itself survives a power cut). A crash at any point leaves the old file
- * or the new one, never a mix. 0, or -1 (the old file is untouched). */
+ * or the new one, never a mix. Only a regular, writable file is replaced
+ * (replaceable()); the temporary is a new file of its own (a stale one, a
+ * regular file or a link, is removed first; anything else there fails the
+ * write). 0, or -1 (the old file is untouched). */
 static int atomic_write(const char *path, const void *data, uint32_t len)
 {
-    char tmp[4200];
-    if ((size_t)snprintf(tmp, sizeof tmp, "%s.tmp", path) >= sizeof tmp) return -1;
-    FILE *f = fopen(tmp, "wb");
-    if (f == NULL) return -1;
-    int ok = fwrite(data, 1, len, f) == len;
-    ok = fflush(f) == 0 && ok;
-    ok = fsync(fileno(f)) == 0 && ok;
-    if (fclose(f) != 0 || !ok || rename(tmp, path) != 0) {
+    char tmp[PATH_MAX + 8];
+    if ((size_t)snprintf(tmp, sizeof tmp, "%s.tmp", path) >= sizeof tmp) {
+        errno = ENAMETOOLONG;
+        return -1;
+    }
+    if (replaceable(path) != 0) return -1;
+    struct stat st;
+    if (lstat(tmp, &st) == 0 && (S_ISREG(st.st_mode) || S_ISLNK(st.st_mode))) (void)unlink(tmp);
+    const int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (fd < 0) return -1;
+    FILE *f = fdopen(fd, "wb");
+    if (f == NULL) {
+        close(fd);
         unlink(tmp);
         return -1;
     }
-    char dir[4200];
+    int ok = fwrite(data, 1, len, f) == len;
+    ok = fflush(f) == 0 && ok;
+    ok = fsync(fileno(f)) == 0 && ok;
+    if (fclose(f) != 0 || !ok || replaceable(path) != 0 || rename(tmp, path) != 0) {
+        const int e = errno;
+        unlink(tmp);
+        errno = e;
+        return -1;
+    }
+    char dir[PATH_MAX];
     snprintf(dir, sizeof dir, "%s", path);
     char *slash = strrchr(dir, '/');
     if (slash == NULL) snprintf(dir, sizeof dir, ".");
     else if (slash == dir) slash[1] = '\0';
     else *slash = '\0';
-    const int fd = open(dir, O_RDONLY | O_DIRECTORY);
-    if (fd >= 0) {
-        (void)fsync(fd); /* best effort: the data is in place either way */
-        close(fd);
+    const int dfd = open(dir, O_RDONLY | O_DIRECTORY);
+    if (dfd >= 0) {
+        (void)fsync(dfd); /* best effort: the data is in place either way */
+        close(dfd);
     }
     return 0;
 }
 
-static char config_path[4096];
-
-void hal_linux_config_path(const char *path)
+/* A path as given, or none: one that does not fit (PATH_MAX, which the
+ * system refuses too) is not cut to another file's name; it is no file,
+ * every use of it fails. */
+static void set_path(char *dst, size_t cap, const char *path)
 {
-    snprintf(config_path, sizeof config_path, "%s", path ? path : "");
+    if (path == NULL || strlen(path) >= cap) dst[0] = '\0';
+    else memcpy(dst, path, strlen(path) + 1u);
 }
+
+static char config_path[PATH_MAX];
+
+void hal_linux_config_path(const char *path) { set_path(config_path, sizeof config_path, path); }
 
 /* Written at once, atomically: the answer waits for the next hal_config_poll. */
 static int save_result = -2; /* -2: no save started */
@@ -90,12 +138,14 @@ int hal_config_poll(void)
     return r;
 }
 
+/* Exactly `len` bytes, as the board's store (hal/stm32f4/flash.c): a file
+ * shorter or longer is another layout, refused. */
 int hal_config_load(void *data, uint32_t len)
 {
     if (config_path[0] == '\0') return -1;
     FILE *f = fopen(config_path, "rb");
     if (f == NULL) return -1;
-    const int ok = fread(data, 1, len, f) == len;
+    const int ok = fread(data, 1, len, f) == len && fgetc(f) == EOF && !ferror(f);
     fclose(f);
     return ok ? 0 : -1;
 }
@@ -103,14 +153,11 @@ int hal_config_load(void *data, uint32_t len)
 /* The weights image: its own file, the same atomic write. The capacity
  * covers any window the estimators allow (K <= 2^16). */
 #define WEIGHTS_CAPACITY (128u + 12u * 65536u)
-static char weights_path[4096];
+static char weights_path[PATH_MAX];
 static uint32_t weights_buf[WEIGHTS_CAPACITY / 4u];
 static int weights_result = -2; /* -2: no save started */
 
-void hal_linux_weights_path(const char *path)
-{
-    snprintf(weights_path, sizeof weights_path, "%s", path ? path : "");
-}
+void hal_linux_weights_path(const char *path) { set_path(weights_path, sizeof weights_path, path); }
 
 uint32_t hal_weights_capacity(void) { return weights_path[0] == '\0' ? 0u : WEIGHTS_CAPACITY; }
 

@@ -3,13 +3,17 @@
  * per-sample function the board's timer IRQ calls, in order, with no bus
  * and no timer.
  */
+#define _XOPEN_SOURCE 700 /* realpath */
 #include <errno.h>
+#include <fcntl.h>
 #include <getopt.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -38,14 +42,21 @@ static const char offline_usage[] =
     "Feeds every sample of REC.csv, in order, to the board's per-sample\n"
     "function and writes one estimate row per input row to EST.csv.\n"
     "\n"
-    "Input:  CSV with a header; columns t_s (uniform spacing) and angle_rad or\n"
-    "        code (signed 24-bit ADC codes, fed as they are; angle = code * L)\n"
-    "        are required; true_alpha_r,true_alpha_c,true_alpha_s are optional\n"
-    "        truth (needed by --train). Other columns are ignored.\n"
+    "Input:  CSV with a header; columns t_s (increasing, uniform spacing) and\n"
+    "        angle_rad or code (signed 24-bit ADC codes, fed as they are; angle =\n"
+    "        code * L) are required; true_alpha_r,true_alpha_c,true_alpha_s are\n"
+    "        optional truth (needed by --train). Other columns are ignored. Lines\n"
+    "        of at most 65536 bytes, no NUL bytes, none of these columns twice;\n"
+    "        angle_rad and truth within float32 range; a UTF-8 BOM is skipped\n"
+    "        (the rules: docs/formats.md).\n"
     "Output: t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2 (written to a temporary\n"
     "        file, renamed into place only when complete); the fixed-point\n"
     "        estimators add alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated: their\n"
     "        exact outputs in ADC codes (multiples of 1/256) and the flag.\n"
+    "        EST.csv (and --save-weights FILE) must be a writable regular file or\n"
+    "        not exist yet; a symbolic link, a device, a FIFO, a read-only file,\n"
+    "        the input or the --weights file is refused before any work (exit 4),\n"
+    "        left as it is.\n"
     "\n"
     "%s"
     "  --lsb-rad L         (offline) quantise angle_rad to signed 24-bit ADC codes,\n"
@@ -77,7 +88,9 @@ static const char offline_usage[] =
     "                      and its sd, the mean NIS, alpha_r re-opened after w\n"
     "                      converged), at the end of the recording\n"
     "\n"
-    "Exit: 0 done, 2 usage error, 3 bad input file, 4 cannot write output.\n"
+    "Exit: 0 done, 2 usage error (an option or its value), 3 bad input file\n"
+    "(FILE:LINE: what; also a recording whose t_s spacing the model cannot use),\n"
+    "4 output refused or cannot be written (nothing replaced).\n"
     "Example:\n"
     "  plumb-hostsim offline --input data/demo.csv --output est.csv \\\n"
     "      --estimator lsq --omega-hz 1 --sigma 1e-5 --window 1000\n";
@@ -97,6 +110,99 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* ---- outputs: what may be replaced, and how ---------------------------- */
+
+/* The directory part of `path` ("." when it has none) in buf. */
+static void dir_of(const char *path, char *buf, size_t cap)
+{
+    snprintf(buf, cap, "%s", path);
+    char *slash = strrchr(buf, '/');
+    if (slash == NULL) snprintf(buf, cap, ".");
+    else if (slash == buf) slash[1] = '\0';
+    else *slash = '\0';
+}
+
+/* 1 when a and b name the same file: the same inode when both exist, else
+ * the same directory (resolved) and the same last component. */
+static int same_file(const char *a, const char *b)
+{
+    struct stat sa, sb;
+    const int ea = stat(a, &sa) == 0, eb = stat(b, &sb) == 0;
+    if (ea && eb) return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+    if (ea || eb) return 0;
+    char da[PATH_MAX], db[PATH_MAX], ra[PATH_MAX], rb[PATH_MAX];
+    dir_of(a, da, sizeof da);
+    dir_of(b, db, sizeof db);
+    if (realpath(da, ra) == NULL || realpath(db, rb) == NULL) return 0;
+    const char *ba = strrchr(a, '/'), *bb = strrchr(b, '/');
+    ba = ba ? ba + 1 : a;
+    bb = bb ? bb + 1 : b;
+    return strcmp(ra, rb) == 0 && strcmp(ba, bb) == 0;
+}
+
+/* What kind of file st is, for a message. */
+static const char *kind_of(mode_t m)
+{
+    if (S_ISDIR(m)) return "a directory";
+    if (S_ISCHR(m)) return "a character device";
+    if (S_ISBLK(m)) return "a block device";
+    if (S_ISFIFO(m)) return "a FIFO";
+    if (S_ISSOCK(m)) return "a socket";
+    return "not a regular file";
+}
+
+/* An output file offline may replace (docs/formats.md, "Outputs"): a regular
+ * file that is writable, or none yet in a directory that can take the
+ * temporary file. Never a symbolic link, a device, a FIFO, a directory.
+ * 0, or -1 after "cannot write PATH: why". */
+static int check_output(const char *path)
+{
+    struct stat st;
+    if (path[0] == '\0') {
+        fprintf(stderr, "plumb-hostsim offline: cannot write '': an empty path\n");
+        return -1;
+    }
+    if (lstat(path, &st) == 0) {
+        if (S_ISLNK(st.st_mode)) {
+            fprintf(stderr, "plumb-hostsim offline: cannot write %s: a symbolic link, refused "
+                            "(it would be replaced by a file; give the file it points to)\n",
+                    path);
+            return -1;
+        }
+        if (!S_ISREG(st.st_mode)) {
+            fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s, refused (only a "
+                            "regular file is replaced)\n", path, kind_of(st.st_mode));
+            return -1;
+        }
+        if ((st.st_mode & 0222) == 0 || access(path, W_OK) != 0) {
+            fprintf(stderr, "plumb-hostsim offline: cannot write %s: a read-only file, refused "
+                            "(left as it is)\n", path);
+            return -1;
+        }
+    } else if (errno != ENOENT) {
+        fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
+        return -1;
+    }
+    char dir[PATH_MAX];
+    dir_of(path, dir, sizeof dir);
+    if (access(dir, W_OK | X_OK) != 0) {
+        fprintf(stderr, "plumb-hostsim offline: cannot write %s: directory %s: %s\n", path, dir,
+                strerror(errno));
+        return -1;
+    }
+    return 0;
+}
+
+/* Output `out` (option `out_opt`) must not be the file of `other_opt`. */
+static int check_distinct(const char *out_opt, const char *out, const char *other_opt,
+                          const char *other)
+{
+    if (other == NULL || !same_file(out, other)) return 0;
+    fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s is the same file as %s %s, "
+                    "refused (it would be replaced)\n", out, out_opt, other_opt, other);
+    return -1;
+}
+
 static int write_output(const char *path, const recording *rec, const plumb_record *out,
                         int fixed)
 {
@@ -104,12 +210,23 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
     char *tmp = malloc(plen + 32);
     if (tmp == NULL) return -1;
     snprintf(tmp, plen + 32, "%s.tmp.%ld", path, (long)getpid());
-    FILE *f = fopen(tmp, "w");
+    /* a file of our own (never through a link or over anything there), with
+     * the permissions of the file it replaces */
+    struct stat old;
+    const int had = lstat(path, &old) == 0 && S_ISREG(old.st_mode);
+    const int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC,
+                        had ? (old.st_mode & 07777) : 0666);
+    FILE *f = fd >= 0 ? fdopen(fd, "w") : NULL;
     if (f == NULL) {
         fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", tmp, strerror(errno));
+        if (fd >= 0) {
+            close(fd);
+            unlink(tmp);
+        }
         free(tmp);
         return -1;
     }
+    if (had) (void)fchmod(fd, old.st_mode & 07777); /* exactly, whatever the umask */
     static char iobuf[1 << 16];
     setvbuf(f, iobuf, _IOFBF, sizeof iobuf);
     fputs(fixed ? "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,"
@@ -127,6 +244,17 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
     }
     int bad = ferror(f);
     if (fclose(f) != 0) bad = 1;
+    /* what is at `path` now must still be replaceable (checked at the start;
+     * again here, just before the rename) */
+    struct stat now;
+    if (!bad && lstat(path, &now) == 0 && !S_ISREG(now.st_mode)) {
+        fprintf(stderr, "plumb-hostsim offline: cannot write %s: became %s while running, "
+                        "refused\n", path, S_ISLNK(now.st_mode) ? "a symbolic link"
+                                                                : kind_of(now.st_mode));
+        unlink(tmp);
+        free(tmp);
+        return -1;
+    }
     if (!bad && rename(tmp, path) != 0) bad = 1;
     if (bad) {
         fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
@@ -277,6 +405,16 @@ int hostsim_offline(int argc, char **argv)
     if (save_wfile && !train) return usage_error("%s", "--save-weights needs --train");
     if (teacher && !train) return usage_error("%s", "--teacher needs --train");
 
+    /* the outputs first, before any work: never the input, never anything
+     * but a writable regular file (or none yet) */
+    if (check_output(output) != 0 || check_distinct("--output", output, "--input", input) != 0 ||
+        check_distinct("--output", output, "--weights", wfile) != 0)
+        return EXIT_OUTPUT;
+    if (save_wfile && (check_output(save_wfile) != 0 ||
+                       check_distinct("--save-weights", save_wfile, "--input", input) != 0 ||
+                       check_distinct("--save-weights", save_wfile, "--output", output) != 0))
+        return EXIT_OUTPUT;
+
     recording rec;
     char err[512];
     if (recording_read(input, &rec, err, sizeof err) != 0) {
@@ -311,6 +449,19 @@ int hostsim_offline(int argc, char **argv)
     static plumb_app app; /* large (delay lines, weights): not on the stack */
     plumb_status st = plumb_app_init(&app, &cfg);
     if (st != PLUMB_OK) {
+        /* The recording's timing (its sample spacing, the default window of
+         * one period from it) refused: bad input, exit 3; the options' values
+         * refused: a usage error, exit 2. */
+        const int default_window = isnan(eo.window);
+        const int timing = st == PLUMB_ERR_RATE || st == PLUMB_ERR_NYQUIST || st == PLUMB_ERR_T0 ||
+                           (default_window && (st == PLUMB_ERR_SINGULAR || st == PLUMB_ERR_WINDOW));
+        if (timing) {
+            fprintf(stderr, "plumb-hostsim offline: %s: t_s spacing %.9g s (%.9g Hz) cannot be "
+                            "used with --omega-hz %g: %s (window %u)\n",
+                    input, dt, 1.0 / dt, eo.omega_hz, plumb_status_str(st), k);
+            recording_free(&rec);
+            return EXIT_INPUT;
+        }
         fprintf(stderr, "plumb-hostsim offline: configuration refused: %s (window %u, dt %.9g s)\n"
                         "Try 'plumb-hostsim offline --help'.\n",
                 plumb_status_str(st), k, rec.dt);

@@ -11,6 +11,7 @@
 #define _GNU_SOURCE 1
 #include <errno.h>
 #include <getopt.h>
+#include <limits.h>
 #include <math.h>
 #include <poll.h>
 #include <pthread.h>
@@ -21,6 +22,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
+#include <sys/stat.h>
 #include <sys/timerfd.h>
 #include <time.h>
 #include <unistd.h>
@@ -53,13 +55,18 @@ static const char run_usage[] =
     "                      model's dt is 1/R in both modes\n"
     "  --duration-s T      stop after T seconds (default: until SIGINT/SIGTERM)\n"
     "  --config-file FILE  where SAVE_CONFIG / LOAD_CONFIG keep the parameters\n"
-    "                      (default: none, those commands answer STORAGE_ERROR)\n"
+    "                      (default: none, those commands answer STORAGE_ERROR);\n"
+    "                      written atomically; refused at start when FILE is a\n"
+    "                      symbolic link or not a regular file; LOAD_CONFIG takes\n"
+    "                      only a file of exactly the saved size, a read-only FILE\n"
+    "                      is loaded but never replaced (SAVE_CONFIG: STORAGE_ERROR)\n"
     "  --weights FILE      where SAVE_WEIGHTS keeps the trained ADALINE weights and\n"
     "                      LOAD_WEIGHTS reads them (a weights image, written\n"
     "                      atomically); at start they are loaded when --estimator is\n"
     "                      the ADALINE of their design (STATUS weights_state\n"
     "                      'loaded'; else 'mismatch' or 'corrupt', the least-squares\n"
-    "                      start). Default: none (SAVE_WEIGHTS answers STORAGE_ERROR)\n"
+    "                      start). Default: none (SAVE_WEIGHTS answers STORAGE_ERROR).\n"
+    "                      The same rules as --config-file for links and devices\n"
     "  --no-rt             do not try SCHED_FIFO and mlockall for the timer\n"
     "  --train             start ADALINE training at once (targets: TRAINING_TARGET)\n"
     "  --gpio-chip C       GPIO chip (name, path, label or number) for the lines below\n"
@@ -73,7 +80,8 @@ static const char run_usage[] =
     "\n"
     "On exit (SIGINT, SIGTERM, --duration-s) it prints the counters and, in\n"
     "real-time mode, the timer's lateness (min, max, p99) and overruns.\n"
-    "Exit: 0 done, 1 bus or system error, 2 usage error.\n"
+    "Exit: 0 done, 1 bus or system error, 2 usage error (also a --config-file or\n"
+    "--weights FILE refused at start; docs/formats.md).\n"
     "Example:\n"
     "  ip link add dev vcan0 type vcan && ip link set up vcan0\n"
     "  plumb-hostsim run --can vcan0 --lockstep --estimator lsq --omega-hz 2 --sigma 1e-5\n";
@@ -253,6 +261,33 @@ static void print_boot_weights(const char *path, const plumb_node_weights *w)
                 path, plumb_weights_result_str(r));
 }
 
+/* --config-file / --weights FILE: a path the system takes (shorter than
+ * PATH_MAX: never cut to another file's name), and, when FILE exists, a
+ * regular file: a save replaces it (a temporary file renamed over it), so
+ * a symbolic link or a device there is refused at start rather than
+ * replaced. 0, or 2 after a usage error. */
+static int check_store_file(const char *opt, const char *path)
+{
+    if (path == NULL) return 0;
+    const size_t n = strlen(path);
+    if (n == 0) return usage_error("%s needs a file name", opt);
+    if (n >= PATH_MAX)
+        return usage_error("%s: the path is %zu bytes, longer than the system takes (%d)", opt,
+                           n, PATH_MAX - 1);
+    struct stat st;
+    if (lstat(path, &st) != 0) {
+        if (errno == ENOENT) return 0; /* none yet: the first save writes it */
+        return usage_error("%s %s: %s", opt, path, strerror(errno));
+    }
+    if (S_ISLNK(st.st_mode))
+        return usage_error("%s %s is a symbolic link: refused (a save would replace the link; "
+                           "give the file it points to)", opt, path);
+    if (!S_ISREG(st.st_mode))
+        return usage_error("%s %s is not a regular file: refused (a save would replace it)", opt,
+                           path);
+    return 0;
+}
+
 int hostsim_run(int argc, char **argv)
 {
     enum { O_CAN = 256, O_NODE, O_LOCK, O_RATE, O_DUR, O_CFG, O_NORT, O_HELP, O_GCHIP, O_GBUSY,
@@ -315,6 +350,9 @@ int hostsim_run(int argc, char **argv)
         return usage_error("%s", "--gpio-chip needs at least one --gpio-*-line");
     if (gdrdy && lockstep)
         return usage_error("%s", "--gpio-drdy-line and --lockstep both choose when the ISR runs");
+    if (check_store_file("--config-file", cfgfile) != 0 ||
+        check_store_file("--weights", wfile) != 0)
+        return 2;
 
     plumb_params params;
     est_opts_params(&eo, id, &params);

@@ -2,15 +2,9 @@
 # plumb-hostsim offline: the command-line contract (exit codes, messages,
 # no partial output). Usage: test_cli.sh PLUMB_HOSTSIM WORKDIR
 set -u
+. "$(dirname "$0")/../cli_check.sh" # check, summary
 bin=$1; work=$2
 rm -rf "$work"; mkdir -p "$work"; cd "$work"
-pass=0; fail=0
-check() { # name expected_rc pattern -- command...
-  local name=$1 want=$2 pat=$3; shift 4
-  "$@" >out.txt 2>err.txt; local rc=$?
-  if [ "$rc" -eq "$want" ] && { [ -z "$pat" ] || grep -qE -- "$pat" out.txt err.txt; }; then pass=$((pass+1));
-  else fail=$((fail+1)); echo "FAIL $name: rc=$rc (want $want), pattern '$pat'"; cat err.txt; fi
-}
 awk 'BEGIN { print "t_s,angle_rad,true_alpha_r,true_alpha_c,true_alpha_s,extra";
             for (i = 0; i < 600; i++) printf "%.3f,0.001,1e-3,0,0,x\n", i * 0.001 }' > good.csv
 run=(offline --input good.csv --output est.csv --omega-hz 2 --sigma 1e-5)
@@ -108,6 +102,19 @@ check missing-file 3 "cannot open" -- "$bin" offline --input nope.csv --output e
 check empty-file 3 "empty file" -- "$bin" offline --input empty.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5
 check unwritable 4 "cannot write" -- "$bin" offline --input good.csv --output /nonexistent/dir/est.csv --estimator lsq --omega-hz 2 --sigma 1e-5 --window 100
 [ ! -e est.csv ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL output after errors"; }
+# Outputs that are refused (exit 4, nothing replaced; the full set in
+# tests/regression/test_output_never_destroys.sh)
+cp good.csv in.csv
+check output-is-input 4 "cannot write in.csv: --output is the same file as --input" -- "$bin" offline --input in.csv --output in.csv --estimator lsq --omega-hz 2 --sigma 1e-5 --window 100
+cmp -s good.csv in.csv && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL the input was overwritten"; }
+ln -s in.csv link.csv
+check output-symlink 4 "cannot write link.csv: a symbolic link, refused" -- "$bin" offline --input good.csv --output link.csv --estimator lsq --omega-hz 2 --sigma 1e-5 --window 100
+check help-output-rules 0 "a symbolic link, a device, a FIFO, a read-only file" -- "$bin" offline --help
+check help-exit-codes 0 "4 output refused or cannot be written" -- "$bin" offline --help
+# Recording rules (the full set in tests/regression/test_csv_*)
+sed '1s/angle_rad/angle_rad,t_s/; 2,$s/$/,0/' good.csv > dupcol.csv
+check duplicate-column 3 "dupcol.csv:1: column t_s appears twice" -- "$bin" offline --input dupcol.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5
+{ printf '\xef\xbb\xbf'; cat good.csv; } > bom.csv
+check bom 0 "" -- "$bin" offline --input bom.csv --output est.csv --estimator lsq --omega-hz 2 --sigma 1e-5 --window 100
 
-echo "$pass passed, $fail failed"
-[ "$fail" -eq 0 ]
+summary
