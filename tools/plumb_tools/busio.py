@@ -10,6 +10,7 @@ into their documented exit code, never a traceback.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import re
 import time
@@ -97,7 +98,7 @@ def open_bus(args, receive_own_messages: bool = False):
         return bus
     if getattr(args, "slcan", None):
         try:
-            bus = can.Bus(interface="slcan", channel=args.slcan, sleep_after_open=0.1)
+            bus = slcan_bus_class()(channel=args.slcan, sleep_after_open=0.1)
         except Exception as e:  # pyserial raises its own, python-can wraps some
             raise ToolError(f"cannot open SLCAN port {args.slcan}: {e}") from e
         # open the channel once more: a device (or QEMU's socket) still settling
@@ -106,6 +107,69 @@ def open_bus(args, receive_own_messages: bool = False):
         bus.open()
         return bus
     raise ToolError("give --can IFACE or --slcan PORT", EXIT_USAGE)
+
+
+@functools.cache
+def slcan_bus_class():
+    """python-can's slcan interface, tolerant of a garbled link.
+
+    python-can raises from recv() on a line it cannot parse: ValueError
+    (tZZZ8..., bad hex), IndexError (t09, cut short) or, for bytes that are
+    not UTF-8 (>= 0x80), CanOperationError while keeping those bytes in its
+    buffer, so that every later line fails too. This subclass counts such a
+    line in .garbled, drops it and goes on reading; a serial port or socket
+    that fails (unplugged, QEMU gone) becomes a ToolError (EXIT_BUS), and
+    closing it then is no error."""
+    import can
+    from can.interfaces.slcan import slcanBus
+
+    class TolerantSlcanBus(slcanBus):
+        garbled = 0
+
+        def __init__(self, channel, **kwargs):
+            self.port = channel
+            super().__init__(channel, **kwargs)
+
+        def _recv_internal(self, timeout):
+            try:
+                return super()._recv_internal(timeout)
+            except (ValueError, IndexError):
+                pass
+            except can.CanOperationError as e:
+                if not isinstance(e.__cause__, UnicodeDecodeError):
+                    raise ToolError(f"SLCAN link {self.port}: {e.__cause__ or e}") from e
+            self._buffer.clear()
+            self.garbled += 1
+            return None, False
+
+        def _write(self, string):  # open, send, close
+            try:
+                super()._write(string)
+            except can.CanOperationError as e:
+                raise ToolError(f"SLCAN link {self.port}: {e.__cause__ or e}") from e
+
+        def shutdown(self):
+            try:
+                super().shutdown()
+            except (can.CanError, ToolError):  # the link is gone already ("C" not sent)
+                try:
+                    self.serialPortOrig.close()
+                except Exception:
+                    pass
+
+    return TolerantSlcanBus
+
+
+def garbled_text(bus) -> str:
+    """'N garbled SLCAN lines skipped' ('' when none, or not SLCAN)."""
+    n = getattr(bus, "garbled", 0)
+    return f"{n} garbled SLCAN line{'s' if n != 1 else ''} skipped" if n else ""
+
+
+def garbled_note(bus) -> str:
+    """garbled_text in parentheses after a message, or ''."""
+    t = garbled_text(bus)
+    return f" ({t})" if t else ""
 
 
 def _big_receive_buffer(bus, size: int = 16 << 20) -> None:

@@ -7,15 +7,18 @@ anything changes.
 from __future__ import annotations
 
 import argparse
+import math
 import random
-import struct
 import sys
 import time
 
-from .busio import (EXIT_SILENT, EXIT_USAGE, Protocol, ToolError, add_bus_args, check_protocol,
-                    dbc_protocol, fmt32, load_dbc, open_bus)
+from .busio import (EXIT_MISMATCH, EXIT_SILENT, EXIT_USAGE, Protocol, ToolError, add_bus_args,
+                    check_protocol, dbc_protocol, fmt32, garbled_note, garbled_text, load_dbc,
+                    open_bus)
 
-RESULT_EXIT_BASE = 10  # exit code of a refusal = 10 + the RESPONSE result code
+RESULT_EXIT_BASE = 10  # exit code of a refusal = 10 + the RESPONSE result code (named in the DBC)
+RESULT_EXIT_MAX = 125  # ... up to here (126.. mean "not executable", signals, to a shell)
+EXIT_OTHER_RESULT = 9  # a refusal with a result the DBC does not name (or beyond the above)
 EXIT_NOT_TRAINED, EXIT_STILL_TRAINING = 5, 6  # train status --wait
 
 # What the calibration verbs need from the DBC (protocol 1.3,
@@ -58,13 +61,18 @@ calibration (docs/calibration.md):
                            image FILE (the simulator's --weights file)
   weights load             reload the stored weights (refused for another design)
 
-exit status: 0 done; 1 bus error (interface missing or down, port absent);
-2 usage (also: a calibration verb whose opcode or STATUS page this DBC does
-not have); 3 node silent (no RESPONSE within --timeout); 4 protocol mismatch
-(the firmware's protocol major version differs from the DBC's); 5, 6 train
-status --wait (above); 10 + the
-RESPONSE result on a refusal: 11 UNKNOWN_OPCODE, 12 BAD_INDEX,
-13 OUT_OF_RANGE, 14 BAD_DLC, 15 REJECTED, 16 STORAGE_ERROR.
+exit status: 0 done; 1 bus error (interface missing or down, port absent,
+SLCAN link lost); 2 usage (also: a value that is not a number or outside the
+DBC's range of COMMAND value, refused before anything is sent; a calibration
+verb whose opcode or STATUS page this DBC does not have); 3 node silent (no
+RESPONSE within --timeout; garbled SLCAN lines are skipped and counted, on
+stderr); 4 protocol mismatch (the firmware's protocol major version differs
+from the DBC's, or its GET_VERSION answer is no version); 5, 6 train status
+--wait (above); 9 a refusal with a result the DBC does not name (the number
+is in the message); 10 + the RESPONSE result on a refusal: 11 UNKNOWN_OPCODE,
+12 BAD_INDEX, 13 OUT_OF_RANGE, 14 BAD_DLC, 15 REJECTED, 16 STORAGE_ERROR.
+130 interrupted (Ctrl-C). Answers that are not finite (NaN, inf) are printed as
+such.
 
 examples:
   plumb-cmd --can vcan0 version
@@ -87,27 +95,30 @@ class Node:
 
     def command(self, op: str, index: int = 0, value: float = 0.0) -> tuple[int, float]:
         self.seq = (self.seq + 1) & 0xFF
-        data = bytes([self.seq, self.ops[op], index, 0]) + struct.pack("<f", value)
-        import can
-        self.bus.send(can.Message(arbitration_id=self.p.id("COMMAND"), data=data,
-                                  is_extended_id=False))
+        msg = encode_command(self.p, op, self.seq, self.ops[op], index, value)
+        self.bus.send(msg)
         deadline = time.monotonic() + self.timeout
         rid, vid = self.p.id("RESPONSE"), self.p.id("FW_VERSION")
         while (left := deadline - time.monotonic()) > 0:
             m = self.bus.recv(min(left, 0.1))
-            if m is None:
+            if m is None or m.arbitration_id not in (rid, vid):
+                continue
+            d = self.p.decode(m)  # None: not a frame of the DBC's length
+            if d is None:
                 continue
             if m.arbitration_id == vid:
-                d = self.p.decode(m)
-                self.fw = d.signals if d else self.fw
-            elif m.arbitration_id == rid and len(m.data) == 8 and m.data[0] == self.seq:
-                return m.data[2], struct.unpack("<f", bytes(m.data[4:8]))[0]
+                self.fw = d.signals
+            elif d.signals["cmd_seq"] == self.seq:
+                return int(d.signals["result"]), float(d.signals["value"])
         raise ToolError(f"node {self.p.node} silent: no RESPONSE to {op} within "
-                        f"{self.timeout:g} s", EXIT_SILENT)
+                        f"{self.timeout:g} s{garbled_note(self.bus)}", EXIT_SILENT)
 
     def version(self) -> dict:
         self.fw = None
         res, value = self.command("GET_VERSION")
+        if not (math.isfinite(value) and value == int(value) and 0 <= value <= 0xFFFF):
+            raise ToolError(f"node {self.p.node} answered GET_VERSION with {fmt32(value)}, not a "
+                            f"protocol version (major * 256 + minor)", EXIT_MISMATCH)
         major, minor = int(value) // 256, int(value) % 256
         return {"result": res, "proto": (major, minor), "fw": self.fw}
 
@@ -146,6 +157,47 @@ class Node:
         return self.params[name]
 
 
+def encode_command(proto: Protocol, what: str, seq: int, opcode: int, index: int, value: float):
+    """The COMMAND frame, encoded by cantools with its range checks: a value
+    outside the DBC's range of COMMAND value is a usage error naming that
+    range (nothing is sent)."""
+    import cantools
+    try:
+        return proto.encode("COMMAND", cmd_seq=seq, opcode=opcode, index=index, value=value)
+    except cantools.database.EncodeError as e:
+        sig = proto.db.get_message_by_name("COMMAND").get_signal_by_name("value")
+        raise ToolError(f"{what}: outside {sig.minimum:g} .. {sig.maximum:g}, the DBC's range of "
+                        f"COMMAND value; nothing sent", EXIT_USAGE) from e
+
+
+def check_value(proto: Protocol, what: str, value: float) -> None:
+    """Refuse, before the bus is opened, a value the COMMAND frame cannot carry."""
+    encode_command(proto, what, 0, 0, 0, value)
+
+
+def refusal_exit(results: dict, res: int) -> int:
+    """The exit code of a refusal: 10 + a result the DBC names, else 9."""
+    if res in results and RESULT_EXIT_BASE + res <= RESULT_EXIT_MAX:
+        return RESULT_EXIT_BASE + res
+    return EXIT_OTHER_RESULT
+
+
+def result_words(results: dict, res: int) -> str:
+    return results.get(res, f"result {res} (not named in the DBC)")
+
+
+def _number(what: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ToolError(f"{what}: {text!r} is not a number", EXIT_USAGE) from None
+
+
+def _count(v: float) -> str:
+    """A count or version from a float answer (NaN, inf, fractions as they are)."""
+    return str(int(v)) if math.isfinite(v) and v == int(v) else fmt32(v)
+
+
 def _estimator_id(proto: Protocol, name: str) -> int:
     est = {v: k for k, v in proto.choices("ESTIMATE_INFO", "estimator").items()}
     if name not in est:
@@ -173,64 +225,75 @@ def run(a) -> int:
         return _weights_file(rest[1])
     if verb in ("train", "weights"):
         _check_calibration_args(verb, rest)
-    bus = open_bus(a)
-    try:
-        node = Node(bus, proto, a.timeout)
-        v = node.version()
-        check_protocol(db, *v["proto"])
-        if verb == "version":
-            fw = v["fw"]
-            fws = f"{fw['fw_major']}.{fw['fw_minor']}.{fw['fw_patch']}" if fw else "?"
-            want = ".".join(map(str, dbc_protocol(db)))
-            print(f"node {a.node}: firmware {fws}, protocol {v['proto'][0]}.{v['proto'][1]} "
-                  f"(DBC: {want})")
-            return 0
-        if verb in ("train", "weights"):
-            return _calibration(a, node, proto, verb, rest)
-        if verb == "ping":
-            value = float(rest[0]) if rest else 1.0
-            res, got = node.command("PING", 0, value)
-            op_desc = f"ping {_fmt(value)} -> {_fmt(got)}"
-        elif verb == "select":
-            res, got = node.command("SELECT_ESTIMATOR", 0, _estimator_id(proto, rest[0]))
-            op_desc = f"estimator {rest[0]}"
-        elif verb == "get":
-            if rest[0] == "--all":
-                worst = 0
-                for name, idx in node.params.items():
-                    res, got = node.command("GET_PARAM", idx)
-                    print(f"{name} = {_show(proto, name, got)}" if res == 0
-                          else f"{name}: {node.results.get(res, res)}")
-                    worst = worst or res
-                return RESULT_EXIT_BASE + worst if worst else 0
-            res, got = node.command("GET_PARAM", node.param_index(rest[0]))
-            op_desc = f"{rest[0]} = {_show(proto, rest[0], got)}"
-        elif verb == "set":
-            name = rest[0]
-            idx = node.param_index(name)
-            if name == "estimator" and not _is_number(rest[1]):
-                value = float(_estimator_id(proto, rest[1]))
-            else:
-                try:
-                    value = float(rest[1])
-                except ValueError:
-                    raise ToolError(f"set {name}: {rest[1]!r} is not a number", EXIT_USAGE)
-            res, got = node.command("SET_PARAM", idx, value)
-            op_desc = f"{name} = {_show(proto, name, got)}"
+    value = None
+    if verb == "ping":
+        value = _number("ping", rest[0]) if rest else 1.0
+        check_value(proto, f"ping {rest[0] if rest else ''}".strip(), value)
+    elif verb == "set":
+        if rest[0] == "estimator" and not _is_number(rest[1]):
+            value = float(_estimator_id(proto, rest[1]))
         else:
-            op = {"reset": "RESET", "train-start": "TRAIN_START", "train-stop": "TRAIN_STOP",
-                  "save": "SAVE_CONFIG", "load": "LOAD_CONFIG"}[verb]
-            res, got = node.command(op)
-            op_desc = verb
-        if res == 0:
-            print(f"node {a.node}: ok: {op_desc}")
-            return 0
-        why = node.results.get(res, f"result {res}")
-        extra = f" (the value now in force: {_show(proto, rest[0], got)})" if verb == "set" else ""
-        print(f"node {a.node}: refused: {verb} {' '.join(rest)}: {why}{extra}", file=sys.stderr)
-        return RESULT_EXIT_BASE + res
+            value = _number(f"set {rest[0]}", rest[1])
+        check_value(proto, f"set {rest[0]} {rest[1]}", value)
+    bus = open_bus(a)
+    ok = False
+    try:
+        rc = _run_on_node(a, bus, db, proto, verb, rest, value)
+        ok = True
+        return rc
     finally:
+        if ok and getattr(bus, "garbled", 0):
+            print(f"plumb-cmd: warning: {garbled_text(bus)}", file=sys.stderr)
         bus.shutdown()
+
+
+def _run_on_node(a, bus, db, proto: Protocol, verb: str, rest: list[str], value) -> int:
+    node = Node(bus, proto, a.timeout)
+    v = node.version()
+    check_protocol(db, *v["proto"])
+    if verb == "version":
+        fw = v["fw"]
+        fws = f"{fw['fw_major']}.{fw['fw_minor']}.{fw['fw_patch']}" if fw else "?"
+        want = ".".join(map(str, dbc_protocol(db)))
+        print(f"node {a.node}: firmware {fws}, protocol {v['proto'][0]}.{v['proto'][1]} "
+              f"(DBC: {want})")
+        return 0
+    if verb in ("train", "weights"):
+        return _calibration(a, node, proto, verb, rest)
+    if verb == "ping":
+        res, got = node.command("PING", 0, value)
+        op_desc = f"ping {_fmt(value)} -> {_fmt(got)}"
+    elif verb == "select":
+        res, got = node.command("SELECT_ESTIMATOR", 0, _estimator_id(proto, rest[0]))
+        op_desc = f"estimator {rest[0]}"
+    elif verb == "get":
+        if rest[0] == "--all":
+            worst = 0
+            for name, idx in node.params.items():
+                res, got = node.command("GET_PARAM", idx)
+                print(f"{name} = {_show(proto, name, got)}" if res == 0
+                      else f"{name}: {result_words(node.results, res)}")
+                worst = worst or res
+            return refusal_exit(node.results, worst) if worst else 0
+        res, got = node.command("GET_PARAM", node.param_index(rest[0]))
+        op_desc = f"{rest[0]} = {_show(proto, rest[0], got)}"
+    elif verb == "set":
+        name = rest[0]
+        idx = node.param_index(name)
+        res, got = node.command("SET_PARAM", idx, value)
+        op_desc = f"{name} = {_show(proto, name, got)}"
+    else:
+        op = {"reset": "RESET", "train-start": "TRAIN_START", "train-stop": "TRAIN_STOP",
+              "save": "SAVE_CONFIG", "load": "LOAD_CONFIG"}[verb]
+        res, got = node.command(op)
+        op_desc = verb
+    if res == 0:
+        print(f"node {a.node}: ok: {op_desc}")
+        return 0
+    why = result_words(node.results, res)
+    extra = f" (the value now in force: {_show(proto, rest[0], got)})" if verb == "set" else ""
+    print(f"node {a.node}: refused: {' '.join([verb, *rest])}: {why}{extra}", file=sys.stderr)
+    return refusal_exit(node.results, res)
 
 
 # ---- calibration verbs -------------------------------------------------------
@@ -306,12 +369,12 @@ def _train_words(node: Node, st: dict, tol, hold) -> str:
         s += f", training {node.p.choices('STATUS', 'train_state').get(int(st['train_state']), '?')}"
     if "train_updates" in st:
         s += f"; {int(st['train_updates'])} steps"
-        s += f", {int(st['train_within'])}" + (f"/{int(hold)}" if hold else "") + \
+        s += f", {int(st['train_within'])}" + (f"/{_count(hold)}" if hold else "") + \
             " samples within tolerance"
         s += "; |error| alpha_r {}, alpha_c {}, alpha_s {} rad".format(
             *(fmt32(abs(st[f"train_err_{c}"])) for c in "rcs"))
         if tol is not None:
-            s += f" (stops at <= {fmt32(tol)} for {int(hold)} samples)" if hold else \
+            s += f" (stops at <= {fmt32(tol)} for {_count(hold)} samples)" if hold else \
                 f" (tolerance {fmt32(tol)})"
         if int(st.get("train_no_teacher", 0)):
             s += f"; {int(st['train_no_teacher'])} samples waited for the ekf teacher"
@@ -328,10 +391,10 @@ def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> 
         res, got = node.command(node.op(op, f"train {sub}"), 0, value)
         desc = f"train {sub}" + (f" (teacher {teacher})" if sub == "start" else "")
         if sub == "save" and res == 0:
-            desc += f": version {int(got)}"
+            desc += f": version {_count(got)}"
     elif verb == "weights" and sub == "load":
         res, got = node.command(node.op("LOAD_WEIGHTS", "weights load"))
-        desc = "weights load" + (f": version {int(got)}" if res == 0 else "")
+        desc = "weights load" + (f": version {_count(got)}" if res == 0 else "")
     elif verb == "weights":  # info, from the node
         _need_signals(proto, "weights info", WEIGHTS_SIGNALS)
         st = node.status(_status_seconds(proto))
@@ -395,9 +458,9 @@ def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> 
     if res == 0:
         print(f"node {a.node}: ok: {desc}")
         return 0
-    why = node.results.get(res, f"result {res}")
+    why = result_words(node.results, res)
     print(f"node {a.node}: refused: {desc}: {why}", file=sys.stderr)
-    return RESULT_EXIT_BASE + res
+    return refusal_exit(node.results, res)
 
 
 def _is_number(s: str) -> bool:
@@ -409,7 +472,7 @@ def _is_number(s: str) -> bool:
 
 
 def _show(proto: Protocol, name: str, v: float) -> str:
-    if name == "estimator":
+    if name == "estimator" and math.isfinite(v):
         return proto.choices("ESTIMATE_INFO", "estimator").get(int(v), _fmt(v))
     return _fmt(v)
 

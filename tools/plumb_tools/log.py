@@ -16,7 +16,7 @@ import signal
 import sys
 import time
 
-from .busio import EXIT_USAGE, Protocol, ToolError, add_bus_args, load_dbc, open_bus
+from .busio import EXIT_USAGE, Protocol, ToolError, add_bus_args, garbled_note, load_dbc, open_bus
 
 EPILOG = """formats:
   log  candump -l: "(SECONDS.MICROS) IFACE ID#DATA", one frame per line; replays with
@@ -28,6 +28,10 @@ examples:
   plumb-log --can vcan0 -o run.log
   plumb-log --can vcan0 -o run.log --csv run.csv --rotate-mb 64
   plumb-log --slcan /dev/ttyUSB0 -o bench.log --duration-s 60
+
+exit status: 0 done (SLCAN lines that do not parse are skipped, counted in
+the totals); 1 bus error (interface missing or down, port absent, SLCAN link
+lost: what came before it is written) or a file cannot be written; 2 usage.
 """
 
 
@@ -140,6 +144,9 @@ def run(a) -> int:
             lines.append(candump_line(msg, iface))
             frames += 1
         flush()
+    except ToolError:  # the SLCAN link lost: keep what came before
+        flush()
+        raise
     finally:
         for s, h in old.items():
             signal.signal(s, h)
@@ -149,7 +156,7 @@ def run(a) -> int:
         bus.shutdown()
     files = ", ".join(out.files + (csv.files if csv else []))
     print(f"plumb-log: {frames} frames to {files}" + (f" ({unknown} not plumb frames of node "
-          f"{a.node}, not in the CSV)" if csv else ""), file=sys.stderr)
+          f"{a.node}, not in the CSV)" if csv else "") + garbled_note(bus), file=sys.stderr)
     return 0
 
 

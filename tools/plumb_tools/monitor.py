@@ -6,7 +6,9 @@ phase, estimator and mode, health flags in words, the running ekf's w
 estimate, NIS, step alarms and divergence resets (STATUS pages 12, 13), counters and frames/s per
 message, the last reset's cause in words (RESET_REPORT), ISR load, the age of the last frame, and a sparkline of the
 acceleration. Keys: p pause, r reset counters, n next node, q quit.
-Frames that are not plumb frames are counted, never fatal.
+Frames that are not plumb frames are counted, never fatal; so are SLCAN
+lines that do not parse, and estimates that are not finite (NaN, inf: shown
+as such and counted, left out of the sparkline).
 """
 from __future__ import annotations
 
@@ -20,13 +22,19 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from .busio import (EXIT_USAGE, HEALTH_FLAGS, NODE_MAX, ToolError, add_bus_args, cfsr_words, dbc_protocol, fmt32,
-                    load_dbc, open_bus, open_log)
+                    garbled_text, load_dbc, open_bus, open_log)
 
 EPILOG = """examples:
   plumb-monitor --can vcan0
   plumb-monitor --slcan socket://127.0.0.1:5555 --node 0
   plumb-monitor --log run.log              (at the logged pace; --fast: as fast as possible)
   plumb-monitor --log run.log --headless   (no UI: print the final view as text)
+
+exit status: 0 done (also when frames are not plumb frames, SLCAN lines do
+not parse or estimates are NaN: counted in the view); 1 bus or input error
+(interface missing or down, port absent, SLCAN link lost, log missing or
+not a candump log); 2 usage (--node out of range, the DBC does not load);
+130 the UI interrupted (Ctrl-C; --headless then prints the view, exit 0).
 """
 
 COUNTERS = ["samples_received", "samples_processed", "samples_missed", "samples_late",
@@ -44,6 +52,7 @@ class NodeView:
     last_t: float | None = None
     proto: tuple | None = None
     reset: dict = field(default_factory=dict)    # RESET_REPORT signals (both pages)
+    nonfinite: int = 0                            # ESTIMATE frames with a NaN or inf
 
     def rates(self, now: float) -> dict:
         out = {}
@@ -67,6 +76,7 @@ class MonitorState:
         self.nodes: dict[int, NodeView] = {}
         self.unknown = 0
         self.frames = 0
+        self.garbled = 0  # SLCAN lines that did not parse (set by the reader)
         self.choices = {
             "estimator": {int(k): str(v) for k, v in
                           db.get_message_by_name("ESTIMATE_INFO").get_signal_by_name("estimator").choices.items()},
@@ -80,6 +90,7 @@ class MonitorState:
         for v in self.nodes.values():
             v.counts.clear()
             v.recent.clear()
+            v.nonfinite = 0
         self.unknown = 0
         self.frames = 0
 
@@ -115,6 +126,8 @@ class MonitorState:
                              for k, val in sig.items()})
         if m.name == "ESTIMATE":
             v.accel.append(float(sig["accel"]))
+            if not all(math.isfinite(x) for x in sig.values()):
+                v.nonfinite += 1
 
     def node_ids(self) -> list[int]:
         return sorted(self.nodes)
@@ -136,8 +149,11 @@ class MonitorState:
         mode = self.choices["mode"].get(int(g("mode", -1)), "?") if "mode" in v.values else "?"
         out.append(("estimator / mode", f"{est} / {mode}"))
         if "alpha_r" in v.values:
-            out.append(("alpha_r", f"{fmt32(g('alpha_r'))} rad"))
-            out.append(("acceleration", f"{fmt32(g('accel'))} m/s^2"))
+            out.append(("alpha_r", f"{fmt32(g('alpha_r'))} rad" + _not_finite(g("alpha_r"))))
+            out.append(("acceleration", f"{fmt32(g('accel'))} m/s^2" + _not_finite(g("accel"))))
+        if v.nonfinite:
+            out.append(("not finite", f"{v.nonfinite} of {v.counts.get('ESTIMATE', 0)} estimates "
+                        "(NaN or inf alpha_r / acceleration)"))
         if "alpha_c" in v.values:
             ac, as_ = float(g("alpha_c")), float(g("alpha_s"))
             out.append(("oscillation", f"amplitude {math.hypot(ac, as_):.4g} rad, phase "
@@ -169,7 +185,8 @@ class MonitorState:
             out.append(("counters", ", ".join(cnt)))
         rates = v.rates(now)
         out.append(("frames/s", ", ".join(f"{k} {r}" for k, r in sorted(rates.items())) or "-"))
-        out.append(("frames", f"{sum(v.counts.values())} from this node; {self.unknown} not plumb"))
+        out.append(("frames", f"{sum(v.counts.values())} from this node; {self.unknown} not plumb"
+                    + (f"; {garbled_text(self)}" if self.garbled else "")))
         if v.last_t is not None:
             out.append(("last frame", f"{max(0.0, now - v.last_t):.1f} s ago"))
         return out
@@ -201,14 +218,26 @@ class MonitorState:
         return "\n".join(lines)
 
 
+def _not_finite(x) -> str:
+    return "" if math.isfinite(x) else "  (not finite)"
+
+
+def finite(values) -> list[float]:
+    """The finite ones (textual's Sparkline, min and max need them)."""
+    return [x for x in values if math.isfinite(x)]
+
+
 def sparkline(values, width: int = 60) -> str:
+    """Bars of the last `width` values; a NaN or inf is a gap (a space)."""
     vals = list(values)[-width:]
-    if not vals:
-        return ""
-    lo, hi = min(vals), max(vals)
+    ok = finite(vals)
+    if not ok:
+        return " " * len(vals)
+    lo, hi = min(ok), max(ok)
     bars = "▁▂▃▄▅▆▇█"
     span = hi - lo or 1.0
-    return "".join(bars[min(7, int((x - lo) / span * 8))] for x in vals)
+    return "".join(bars[min(7, int((x - lo) / span * 8))] if math.isfinite(x) else " "
+                   for x in vals)
 
 
 class Source(threading.Thread):
@@ -225,33 +254,50 @@ class Source(threading.Thread):
 
     def run(self):
         try:
-            if self.msgs is not None:
-                t0 = None
-                w0 = time.monotonic()
-                for m in self.msgs:
-                    if self.stop.is_set():
-                        break
-                    if not self.args.fast:
-                        t0 = m.timestamp if t0 is None else t0
-                        delay = (m.timestamp - t0) - (time.monotonic() - w0)
-                        if delay > 0:
-                            time.sleep(delay)
-                    self.q.put(m)
-            else:
-                while not self.stop.is_set():
-                    m = self.bus.recv(0.1)
-                    if m is not None:
-                        self.q.put(m)
+            self._run()
+        except ToolError as e:  # the SLCAN link lost, ...: reported by the caller
+            self.error = e
+        except Exception as e:  # python-can's errors (an interface going down, ...)
+            import can
+            if not isinstance(e, can.CanError):
+                raise
+            self.error = ToolError(f"bus error: {e}")
         finally:
             self.done.set()
+
+    def garbled(self) -> int:
+        return getattr(self.bus, "garbled", 0)
+
+    def _run(self):
+        if self.msgs is not None:
+            t0 = None
+            w0 = time.monotonic()
+            for m in self.msgs:
+                if self.stop.is_set():
+                    break
+                if not self.args.fast:
+                    t0 = m.timestamp if t0 is None else t0
+                    delay = (m.timestamp - t0) - (time.monotonic() - w0)
+                    if delay > 0:
+                        time.sleep(delay)
+                self.q.put(m)
+        else:
+            while not self.stop.is_set():
+                m = self.bus.recv(0.1)
+                if m is not None:
+                    self.q.put(m)
 
     def drain(self):
         """After a stop: what the bus socket still holds (live sources)."""
         self.stop.set()
         self.join(timeout=2)
         out = []
-        while self.bus is not None:
-            m = self.bus.recv(0.0)
+        while self.bus is not None and self.error is None:
+            try:
+                m = self.bus.recv(0.0)
+            except ToolError as e:
+                self.error = e
+                break
             if m is None:
                 break
             out.append(m)
@@ -294,12 +340,15 @@ def headless(args, state: MonitorState) -> int:
         state.feed(src.q.get_nowait())
     for m in rest:
         state.feed(m)
+    state.garbled = src.garbled()
     src.close()
     print(state.text(_now_of(args, state)))
     nodes = [args.node] if args.node_given else state.node_ids()
     for n in nodes:
         if n in state.nodes:
             print(f"acceleration, node {n}: {sparkline(state.nodes[n].accel)}")
+    if src.error is not None:
+        raise src.error
     return 0
 
 
@@ -347,6 +396,10 @@ def make_app(args, state: MonitorState, src: Source):
                     break
                 if not self.paused:
                     state.feed(m)
+            state.garbled = src.garbled()
+            if src.error is not None:
+                self.exit()
+                return
             now = _now_of(args, state)
             rows = state.rows(self.node, now)
             w = max(len(r[0]) for r in rows)
@@ -355,7 +408,7 @@ def make_app(args, state: MonitorState, src: Source):
                 text += "\n\n[paused: p to go on]"
             self.query_one("#view", Static).update(text)
             v = state.nodes.get(self.node)
-            self.query_one("#spark", Sparkline).data = list(v.accel) if v else []
+            self.query_one("#spark", Sparkline).data = finite(v.accel) if v else []
             self.query_one("#label", Static).update(
                 f"acceleration, node {self.node}, last {len(v.accel) if v else 0} estimates")
             self.sub_title = (f"node {self.node} of {state.node_ids() or '-'}"
@@ -382,6 +435,8 @@ def tui(args, state: MonitorState) -> int:
         make_app(args, state, src).run(headless=bool(args.screenshot))
     finally:
         src.close()
+    if src.error is not None:
+        raise src.error
     return 0
 
 

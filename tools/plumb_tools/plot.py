@@ -10,10 +10,12 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 
 import numpy as np
 
-from .busio import DBC_PATH, EXIT_USAGE, HEALTH_FLAGS, Protocol, ToolError, load_dbc, open_log
+from .busio import (DBC_PATH, EXIT_USAGE, HEALTH_FLAGS, Protocol, ToolError, check_node, load_dbc,
+                    open_log)
 
 SIGNALS = {"accel": "acceleration, m/s^2", "alpha_r": "alpha_r, rad",
            "amplitude": "oscillation amplitude, rad", "innovation": "innovation, rad",
@@ -25,6 +27,12 @@ examples:
   plumb-plot run.log                          -> run.png
   plumb-plot run.log accel alpha_r -o a.png --node 2
   plumb-plot est.csv alpha_r --truth rec.csv
+
+exit status: 0 written (NaN or inf estimates are gaps in the lines); 1 a
+file cannot be read or written: missing, not a candump log or estimates CSV
+(a header without rows, rows narrower or wider than the header), no
+estimates of the node, the output's folder missing or not writable; 2 usage
+(an unknown signal, --truth without truth columns, --node out of range).
 """
 
 
@@ -69,11 +77,23 @@ def from_csv(path: str):
     try:
         with open(path) as f:
             header = f.readline().strip().split(",")
-        arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except (OSError, ValueError) as e:
-        raise ToolError(f"{path}: not an estimates CSV: {e}")
+    except OSError as e:
+        raise ToolError(f"{path}: {e.strerror}") from e
+    except ValueError as e:  # not text
+        raise ToolError(f"{path}: not an estimates CSV: {e}") from e
     if header[:6] != ["t_s", "valid", "alpha_r", "alpha_c", "alpha_s", "accel_mps2"]:
-        raise ToolError(f"{path}: not an estimates CSV (header {','.join(header)})")
+        raise ToolError(f"{path}: not an estimates CSV (header {','.join(header) or 'empty'})")
+    try:
+        with warnings.catch_warnings():  # numpy warns of a file without rows: said below
+            warnings.simplefilter("ignore", UserWarning)
+            arr = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as e:
+        raise ToolError(f"{path}: not an estimates CSV: {e}") from e
+    if arr.shape[0] == 0:
+        raise ToolError(f"{path}: no estimates (a header without rows)")
+    if arr.shape[1] != len(header):
+        raise ToolError(f"{path}: not an estimates CSV: the header names {len(header)} columns, "
+                        f"the rows have {arr.shape[1]}")
     col = {h: arr[:, i] for i, h in enumerate(header)}
     data = {"t": col["t_s"], "alpha_r": col["alpha_r"], "accel": col["accel_mps2"],
             "alpha_c": col["alpha_c"], "alpha_s": col["alpha_s"], "valid": col["valid"]}
@@ -113,8 +133,12 @@ def plot(data, events, signals, out: str, title: str, truth=None) -> list[str]:
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     labels = [ax.get_ylabel() for ax in axes[:, 0]]
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(out, dpi=110)
+    except OSError as e:
+        raise ToolError(f"cannot write {out}: {e.strerror or e}") from e
+    finally:
+        plt.close(fig)
     return labels
 
 
@@ -129,6 +153,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dbc", default=DBC_PATH, help="the protocol's DBC (default tools/plumb.dbc)")
     a = ap.parse_args(argv)
     try:
+        check_node(a.node)
         csv = a.file.endswith(".csv")
         signals = a.signals or (["accel", "alpha_r", "amplitude"] if csv
                                 else ["accel", "alpha_r", "amplitude", "innovation"])
@@ -148,6 +173,9 @@ def main(argv=None) -> int:
                 raise ToolError(f"{a.truth}: no truth columns (true_alpha_r, ...)", EXIT_USAGE)
             truth = (rec.t - rec.t[0], rec.truth[:, 0])
         out = a.output or os.path.splitext(a.file)[0] + ".png"
+        folder = os.path.dirname(os.path.abspath(out))
+        if not os.path.isdir(folder):
+            raise ToolError(f"cannot write {out}: no folder {folder}")
         plot(data, events, signals, out, f"{os.path.basename(a.file)}" + ("" if csv else f", node {a.node}"),
              truth)
     except ToolError as e:

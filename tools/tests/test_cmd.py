@@ -17,13 +17,16 @@ N_PARAMS = len(load_dbc().get_message_by_name("COMMAND").get_signal_by_name("ind
 
 
 class FakeNode(threading.Thread):
-    """Answers COMMAND frames like the firmware's node (a subset)."""
+    """Answers COMMAND frames like the firmware's node (a subset);
+    `answers` {opcode: (result, value)} overrides it (a misbehaving node)."""
 
-    def __init__(self, channel, node=0, proto=VERSION):
+    def __init__(self, channel, node=0, proto=VERSION, answers=None):
         super().__init__(daemon=True)
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.node, self.proto, self.stop = node, proto, threading.Event()
         self.params = {0: 1.0, 1: 1.0, 2: 1e-5, 3: 0.0, 12: 1e-8}
+        self.answers = answers or {}
+        self.commands = 0  # COMMAND frames received
         self.start()
 
     def run(self):
@@ -31,10 +34,13 @@ class FakeNode(threading.Thread):
             m = self.bus.recv(0.05)
             if m is None or m.arbitration_id != 0x080 + self.node:
                 continue
+            self.commands += 1
             seq, op, idx = m.data[0], m.data[1], m.data[2]
             value = struct.unpack("<f", bytes(m.data[4:8]))[0]
             res, out = 0, 0.0
-            if op == 9:
+            if op in self.answers:
+                res, out = self.answers[op]
+            elif op == 9:
                 out = self.proto[0] * 256 + self.proto[1]
                 self.bus.send(can.Message(arbitration_id=0x710 + self.node,
                                           data=bytes([*self.proto, 0, 1, 0, 0, 0, 0]), is_extended_id=False))
