@@ -8,18 +8,23 @@
 # headers (gpio-sim is built for it), busybox, can-utils, libgpiod, `file`
 # (virtme-ng runs it on busybox), and virtme-ng in the venv (the version the
 # VM stage is tested with). Enough on a debootstrap --variant=minbase root
-# (scripts/fresh-machine.sh checks it).
+# (scripts/fresh-machine.sh checks it). With --fuzz, clang and libFuzzer
+# for scripts/fuzz.sh (clang clang-14 libclang-rt-14-dev: the ASan, UBSan
+# and libFuzzer runtimes; llvm: llvm-symbolizer for the reports); the
+# venv's test extras bring hypothesis for the Python readers' tests.
 # Run as root or as a user with sudo. Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 VM=0
 BOARD=0
+FUZZ=0
 for arg in "$@"; do
   case "$arg" in
     --vm) VM=1 ;;
     --board) BOARD=1 ;;
-    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
+    --fuzz) FUZZ=1 ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) echo "setup: unknown option $arg (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -28,6 +33,9 @@ APT_PKGS=(build-essential cmake ninja-build pkg-config libcmocka-dev libeigen3-d
           libgpiod-dev python3 python3-venv python3-pip ca-certificates)
 if [ "$BOARD" = 1 ]; then
   APT_PKGS+=(gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)
+fi
+if [ "$FUZZ" = 1 ]; then
+  APT_PKGS+=(clang clang-14 libclang-rt-14-dev llvm)
 fi
 if [ "$VM" = 1 ]; then
   # file: virtme-ng checks that busybox is static with `file -L` (and dies

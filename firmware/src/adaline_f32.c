@@ -1,5 +1,8 @@
 #include "plumb/adaline.h"
 
+#include "f32_range.h"
+#include "main_loop.h"
+
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -17,6 +20,7 @@ void plumb_adaline_config_default(plumb_adaline_config *cfg,
     cfg->hold = window;
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_config_validate(const plumb_adaline_config *cfg)
 {
     if (cfg == NULL) return PLUMB_ERR_NULL;
@@ -25,12 +29,15 @@ plumb_status plumb_adaline_config_validate(const plumb_adaline_config *cfg)
     if (st != PLUMB_OK) return st;
     if (!isfinite(cfg->sigma0) || cfg->sigma0 <= 0.0) return PLUMB_ERR_SIGMA;
     if (!isfinite(cfg->mu) || cfg->mu <= 0.0 || cfg->mu >= 2.0) return PLUMB_ERR_MU;
-    if (!isfinite(cfg->eps) || cfg->eps <= 0.0) return PLUMB_ERR_EPS;
-    if (!isfinite(cfg->tol) || cfg->tol <= 0.0) return PLUMB_ERR_TOL;
+    /* normal float32s (f32_range.h): eps > 0 keeps mu / (eps + energy)
+     * finite over an empty window; tol > 0 */
+    if (!isfinite(cfg->eps) || cfg->eps <= 0.0 || !plumb_f32_pos(cfg->eps)) return PLUMB_ERR_EPS;
+    if (!isfinite(cfg->tol) || cfg->tol <= 0.0 || !plumb_f32_pos(cfg->tol)) return PLUMB_ERR_TOL;
     if (cfg->hold == 0u) return PLUMB_ERR_HOLD;
     return PLUMB_OK;
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_f32_init_begin(plumb_adaline_f32 *s, const plumb_adaline_config *cfg,
                                           plumb_lsq_designer *d)
 {
@@ -42,6 +49,7 @@ plumb_status plumb_adaline_f32_init_begin(plumb_adaline_f32 *s, const plumb_adal
     return PLUMB_OK;
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_f32_init(plumb_adaline_f32 *s,
                                     const plumb_adaline_config *cfg)
 {
@@ -52,6 +60,7 @@ plumb_status plumb_adaline_f32_init(plumb_adaline_f32 *s,
     return st;
 }
 
+PLUMB_MAIN_LOOP
 void plumb_adaline_f32_init_end(plumb_adaline_f32 *s, const plumb_adaline_config *cfg)
 {
     s->cfg = *cfg;

@@ -3,6 +3,9 @@
 
 #include "plumb/adaline.h"
 
+#include "main_loop.h"
+
+PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_q31_init_begin(plumb_adaline_q31 *s, const plumb_adaline_config *cfg,
                                           double lsb_rad, plumb_lsq_designer *d, double *scratch)
 {
@@ -23,6 +26,7 @@ plumb_status plumb_adaline_q31_init_begin(plumb_adaline_q31 *s, const plumb_adal
     return PLUMB_OK;
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_q31_init(plumb_adaline_q31 *s, const plumb_adaline_config *cfg,
                                     double lsb_rad)
 {
@@ -33,6 +37,7 @@ plumb_status plumb_adaline_q31_init(plumb_adaline_q31 *s, const plumb_adaline_co
     return st;
 }
 
+PLUMB_MAIN_LOOP
 void plumb_adaline_q31_init_end(plumb_adaline_q31 *s, const plumb_adaline_config *cfg)
 {
     const uint32_t k = cfg->window;

@@ -4,6 +4,8 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "f32_range.h"
+#include "main_loop.h"
 #include "plumb/cost.h"
 
 _Static_assert((int)PLUMB_COST_EST_COUNT == (int)PLUMB_ESTIMATOR_COUNT &&
@@ -15,19 +17,11 @@ _Static_assert((int)PLUMB_COST_EST_COUNT == (int)PLUMB_ESTIMATOR_COUNT &&
 #define TWO_PI 6.283185307179586476925286766559
 
 /*
- * Main-loop-only code. On the board the linker script puts this file's
- * .text and .text.* in RAM with the sample path (hal/stm32f4/stm32f405.ld);
- * what only the main loop runs (configuration, retuning, the training and
- * weights API) goes to flash instead, in ".text_main", which that rule does
- * not match and the .text rule does. Nothing the sample path reaches may
- * carry it: tests/board/check_ram_path.py fails the build otherwise. The
- * table's hooks stay in RAM (the check follows every entry but begin/end).
+ * Main-loop-only code goes to flash on the board (main_loop.h): the
+ * configuration, retuning, the training and weights API. The table's
+ * hooks stay in RAM (the check follows every entry but begin/end).
  */
-#if defined(__arm__) && !defined(__linux__)
-#define MAIN_LOOP __attribute__((section(".text_main")))
-#else
-#define MAIN_LOOP
-#endif
+#define MAIN_LOOP PLUMB_MAIN_LOOP
 
 /* ---- the estimator table: each estimator registered once -------------- */
 
@@ -460,19 +454,23 @@ MAIN_LOOP int plumb_estimator_from_name(const char *name)
 
 /* ---- configuration ------------------------------------------------------- */
 
-/* finite, and within float32's range (the sample path works in float) */
-MAIN_LOOP static int f32_finite(double v)
-{
-    return isfinite(v) && fabs(v) <= 3.4028234663852886e38;
-}
-
+/* The one validation of a configuration before anything is built: the
+ * node (SET_PARAM, SELECT_ESTIMATOR, LOAD_CONFIG, through
+ * plumb_params_validate), the command line (plumb_app_init) and the
+ * retune rule all come here first. What the sample path converts to
+ * float32 must stay in float32's range (f32_range.h): S, alpha_0, lsb_rad,
+ * its inverse, lsb_rad / 256 (the Q.8 unit) and the angle of the largest
+ * 24-bit ADC code; every estimator's config (each *_config_validate also
+ * checks the float32 range of what its filter holds), whichever runs. */
 MAIN_LOOP plumb_status plumb_app_config_check(const plumb_app_config *cfg)
 {
     if (cfg == NULL) return PLUMB_ERR_NULL;
     if (plumb_estimator_name(cfg->estimator) == NULL) return PLUMB_ERR_ESTIMATOR;
-    if (!f32_finite(cfg->scale_mps2_per_rad) || !f32_finite(cfg->null_rad)) return PLUMB_ERR_SCALE;
-    if (!f32_finite(cfg->lsb_rad) || !(cfg->lsb_rad > 0.0) || !f32_finite(1.0 / cfg->lsb_rad) ||
-        !((float)(cfg->lsb_rad / 256.0) > 0.0f))
+    if (!plumb_f32_finite(cfg->scale_mps2_per_rad) || !plumb_f32_finite(cfg->null_rad))
+        return PLUMB_ERR_SCALE;
+    if (!plumb_f32_finite(cfg->lsb_rad) || !(cfg->lsb_rad > 0.0) ||
+        !plumb_f32_finite(1.0 / cfg->lsb_rad) || !((float)(cfg->lsb_rad / 256.0) > 0.0f) ||
+        !plumb_f32_finite(cfg->lsb_rad * 8388608.0))
         return PLUMB_ERR_LSB;
     if (cfg->retune > 1u || cfg->step_restart > 1u) return PLUMB_ERR_VALUE;
     plumb_status st = plumb_kf_config_validate(&cfg->kf);
@@ -774,11 +772,12 @@ MAIN_LOOP int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
 MAIN_LOOP int plumb_app_companion_health(const plumb_app *app, plumb_ekf_health *h)
 {
     const plumb_app_slot *s = active_slot(app);
-    if (s == NULL || s->comp == 0u) return -1;
-    hal_isr_lock();
-    plumb_ekf_f32_health(&app->comp, h);
+    if (s == NULL) return -1;
+    hal_isr_lock(); /* comp too: the sample path clears its teacher bit */
+    const int running = s->comp != 0u;
+    if (running) plumb_ekf_f32_health(&app->comp, h);
     hal_isr_unlock();
-    return 0;
+    return running ? 0 : -1;
 }
 
 /* ---- retuning: the window estimator follows the companion's w ----------- */
@@ -795,14 +794,19 @@ MAIN_LOOP static uint32_t period_samples(const plumb_model_config *m)
 MAIN_LOOP static int retune_check(plumb_app *app)
 {
     plumb_app_slot *s = active_slot(app);
-    if (s == NULL || !(s->comp & PLUMB_APP_COMP_RETUNE) || plumb_app_training(app)) {
+    if (s == NULL || plumb_app_training(app)) {
         app->rt_armed = 0;
         return 0;
     }
     plumb_ekf_health h;
-    hal_isr_lock();
-    plumb_ekf_f32_health(&app->comp, &h);
+    hal_isr_lock(); /* comp too: the sample path clears its teacher bit */
+    const int retune = (s->comp & PLUMB_APP_COMP_RETUNE) != 0u;
+    if (retune) plumb_ekf_f32_health(&app->comp, &h);
     hal_isr_unlock();
+    if (!retune) {
+        app->rt_armed = 0;
+        return 0;
+    }
     const plumb_model_config *m = design_model(&app->cfg);
     const double wd = m->omega_rad_s, tol = PLUMB_APP_RETUNE_TOL * wd;
     const double dev = fabs((double)h.w - wd);
@@ -947,7 +951,10 @@ MAIN_LOOP int plumb_app_training(const plumb_app *app)
     if (s == NULL) return 0;
     adaline_view v;
     estimators[s->id].view(&s->est, &v);
-    return *v.mode == PLUMB_ADALINE_TRAINING;
+    hal_isr_lock(); /* the stopping rule freezes it in the sample path */
+    const int training = *v.mode == PLUMB_ADALINE_TRAINING;
+    hal_isr_unlock();
+    return training;
 }
 
 MAIN_LOOP int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained)
@@ -1033,6 +1040,17 @@ MAIN_LOOP plumb_status plumb_app_weights_set(plumb_app *app, const plumb_app_wei
     return PLUMB_OK;
 }
 
+/* ---- counters: one writer each, C11 atomics (app.h) --------------------- */
+
+/* The writer's increment: a relaxed load and store, no read-modify-write
+ * (LDR, ADD, STR on a Cortex-M4: no exclusive access, no barrier, no
+ * wait); readers load the counter atomically. */
+static inline void cnt_inc(_Atomic uint32_t *c)
+{
+    atomic_store_explicit(c, atomic_load_explicit(c, memory_order_relaxed) + 1u,
+                          memory_order_relaxed);
+}
+
 /* ---- training targets: a single-producer single-consumer ring ----------- */
 
 MAIN_LOOP int plumb_app_set_target(plumb_app *app, const float target[3], uint32_t seq)
@@ -1061,7 +1079,7 @@ static int take_target(plumb_app *app, uint32_t seq, float out[3])
         const int16_t d = (int16_t)(uint16_t)((uint16_t)x->seq - (uint16_t)seq);
         if (d > 0 && d <= (int16_t)(2u * PLUMB_TARGET_RING)) break; /* for a later sample: leave it */
         if (d > 0) { /* far ahead (the sender's numbering restarted): it would block the ring */
-            app->cnt.targets_dropped++;
+            cnt_inc(&app->cnt.targets_dropped);
             t++;
             continue;
         }
@@ -1070,9 +1088,9 @@ static int take_target(plumb_app *app, uint32_t seq, float out[3])
             out[1] = x->t[1];
             out[2] = x->t[2];
             found = 1;
-            app->cnt.targets_used++;
+            cnt_inc(&app->cnt.targets_used);
         } else {
-            app->cnt.targets_dropped++;
+            cnt_inc(&app->cnt.targets_dropped);
         }
         t++;
         if (found) break;
@@ -1100,11 +1118,11 @@ static const float *companion_step(plumb_app *app, plumb_app_slot *s,
     plumb_ekf_f32_step(&app->comp, angle, &c);
     if ((s->comp & PLUMB_APP_COMP_STEPS) && (c.flags & PLUMB_EST_STEP)) {
         e->restart(&s->est);
-        app->cnt.step_restarts++;
+        cnt_inc(&app->cnt.step_restarts);
     }
     if ((s->comp & PLUMB_APP_COMP_TEACHER) && tp != NULL) {
         if (!(c.flags & PLUMB_EST_VALID)) { /* no teacher yet: not trained */
-            app->cnt.teacher_missing++;
+            cnt_inc(&app->cnt.teacher_missing);
             return NULL;
         }
         adaline_view v;
@@ -1144,8 +1162,8 @@ void plumb_app_process(plumb_app *app, const hal_sample *in)
         e->reset(&s->est);
         app->cnt.nonfinite++;
     }
-    app->cnt.processed++;
-    if (plumb_spsc_push(&app->queue, &r) != 0) app->cnt.queue_full++;
+    cnt_inc(&app->cnt.processed);
+    if (plumb_spsc_push(&app->queue, &r) != 0) cnt_inc(&app->cnt.queue_full);
 }
 
 void plumb_app_sample_handler(void *ctx, const hal_sample *s) { plumb_app_process(ctx, s); }

@@ -3,6 +3,8 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "f32_range.h"
+#include "main_loop.h"
 #include "plumb/osc.h"
 
 #define TWO_PI 6.283185307179586
@@ -46,22 +48,31 @@ static uint32_t block_len(const plumb_model_config *m)
     return b < 32u ? 32u : b;
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_ekf_config_validate(const plumb_ekf_config *cfg)
 {
     if (cfg == NULL) return PLUMB_ERR_NULL;
     plumb_status st = plumb_model_validate(&cfg->model);
     if (st != PLUMB_OK) return st;
-    if (!finite_pos(cfg->sigma0)) return PLUMB_ERR_SIGMA;
+    /* the variances the float32 covariance holds, in rad^2 and (rad/s)^2,
+     * within f32_range.h's range (q_r, q_v <= sigma_0^2 and q_w <= p0_w
+     * below); ekf-q31 checks its codes^2 in its own init */
+    if (!finite_pos(cfg->sigma0) || !plumb_f32_var(cfg->sigma0 * cfg->sigma0))
+        return PLUMB_ERR_SIGMA;
     const double s2 = cfg->sigma0 * cfg->sigma0;
     for (int i = 0; i < 3; i++) {
-        if (!isfinite(cfg->x0[i])) return PLUMB_ERR_X0;
-        if (!finite_pos(cfg->p0[i]) || cfg->p0[i] > PLUMB_EKF_MAX_P0_RATIO * s2 * (1.0 + 1e-9))
+        if (!isfinite(cfg->x0[i]) || !plumb_f32_state(cfg->x0[i])) return PLUMB_ERR_X0;
+        if (!finite_pos(cfg->p0[i]) || !plumb_f32_var(cfg->p0[i]) ||
+            cfg->p0[i] > PLUMB_EKF_MAX_P0_RATIO * s2 * (1.0 + 1e-9))
             return PLUMB_ERR_P0;
     }
     const double w0 = cfg->model.omega_rad_s;
     /* w stays within +-50 % of w0 (the state is clamped there): a prior
      * wider than 20 % is not a nominal frequency any more */
-    if (!finite_pos(cfg->p0_w) || cfg->p0_w > (0.2 * w0) * (0.2 * w0)) return PLUMB_ERR_P0;
+    if (!finite_pos(cfg->p0_w) || !plumb_f32_var(cfg->p0_w) ||
+        cfg->p0_w > (0.2 * w0) * (0.2 * w0))
+        return PLUMB_ERR_P0;
+    if (!plumb_f32_pos(cfg->model.dt_s)) return PLUMB_ERR_RATE; /* dt in float32 */
     if (!finite_nonneg(cfg->q_r) || !finite_nonneg(cfg->q_v) || !finite_nonneg(cfg->q_w))
         return PLUMB_ERR_Q;
     if (cfg->q_r > s2 || cfg->q_v > s2 || cfg->q_w > cfg->p0_w) return PLUMB_ERR_Q;
@@ -71,7 +82,8 @@ plumb_status plumb_ekf_config_validate(const plumb_ekf_config *cfg)
         return PLUMB_ERR_TOL;
     if (cfg->nis_window == 0u) return PLUMB_ERR_HOLD;
     if (!finite_pos(cfg->alpha_v_max) || cfg->alpha_v_max > 1e3) return PLUMB_ERR_VALUE;
-    if (!finite_pos(cfg->valid_std)) return PLUMB_ERR_VALID;
+    if (!finite_pos(cfg->valid_std) || !plumb_f32_var(cfg->valid_std * cfg->valid_std))
+        return PLUMB_ERR_VALID;
     /* the Taylor series of R(delta) holds for |delta| <= 0.05 rad: the
      * clamped w (+-50 %) at this rate must stay within it */
     if (0.5 * w0 * cfg->model.dt_s > 0.05) return PLUMB_ERR_NYQUIST;
@@ -88,10 +100,14 @@ plumb_status plumb_ekf_config_validate(const plumb_ekf_config *cfg)
             const double w1 = stable ? sqrt(w * w - xi * xi) : sqrt(w * w + xi * xi);
             if (fabs(w1 - w10) * dt > 0.05) return PLUMB_ERR_NYQUIST;
         }
+        /* unstable: the phase reference at sample 0, ch and sh of
+         * w1 (t0 - dt), in float32 (plumb_ekf_core_init) */
+        if (!stable && !plumb_f32_finite(cosh(w10 * (cfg->model.t0_s - dt)))) return PLUMB_ERR_T0;
     }
     return PLUMB_OK;
 }
 
+PLUMB_MAIN_LOOP
 void plumb_ekf_core_init(plumb_ekf_core *c, const plumb_ekf_config *cfg, double unit)
 {
     memset(c, 0, sizeof *c);

@@ -5,7 +5,9 @@
 
 #include "ekf_core.h"
 #include "fsum.h"
+#include "main_loop.h"
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_ekf_f32_init(plumb_ekf_f32 *s, const plumb_ekf_config *cfg)
 {
     if (s == NULL) return PLUMB_ERR_NULL;

@@ -4,17 +4,26 @@
 #include <stddef.h>
 
 #include "ekf_core.h"
+#include "f32_range.h"
+#include "main_loop.h"
 #include "q31_state.h"
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_ekf_q31_init(plumb_ekf_q31 *s, const plumb_ekf_config *cfg, double lsb_rad)
 {
     if (s == NULL) return PLUMB_ERR_NULL;
     const plumb_status st = plumb_ekf_config_validate(cfg);
     if (st != PLUMB_OK) return st;
     if (!isfinite(lsb_rad) || lsb_rad <= 0.0) return PLUMB_ERR_LSB;
+    /* the float32 covariance in codes^2 (f32_range.h; q_r, q_v <= sigma_0^2
+     * follow from L) and the range limit in codes */
     const double l2 = lsb_rad * lsb_rad;
-    const float L = (float)(cfg->sigma0 * cfg->sigma0 / l2);
-    if (!isfinite(L) || !(L > 0.0f) || !isfinite((float)(cfg->p0[0] / l2))) return PLUMB_ERR_FIXED;
+    if (!plumb_f32_var(cfg->sigma0 * cfg->sigma0 / l2) ||
+        !plumb_f32_var(cfg->valid_std * cfg->valid_std / l2) ||
+        !plumb_f32_finite(cfg->alpha_v_max / lsb_rad))
+        return PLUMB_ERR_FIXED;
+    for (int i = 0; i < 3; i++)
+        if (!plumb_f32_var(cfg->p0[i] / l2)) return PLUMB_ERR_FIXED;
     s->cfg = *cfg;
     s->lsb = lsb_rad;
     for (int i = 0; i < 3; i++) s->x0[i] = to_state(cfg->x0[i] / lsb_rad);

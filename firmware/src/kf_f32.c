@@ -1,7 +1,9 @@
 #include "plumb/kf.h"
 
+#include "f32_range.h"
 #include "fsum.h"
 #include "kf_cov.h"
+#include "main_loop.h"
 
 #include <math.h>
 #include <stddef.h>
@@ -29,6 +31,11 @@ void plumb_kf_config_default(plumb_kf_config *cfg, const plumb_model_config *m,
 
 static int finite_pos(double v) { return isfinite(v) && v > 0.0; }
 
+/* Every field, and the float32 range of what the filter holds (f32_range.h:
+ * its variances, rad^2, so that the U-D update's products of two stay
+ * normal; q at most sigma_0^2; the state; Phi and form 2's 1/w1, xi/w1).
+ * kf-q31 checks its codes^2 in its own init. */
+PLUMB_MAIN_LOOP
 plumb_status plumb_kf_config_validate(const plumb_kf_config *cfg)
 {
     if (cfg == NULL) return PLUMB_ERR_NULL;
@@ -36,18 +43,34 @@ plumb_status plumb_kf_config_validate(const plumb_kf_config *cfg)
     if (st != PLUMB_OK) return st;
     if (cfg->form != PLUMB_KF_FORM_QUADRATURE && cfg->form != PLUMB_KF_FORM_ODE)
         return PLUMB_ERR_FORM;
-    if (!finite_pos(cfg->sigma0)) return PLUMB_ERR_SIGMA;
+    if (!finite_pos(cfg->sigma0) || !plumb_f32_var(cfg->sigma0 * cfg->sigma0))
+        return PLUMB_ERR_SIGMA;
+    const double w1 = plumb_model_w1(&cfg->model);
     for (int i = 0; i < 3; i++) {
-        if (!isfinite(cfg->x0[i])) return PLUMB_ERR_X0;
-        if (!finite_pos(cfg->p0[i])) return PLUMB_ERR_P0;
+        if (!isfinite(cfg->x0[i]) || !plumb_f32_state(cfg->x0[i])) return PLUMB_ERR_X0;
+        if (!finite_pos(cfg->p0[i]) || !plumb_f32_var(cfg->p0[i])) return PLUMB_ERR_P0;
         /* In alpha_v units (form 2 x3 is w1 times larger). */
-        const double w1 = plumb_model_w1(&cfg->model);
         const double unit = (cfg->form == PLUMB_KF_FORM_ODE && i == 2) ? w1 * w1 : 1.0;
         if (cfg->p0[i] / unit > PLUMB_KF_MAX_P0_RATIO * cfg->sigma0 * cfg->sigma0 * (1.0 + 1e-9))
             return PLUMB_ERR_P0;
-        if (!isfinite(cfg->q[i]) || cfg->q[i] < 0.0) return PLUMB_ERR_Q;
+        /* at most the sensor's variance per sample (in alpha_v units), as
+         * the ekf's: more leaves nothing to filter, and lets the float32
+         * covariance grow past its range (q = 4.6e18 rad^2: NaN within
+         * 400 samples) */
+        if (!isfinite(cfg->q[i]) || !plumb_f32_q(cfg->q[i]) ||
+            cfg->q[i] / unit > cfg->sigma0 * cfg->sigma0 * (1.0 + 1e-9))
+            return PLUMB_ERR_Q;
     }
-    if (!finite_pos(cfg->valid_std)) return PLUMB_ERR_VALID;
+    if (!finite_pos(cfg->valid_std) || !plumb_f32_var(cfg->valid_std * cfg->valid_std))
+        return PLUMB_ERR_VALID;
+    /* the float32 transition (unstable: ch, sh of w1 dt) and form 2's scales */
+    double phi[4];
+    plumb_kf_phi2(cfg, phi);
+    for (int i = 0; i < 4; i++)
+        if (!plumb_f32_finite(phi[i])) return PLUMB_ERR_OMEGA;
+    if (cfg->form == PLUMB_KF_FORM_ODE &&
+        (!plumb_f32_finite(1.0 / w1) || !plumb_f32_finite(cfg->model.xi_per_s / w1)))
+        return PLUMB_ERR_OMEGA;
     return PLUMB_OK;
 }
 
@@ -74,6 +97,7 @@ void plumb_kf_phi2(const plumb_kf_config *cfg, double phi[4])
     }
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg)
 {
     if (s == NULL) return PLUMB_ERR_NULL;

@@ -2,10 +2,13 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "f32_range.h"
 #include "kf_cov.h"
+#include "main_loop.h"
 #include "q31_state.h"
 #include "plumb/kf.h"
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_kf_q31_init(plumb_kf_q31 *s, const plumb_kf_config *cfg, double lsb_rad)
 {
     if (s == NULL) return PLUMB_ERR_NULL;
@@ -18,23 +21,30 @@ plumb_status plumb_kf_q31_init(plumb_kf_q31 *s, const plumb_kf_config *cfg, doub
     const int ode = cfg->form == PLUMB_KF_FORM_ODE;
     /* form 2 in the scaled state x3' = x3 / w1 */
     const double f[4] = {phi[0], ode ? phi[1] * w1 : phi[1], ode ? phi[2] / w1 : phi[2], phi[3]};
+    /* the float32 covariance in codes^2 (f32_range.h), checked before
+     * anything is written */
+    const double l2 = lsb_rad * lsb_rad, x3u = ode ? w1 * w1 : 1.0;
+    const double q[3] = {cfg->q[0] / l2, cfg->q[1] / l2, cfg->q[2] / l2 / x3u};
+    const double p0[3] = {cfg->p0[0] / l2, cfg->p0[1] / l2, cfg->p0[2] / l2 / x3u};
+    const double L = cfg->sigma0 * cfg->sigma0 / l2, vv = cfg->valid_std * cfg->valid_std / l2;
+    if (!plumb_f32_var(L) || !plumb_f32_var(vv)) return PLUMB_ERR_FIXED;
+    for (int i = 0; i < 3; i++)
+        if (!plumb_f32_q(q[i]) || !plumb_f32_var(p0[i])) return PLUMB_ERR_FIXED;
+    plumb_kf_q31_coef c[4], v_mix;
+    for (int i = 0; i < 4; i++)
+        if (split_coef(f[i], &c[i]) != 0) return PLUMB_ERR_FIXED;
+    if (split_coef(ode ? cfg->model.xi_per_s / w1 : 0.0, &v_mix) != 0) return PLUMB_ERR_FIXED;
     for (int i = 0; i < 4; i++) {
-        if (split_coef(f[i], &s->phi[i]) != 0) return PLUMB_ERR_FIXED;
+        s->phi[i] = c[i];
         s->fphi[i] = (float)f[i];
     }
-    if (split_coef(ode ? cfg->model.xi_per_s / w1 : 0.0, &s->v_mix) != 0) return PLUMB_ERR_FIXED;
-    const double l2 = lsb_rad * lsb_rad, x3u = ode ? w1 * w1 : 1.0;
-    s->q[0] = (float)(cfg->q[0] / l2);
-    s->q[1] = (float)(cfg->q[1] / l2);
-    s->q[2] = (float)(cfg->q[2] / l2 / x3u);
-    s->L = (float)(cfg->sigma0 * cfg->sigma0 / l2);
-    s->valid_var = (float)(cfg->valid_std * cfg->valid_std / l2);
-    if (!isfinite(s->L) || !(s->L > 0.0f) || !isfinite(s->valid_var)) return PLUMB_ERR_FIXED;
+    s->v_mix = v_mix;
+    for (int i = 0; i < 3; i++) s->q[i] = (float)q[i];
+    s->L = (float)L;
+    s->valid_var = (float)vv;
     s->cfg = *cfg;
     plumb_osc_ref_init(&s->ref, &cfg->model);
-    s->p0[0] = (float)(cfg->p0[0] / l2);
-    s->p0[1] = (float)(cfg->p0[1] / l2);
-    s->p0[2] = (float)(cfg->p0[2] / l2 / x3u);
+    for (int i = 0; i < 3; i++) s->p0[i] = (float)p0[i];
     s->x0[0] = to_state(cfg->x0[0] / lsb_rad);
     s->x0[1] = to_state(cfg->x0[1] / lsb_rad);
     s->x0[2] = to_state(cfg->x0[2] / lsb_rad / (ode ? w1 : 1.0));

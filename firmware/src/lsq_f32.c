@@ -2,6 +2,9 @@
 
 #include <stddef.h>
 
+#include "main_loop.h"
+
+PLUMB_MAIN_LOOP
 plumb_status plumb_lsq_f32_init_begin(plumb_lsq_f32 *s, const plumb_lsq_config *cfg,
                                       plumb_lsq_designer *d)
 {
@@ -10,6 +13,7 @@ plumb_status plumb_lsq_f32_init_begin(plumb_lsq_f32 *s, const plumb_lsq_config *
     return PLUMB_OK;
 }
 
+PLUMB_MAIN_LOOP
 void plumb_lsq_f32_init_end(plumb_lsq_f32 *s, const plumb_lsq_config *cfg)
 {
     s->cfg = *cfg;
@@ -17,6 +21,7 @@ void plumb_lsq_f32_init_end(plumb_lsq_f32 *s, const plumb_lsq_config *cfg)
     plumb_osc_ref_init(&s->ref, &cfg->model);
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_lsq_f32_init(plumb_lsq_f32 *s, const plumb_lsq_config *cfg)
 {
     plumb_lsq_designer d;

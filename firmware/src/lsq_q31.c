@@ -1,7 +1,9 @@
 #include <stddef.h>
 
+#include "main_loop.h"
 #include "plumb/lsq.h"
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_lsq_q31_init_begin(plumb_lsq_q31 *s, const plumb_lsq_config *cfg,
                                       plumb_lsq_designer *d, double *scratch)
 {
@@ -11,6 +13,7 @@ plumb_status plumb_lsq_q31_init_begin(plumb_lsq_q31 *s, const plumb_lsq_config *
     return PLUMB_OK;
 }
 
+PLUMB_MAIN_LOOP
 void plumb_lsq_q31_init_end(plumb_lsq_q31 *s, const plumb_lsq_config *cfg)
 {
     s->cfg = *cfg;
@@ -18,6 +21,7 @@ void plumb_lsq_q31_init_end(plumb_lsq_q31 *s, const plumb_lsq_config *cfg)
     plumb_osc_ref_init(&s->ref, &cfg->model);
 }
 
+PLUMB_MAIN_LOOP
 plumb_status plumb_lsq_q31_init(plumb_lsq_q31 *s, const plumb_lsq_config *cfg)
 {
     plumb_lsq_designer d;

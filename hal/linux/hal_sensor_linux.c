@@ -13,6 +13,15 @@
  *   - hal_sensor_feed() (the node's SENSOR_SAMPLE): deliver in lock-step
  *     mode, inject otherwise (hal_linux_sensor_lockstep).
  * Counters and ISR timing go to hal_counters_get (hal_misc_linux.c).
+ *
+ * Thread safety (ThreadSanitizer, tests/regression/test_races_*.c): the
+ * handler, its context and the busy hook are set and read under
+ * hal_isr_lock (they may be changed while the sample thread runs); the
+ * counters are atomics, added to with fetch-add (received, missed: the
+ * receive path or a deliver; late: the tick); the ISR timing is updated
+ * inside the ISR (the sample "interrupt" masked) and read under
+ * hal_isr_lock, so its sum and count are of the same sample (the board's
+ * rule, hal/stm32f4/isr_load.h).
  */
 #include <pthread.h>
 #include <stdatomic.h>
@@ -35,8 +44,10 @@ static atomic_ullong isr_sum_ns, isr_count;
 
 void hal_sensor_set_handler(hal_sample_handler h, void *ctx)
 {
+    hal_isr_lock(); /* the pair changes between two ISRs, never within one */
     handler_ctx = ctx;
     handler = h;
+    hal_isr_unlock();
 }
 
 void hal_linux_sensor_lockstep(int on) { lockstep = on; }
@@ -48,7 +59,8 @@ static double now_ns(void)
     return (double)t.tv_sec * 1e9 + (double)t.tv_nsec;
 }
 
-/* One "sample ISR": the handler with the interrupt masked, timed. */
+/* One "sample ISR": the handler with the interrupt masked, timed; its
+ * timing counted before the unmask (one sample's sum and count). */
 static void run_isr(const hal_sample *s)
 {
     hal_isr_lock();
@@ -57,11 +69,11 @@ static void run_isr(const hal_sample *s)
     if (handler != NULL) handler(handler_ctx, s);
     hal_isr_busy(0);
     const double ns = now_ns() - a;
-    hal_isr_unlock();
     const unsigned u = ns > 4e9 ? 4000000000u : (unsigned)ns;
-    if (u > atomic_load(&isr_max_ns)) atomic_store(&isr_max_ns, u);
+    if (u > atomic_load(&isr_max_ns)) atomic_store(&isr_max_ns, u); /* one ISR at a time */
     atomic_fetch_add(&isr_sum_ns, (unsigned long long)u);
     atomic_fetch_add(&isr_count, 1ull);
+    hal_isr_unlock();
 }
 
 void hal_linux_sensor_deliver(const hal_sample *s)
@@ -104,16 +116,23 @@ void hal_linux_sensor_counters(hal_counters *c, double period_ns)
     c->samples_missed = atomic_load(&missed);
     c->samples_late = atomic_load(&late);
     c->samples_bad = 0;
+    hal_isr_lock(); /* sum and count of the same sample */
     c->isr_max = atomic_load(&isr_max_ns);
-    const unsigned long long n = atomic_load(&isr_count);
-    const double load = n && period_ns > 0 ? (double)atomic_load(&isr_sum_ns) / (double)n / period_ns * 1e4 : 0.0;
+    const unsigned long long n = atomic_load(&isr_count), sum = atomic_load(&isr_sum_ns);
+    hal_isr_unlock();
+    const double load = n && period_ns > 0 ? (double)sum / (double)n / period_ns * 1e4 : 0.0;
     c->isr_load_x100 = load > 4e9 ? 4000000000u : (uint32_t)load;
 }
 
 static atomic_ulong busy_edges;
-static void (*busy_hook)(int on);
+static void (*busy_hook)(int on); /* set under hal_isr_lock; called in the ISR */
 
-void hal_linux_isr_busy_hook(void (*hook)(int on)) { busy_hook = hook; }
+void hal_linux_isr_busy_hook(void (*hook)(int on))
+{
+    hal_isr_lock();
+    busy_hook = hook;
+    hal_isr_unlock();
+}
 
 void hal_isr_busy(int on)
 {

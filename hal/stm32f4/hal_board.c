@@ -20,6 +20,7 @@
 #include <string.h>
 
 #include "board.h"
+#include "isr_load.h"
 #include "regs.h"
 #include "sampler.h"
 
@@ -226,21 +227,16 @@ int hal_can_send(const hal_can_frame *f)
 /* ---- counters ---------------------------------------------------------- */
 void hal_counters_get(hal_counters *out)
 {
-    static uint32_t last_count, last_load;
-    static uint64_t last_sum;
+    static isr_load load; /* main loop only */
     *out = (hal_counters){0};
-    hal_isr_lock(); /* a consistent copy of the ISR statistics */
+    hal_isr_lock(); /* a consistent copy: the 64-bit sum is two words, count of the same sample */
     const uint32_t count = board_isr.count, max = board_isr.max;
     const uint64_t sum = board_isr.sum;
     hal_isr_unlock();
-    if (count - last_count >= 256u) { /* the mean over the last >= 256 samples: no wrap, no 0 */
-        const uint32_t period = plumb_adc_period_ticks(board_sysclk_hz);
-        const uint64_t mean = (sum - last_sum) / (uint32_t)(count - last_count);
-        last_load = (uint32_t)(mean * 10000u / period);
-        last_count = count;
-        last_sum = sum;
-    }
-    out->isr_load_x100 = last_load;
+    /* the mean over the last >= 256 samples, as deltas: right across the
+     * count's wrap, never a division by 0 (isr_load.h) */
+    out->isr_load_x100 =
+        isr_load_update(&load, count, sum, plumb_adc_period_ticks(board_sysclk_hz));
     out->isr_max = max;
     out->samples_received = smp_state.received;
     out->samples_missed = smp_state.missed;

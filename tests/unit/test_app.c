@@ -1,4 +1,5 @@
 #include "test_common.h"
+#include "test_app_config.h"
 
 #include <math.h>
 #include <string.h>
@@ -9,22 +10,7 @@
 
 static plumb_app app;
 
-static plumb_app_config cfg(plumb_estimator_id id)
-{
-    plumb_app_config c;
-    memset(&c, 0, sizeof c);
-    const plumb_model_config m = test_model();
-    c.estimator = id;
-    plumb_kf_config_default(&c.kf, &m, PLUMB_KF_FORM_QUADRATURE, 1e-5, 500);
-    c.lsq.model = m;
-    c.lsq.window = 500;
-    plumb_adaline_config_default(&c.adaline, &m, 500, 1e-5);
-    plumb_ekf_config_default(&c.ekf, &m, 1e-5);
-    c.scale_mps2_per_rad = 9.80665;
-    c.null_rad = 1e-4;
-    c.lsb_rad = 1e-8;
-    return c;
-}
+static plumb_app_config cfg(plumb_estimator_id id) { return test_app_config(id, 500); }
 
 /* Switch the estimator through a (synchronous) reconfiguration. */
 static plumb_status select_est(plumb_estimator_id id)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,9 +46,18 @@ def write_recording(path: str, rec: Recording) -> None:
 
 
 def _read_table(path: str) -> tuple[list[str], np.ndarray]:
+    """The header and the rows, every row as wide as the header (ValueError
+    naming the file otherwise, also for a file without rows)."""
     with open(path) as f:
         header = [h.strip() for h in f.readline().strip().split(",")]
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    with warnings.catch_warnings():  # an empty table is refused below, not warned about
+        warnings.simplefilter("ignore", UserWarning)
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.shape[0] == 0:
+        raise ValueError(f"{path}: no rows after the header")
+    if data.shape[1] != len(header):
+        raise ValueError(f"{path}: rows of {data.shape[1]} values under a header of "
+                         f"{len(header)} columns")
     return header, data
 
 

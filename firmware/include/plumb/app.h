@@ -101,18 +101,24 @@ typedef struct {
     uint8_t step_restart;      /**< 0/1: a window estimator restarts its window on a step */
 } plumb_app_config;
 
-/** Counters, all since init (written by the sample path, except retunes:
- *  the main loop's). */
+/** Counters, all since init, 32-bit, wrapping. Each has one writer, the
+ *  sample path (retunes: the main loop), and is a C11 atomic: the writer
+ *  adds with a relaxed load and store (plain LDR/STR on a Cortex-M4:
+ *  nothing on the sample path waits), any reader loads it (a plain read
+ *  of a field is an atomic load), so the main loop reads them at any time
+ *  without masking; fields read one after the other may be from different
+ *  samples. */
 typedef struct {
-    uint32_t processed;       /**< samples run through the estimator */
-    uint32_t queue_full;      /**< records dropped because the queue was full */
-    uint32_t targets_used;    /**< training targets given to the estimator */
-    uint32_t targets_dropped; /**< targets for a sample already past, or the ring full */
-    uint32_t nonfinite;       /**< non-finite estimates (estimator reset, not published valid) */
-    uint32_t retunes;         /**< redesigns to the companion's w swapped in (main loop) */
-    uint32_t step_restarts;   /**< window restarts on a companion step alarm */
-    uint32_t teacher_missing; /**< teacher training: samples with a target not trained
-                                   because the companion was not valid */
+    _Atomic uint32_t processed;       /**< samples run through the estimator */
+    _Atomic uint32_t queue_full;      /**< records dropped because the queue was full */
+    _Atomic uint32_t targets_used;    /**< training targets given to the estimator */
+    _Atomic uint32_t targets_dropped; /**< targets for a sample already past, or far ahead
+                                           (the ring full: plumb_app_set_target's caller counts) */
+    _Atomic uint32_t nonfinite;       /**< non-finite estimates (estimator reset, not published valid) */
+    _Atomic uint32_t retunes;         /**< redesigns to the companion's w swapped in (main loop) */
+    _Atomic uint32_t step_restarts;   /**< window restarts on a companion step alarm */
+    _Atomic uint32_t teacher_missing; /**< teacher training: samples with a target not trained
+                                           because the companion was not valid */
 } plumb_app_counters;
 
 /** One estimator of any kind: a slot holds whichever is selected. */
@@ -210,7 +216,12 @@ typedef struct {
     uint32_t train_updates0, train_teacher0;
     float train_err[3];
     plumb_app_weights weights;       /**< kept apart; also the backup for plumb_app_train_abort */
-    /* training targets: main loop -> sample path (SPSC ring) */
+    /* training targets: main loop -> sample path, a single-producer
+     * single-consumer ring (as plumb_spsc): the main loop fills
+     * target[head] and then publishes it by the release store of head
+     * (written by it only); the sample path reads the slots from tail up
+     * to head (acquire) and gives them back by the release store of tail
+     * (written by it only). A slot is never written while it can be read. */
     plumb_app_target target[PLUMB_TARGET_RING];
     _Atomic uint32_t target_head, target_tail;
     plumb_spsc queue;
@@ -221,9 +232,19 @@ typedef struct {
  *  app is usable only on PLUMB_OK. */
 plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg);
 
-/** The checks that need no design (every field, float32 ranges of what the
- *  sample path uses, every estimator's config); the design's own checks
- *  (rank, fixed-point format) are made by the job before anything changes. */
+/** The one validation of a configuration, used by plumb_app_init (the
+ *  command line), plumb_params_validate (the node: SET_PARAM,
+ *  SELECT_ESTIMATOR, LOAD_CONFIG) and the retune rule: the checks that need
+ *  no design, all made before anything is built. Every field; the float32
+ *  range of every value the sample path uses (S, alpha_0, lsb_rad, 1 /
+ *  lsb_rad, lsb_rad / 256, the angle of the largest 24-bit code); every
+ *  estimator's config, whichever runs, each *_config_validate with the
+ *  float32 range of what its filter holds (variances of a float32
+ *  covariance within 2^-62 .. 2^62, q at most sigma_0^2, states within
+ *  2^31: firmware/src/f32_range.h). What depends on the design or on the
+ *  ADC unit of a fixed-point variant (rank, coefficient formats, its
+ *  covariance in codes^2: PLUMB_ERR_FIXED) is checked by the job's first
+ *  steps, into the shadow slot: a refusal by either changes nothing. */
 plumb_status plumb_app_config_check(const plumb_app_config *cfg);
 
 /**

@@ -1,0 +1,91 @@
+/*
+ * Issue 11, item 2 (its last part): a non-finite estimate must never be
+ * published as valid.
+ *
+ * How it showed: plumb-hostsim offline wrote thousands of NaN or infinite
+ * rows marked valid = 1 (q_r = q_v = 1e38, --x0 1e308). On the code this
+ * test was written against this did not reproduce any more: the sample
+ * path (plumb_app_process) already cleared the valid flag of a non-finite
+ * estimate, reset the estimator and counted it (nonfinite); the
+ * configurations themselves are now refused (test_config_float32_range.c).
+ * What the validation cannot bound is the data, so this test proves the
+ * guard for every estimator with hostile samples (inf, NaN, +-3e38 rad in
+ * a clean signal): no record marked valid holds a non-finite value, every
+ * non-finite estimate is counted, and the estimator is valid again after
+ * the input is clean (the reset restarted it).
+ */
+#include "test_common.h"
+
+#include <string.h>
+
+#include "plumb/params.h"
+
+static plumb_app app;
+
+#define DT 1e-3
+#define N 6000u
+
+static float angle_at(uint32_t i)
+{
+    switch (i) {
+    case 2000: return INFINITY;
+    case 2001: return NAN;
+    case 3000: return 3e38f;
+    case 3001: return -3e38f;
+    case 3002: return -INFINITY;
+    default: break;
+    }
+    const double t = (double)i * DT;
+    return (float)(1e-3 + 1e-4 * cos(TWO_PI * 2.0 * t + 0.3) + 1e-5 * sin(12345.678 * (double)i * (double)i));
+}
+
+static int finite_record(const plumb_record *r)
+{
+    return isfinite(r->est.alpha_r) && isfinite(r->est.alpha_c) && isfinite(r->est.alpha_s) &&
+           isfinite(r->est.innovation) && isfinite(r->est.innov_var) && isfinite(r->accel_mps2);
+}
+
+static void nonfinite_is_never_published_valid(void **st)
+{
+    (void)st;
+    for (int id = 0; id < PLUMB_ESTIMATOR_COUNT; id++) {
+        plumb_params p;
+        plumb_params_default(&p);
+        p.v[PLUMB_P_ESTIMATOR] = id;
+        p.v[PLUMB_P_OMEGA_HZ] = 2.0;
+        plumb_app_config cfg;
+        memset(&cfg, 0, sizeof cfg);
+        plumb_params_to_config(&p, DT, 0.0, &cfg);
+        assert_int_equal(plumb_app_init(&app, &cfg), PLUMB_OK);
+        uint32_t nonfinite = 0, valid_end = 0;
+        for (uint32_t i = 0; i < N; i++) {
+            const hal_sample s = {.angle_rad = angle_at(i), .seq = i};
+            plumb_app_process(&app, &s);
+            plumb_record r;
+            assert_int_equal(plumb_app_pop(&app, &r), 0);
+            if (!finite_record(&r)) {
+                nonfinite++;
+                if (r.est.flags & PLUMB_EST_VALID)
+                    fail_msg("%s: sample %u: a non-finite estimate marked valid",
+                             plumb_estimator_name((plumb_estimator_id)id), i);
+            }
+            if (i >= N - 100u && (r.est.flags & PLUMB_EST_VALID)) valid_end++;
+        }
+        /* every non-finite estimate was counted (the count may include
+         * an accel overflow of a finite estimate: none here) */
+        assert_int_equal(app.cnt.nonfinite, nonfinite);
+        /* the float32 estimators met non-finite values and came back */
+        if (!plumb_estimator_is_fixed((plumb_estimator_id)id) && nonfinite == 0u)
+            fail_msg("%s: the hostile samples gave no non-finite estimate",
+                     plumb_estimator_name((plumb_estimator_id)id));
+        if (valid_end != 100u)
+            fail_msg("%s: not valid again at the end (%u of the last 100)",
+                     plumb_estimator_name((plumb_estimator_id)id), valid_end);
+    }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {cmocka_unit_test(nonfinite_is_never_published_valid)};
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
