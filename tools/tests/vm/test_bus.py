@@ -238,7 +238,9 @@ def test_lockstep_replay_is_bit_identical_to_offline(tmp_path, estimator, feeder
         log = tmp_path / "rec.log"
         subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--to-candump", str(log),
                         "--channel", IFACE, "--lsb-rad", str(LSB)], check=True)
-        cmd = ["canplayer", "-I", str(log)]
+        # paced (-t: not the log's 1 kHz timing; -g: a frame every 4 ms) so
+        # that a loaded machine does not drop frames: canplayer waits for nobody
+        cmd = ["canplayer", "-t", "-g", "4", "-I", str(log)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     n = len(ref["t_s"])
