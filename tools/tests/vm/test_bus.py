@@ -220,6 +220,9 @@ def f32(b):
     return struct.unpack("<f", bytes(b))[0]
 
 
+CANPLAYER_CHUNK = 100  # frames per canplayer run: 100 in, 300 telemetry out
+
+
 @pytest.mark.parametrize("estimator,feeder", [("lsq", "replay"), ("kf", "replay"),
                                                ("adaline", "replay"), ("lsq", "canplayer")])
 def test_lockstep_replay_is_bit_identical_to_offline(tmp_path, estimator, feeder):
@@ -238,13 +241,29 @@ def test_lockstep_replay_is_bit_identical_to_offline(tmp_path, estimator, feeder
         log = tmp_path / "rec.log"
         subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--to-candump", str(log),
                         "--channel", IFACE, "--lsb-rad", str(LSB)], check=True)
-        # paced (-t: not the log's 1 kHz timing; -g: a frame every 4 ms) so
-        # that a loaded machine does not drop frames: canplayer waits for nobody
-        cmd = ["canplayer", "-t", "-g", "4", "-I", str(log)]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
+        cmd = None
     n = len(ref["t_s"])
-    # canplayer returns when it has sent: wait for the last sample's telemetry
+    if cmd is not None:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+    else:
+        # canplayer waits for nobody: at any fixed pace a slow, loaded VM
+        # loses frames (a socket buffer or the vcan backlog fills; CI lost
+        # 128 of 2000 at a frame every 4 ms). So the log is played in
+        # chunks far below every buffer, each chunk once the telemetry of
+        # the one before it is seen: flow control by condition, not time.
+        lines = log.read_text().splitlines(keepends=True)
+        assert len(lines) == n
+        for start in range(0, n, CANPLAYER_CHUNK):
+            part = tmp_path / f"rec-{start}.log"
+            part.write_text("".join(lines[start:start + CANPLAYER_CHUNK]))
+            r = subprocess.run(["canplayer", "-t", "-g", "1", "-I", str(part)],
+                               capture_output=True, text=True, timeout=600)
+            assert r.returncode == 0, r.stderr
+            done = min(n, start + CANPLAYER_CHUNK)
+            cap.wait(lambda fr, k=done: sum(m.arbitration_id == 0x220 for m in fr) >= k,
+                     f"the telemetry of samples 0..{done - 1}", timeout=2 * WAIT_S)
+    # the replay returns when it has sent: wait for the last sample's telemetry
     cap.wait(lambda fr: sum(m.arbitration_id == 0x220 for m in fr) >= n,
              f"the telemetry of all {n} samples", timeout=2 * WAIT_S)
     stop_sim(sim)
