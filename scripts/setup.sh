@@ -12,6 +12,11 @@
 # for scripts/fuzz.sh (clang clang-14 libclang-rt-14-dev: the ASan, UBSan
 # and libFuzzer runtimes; llvm: llvm-symbolizer for the reports); the
 # venv's test extras bring hypothesis for the Python readers' tests.
+# With --static, the static analysis gates' tools for scripts/static.sh:
+# cppcheck (Debian 12: 2.10, with its MISRA C:2012 addon) and clang-tidy-14
+# (the versions the gates are written for; static.sh refuses others), and
+# the board's cross compiler (gcc-arm-none-eabi libnewlib-arm-none-eabi),
+# whose compile commands cppcheck reads.
 # Run as root or as a user with sudo. Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,12 +24,14 @@ cd "$(dirname "$0")/.."
 VM=0
 BOARD=0
 FUZZ=0
+STATIC=0
 for arg in "$@"; do
   case "$arg" in
     --vm) VM=1 ;;
     --board) BOARD=1 ;;
     --fuzz) FUZZ=1 ;;
-    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
+    --static) STATIC=1 ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "setup: unknown option $arg (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -36,6 +43,9 @@ if [ "$BOARD" = 1 ]; then
 fi
 if [ "$FUZZ" = 1 ]; then
   APT_PKGS+=(clang clang-14 libclang-rt-14-dev llvm)
+fi
+if [ "$STATIC" = 1 ]; then
+  APT_PKGS+=(cppcheck clang-tidy-14 gcc-arm-none-eabi libnewlib-arm-none-eabi)
 fi
 if [ "$VM" = 1 ]; then
   # file: virtme-ng checks that busybox is static with `file -L` (and dies

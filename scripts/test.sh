@@ -5,10 +5,11 @@
 # tools' tests (pytest) against the Debug build, the board images (board:
 # the flashable one; board-qemu: the one the QEMU test boots, which must
 # match plumb-hostsim bit for bit), and the bus integration tests on a real
-# kernel CAN stack (tests/vm/run.sh: natively or in a VM).
+# kernel CAN stack (tests/vm/run.sh: natively or in a VM); the static
+# analysis gates (scripts/static.sh), fuzzing (scripts/fuzz.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/setup.sh --vm --board --fuzz
+./scripts/setup.sh --vm --board --fuzz --static
 for preset in host-debug host-release; do
   cmake --preset "$preset" >/dev/null
   cmake --build --preset "$preset"
@@ -24,6 +25,9 @@ for preset in board board-qemu; do
   cmake --preset "$preset" >/dev/null
   cmake --build --preset "$preset"
 done
+# Static analysis gates: cppcheck (+ MISRA C:2012) and clang-tidy, pinned
+# versions, zero findings outside tests/static/misra-deviations.md
+./scripts/static.sh
 PLUMB_REQUIRE_QEMU=1 PLUMB_HOSTSIM="$PWD/build/host-debug/plumb-hostsim" \
   .venv/bin/python -m pytest -q tools/tests tests/regression
 ./scripts/fuzz.sh # libFuzzer + hypothesis, PLUMB_FUZZ_SECONDS (60) each: tests/fuzz/README.md

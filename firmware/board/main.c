@@ -17,6 +17,8 @@
  * advanced since the last reload (watchdog_service): a dead sample
  * interrupt, a stuck mask or a stuck loop reset the board within 500 ms.
  */
+#include <stdbool.h>
+
 #include "board.h"
 #include "plumb/app.h"
 #include "plumb/node.h"
@@ -65,7 +67,7 @@ int main(void)
      * saved ADALINE the node loads its stored weights too */
     plumb_params params;
     plumb_params_default(&params);
-    const int stored = plumb_node_stored_params(&params) == 0;
+    const bool stored = plumb_node_stored_params(&params) == 0;
     plumb_status st =
         plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), PLUMB_BOARD_NODE);
     if (stored && st != PLUMB_OK) { /* refused (another rate?): the defaults */
@@ -74,8 +76,10 @@ int main(void)
         st = plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), PLUMB_BOARD_NODE);
     } else if (stored) {
         console_printf("configuration: the saved one\n");
+    } else {
+        /* nothing saved: the defaults, already applied */
     }
-    if (st != PLUMB_OK) console_printf("configuration refused: %s\n", plumb_status_str(st));
+    if (st != PLUMB_OK) { console_printf("configuration refused: %s\n", plumb_status_str(st)); }
 #ifdef PLUMB_BOARD_QEMU
     node.cpu_hz = 168000000u; /* QEMU's core has no clock tree: budget as the board's 168 MHz */
 #else
@@ -85,10 +89,10 @@ int main(void)
     const int can = can_init(PLUMB_CAN_BITRATE, PLUMB_BOARD_NODE);
     console_printf("CAN: %s\n", can == 0 ? "bxCAN1 up" : can_down_str(can_down_reason()));
     const int adc = adc_init();
-    if (adc == 0) console_printf("ADC: ADS131M02 on SPI1, CLKIN 8 MHz from TIM1\n");
-    else console_printf("ADC: %s (samples from the bus)\n", adc_error_str());
+    if (adc == 0) { console_printf("ADC: ADS131M02 on SPI1, CLKIN 8 MHz from TIM1\n"); }
+    else { console_printf("ADC: %s (samples from the bus)\n", adc_error_str()); }
     board_supervision_start(adc == 0);
-    flash_set_wait_hook(erase_wait_hook);
+    (void)flash_set_wait_hook(erase_wait_hook); /* RAM-resident: a refusal is counted (flash_stats) */
     watchdog_init(500u);
 
     uint32_t last_led = 0;
@@ -98,15 +102,16 @@ int main(void)
         (void)watchdog_service(board_sample_ticks, loop_passes);
         const uint32_t now = hal_millis();
         can_service(now);
-        adc_service();
+        (void)adc_service(); /* a failed re-init stays in adc_error() and is tried again */
         slcan_poll();
         hal_can_frame f;
-        while (slcan_recv(&f)) plumb_node_route(&node, &f);
-        while (can_recv(&f)) plumb_node_route(&node, &f);
+        while (slcan_recv(&f) != 0) { plumb_node_route(&node, &f); }
+        while (can_recv(&f) != 0) { plumb_node_route(&node, &f); }
         plumb_node_poll(&node, now);
         if (now - last_led >= 500u) {
             last_led = now;
-            board_led(led ^= 1);
+            led ^= 1;
+            board_led(led);
         }
     }
 }

@@ -4,6 +4,7 @@
 #include "main_loop.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <string.h>
 
@@ -23,17 +24,17 @@ void plumb_adaline_config_default(plumb_adaline_config *cfg,
 PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_config_validate(const plumb_adaline_config *cfg)
 {
-    if (cfg == NULL) return PLUMB_ERR_NULL;
-    const plumb_lsq_config l = {cfg->model, cfg->window};
+    if (cfg == NULL) { return PLUMB_ERR_NULL; }
+    const plumb_lsq_config l = {.model = cfg->model, .window = cfg->window};
     plumb_status st = plumb_lsq_config_validate(&l);
-    if (st != PLUMB_OK) return st;
-    if (!isfinite(cfg->sigma0) || cfg->sigma0 <= 0.0) return PLUMB_ERR_SIGMA;
-    if (!isfinite(cfg->mu) || cfg->mu <= 0.0 || cfg->mu >= 2.0) return PLUMB_ERR_MU;
+    if (st != PLUMB_OK) { return st; }
+    if (!isfinite(cfg->sigma0) || cfg->sigma0 <= 0.0) { return PLUMB_ERR_SIGMA; }
+    if (!isfinite(cfg->mu) || cfg->mu <= 0.0 || cfg->mu >= 2.0) { return PLUMB_ERR_MU; }
     /* normal float32s (f32_range.h): eps > 0 keeps mu / (eps + energy)
      * finite over an empty window; tol > 0 */
-    if (!isfinite(cfg->eps) || cfg->eps <= 0.0 || !plumb_f32_pos(cfg->eps)) return PLUMB_ERR_EPS;
-    if (!isfinite(cfg->tol) || cfg->tol <= 0.0 || !plumb_f32_pos(cfg->tol)) return PLUMB_ERR_TOL;
-    if (cfg->hold == 0u) return PLUMB_ERR_HOLD;
+    if (!isfinite(cfg->eps) || cfg->eps <= 0.0 || !plumb_f32_pos(cfg->eps)) { return PLUMB_ERR_EPS; }
+    if (!isfinite(cfg->tol) || cfg->tol <= 0.0 || !plumb_f32_pos(cfg->tol)) { return PLUMB_ERR_TOL; }
+    if (cfg->hold == 0u) { return PLUMB_ERR_HOLD; }
     return PLUMB_OK;
 }
 
@@ -41,10 +42,10 @@ PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_f32_init_begin(plumb_adaline_f32 *s, const plumb_adaline_config *cfg,
                                           plumb_lsq_designer *d)
 {
-    if (s == NULL || d == NULL) return PLUMB_ERR_NULL;
+    if (s == NULL || d == NULL) { return PLUMB_ERR_NULL; }
     const plumb_status st = plumb_adaline_config_validate(cfg);
-    if (st != PLUMB_OK) return st;
-    const plumb_lsq_config l = {cfg->model, cfg->window};
+    if (st != PLUMB_OK) { return st; }
+    const plumb_lsq_config l = {.model = cfg->model, .window = cfg->window};
     plumb_lsq_designer_begin(d, &l, PLUMB_LSQ_OUT_F32, s->w, NULL, 0, NULL, NULL);
     return PLUMB_OK;
 }
@@ -55,8 +56,8 @@ plumb_status plumb_adaline_f32_init(plumb_adaline_f32 *s,
 {
     plumb_lsq_designer d;
     plumb_status st = plumb_adaline_f32_init_begin(s, cfg, &d);
-    if (st == PLUMB_OK) st = plumb_lsq_designer_run(&d);
-    if (st == PLUMB_OK) plumb_adaline_f32_init_end(s, cfg);
+    if (st == PLUMB_OK) { st = plumb_lsq_designer_run(&d); }
+    if (st == PLUMB_OK) { plumb_adaline_f32_init_end(s, cfg); }
     return st;
 }
 
@@ -98,7 +99,7 @@ void plumb_adaline_f32_unfreeze(plumb_adaline_f32 *s) { s->mode = PLUMB_ADALINE_
  * rows per VLDM/VMLA/VSTM block, gives the same bits). */
 static void update3(float *w, const float *a, uint32_t k, float e0, float e1, float e2)
 {
-    float *w0 = w, *w1 = w + k, *w2 = w + 2u * k;
+    float *w0 = w, *w1 = w + k, *w2 = w + (size_t)2u * k;
     uint32_t j = 0;
 #if defined(__ARM_ARCH_7EM__) && defined(__ARM_FP) && defined(__thumb2__)
     uint32_t nblk = k / 4u;
@@ -156,7 +157,7 @@ void plumb_adaline_f32_step(plumb_adaline_f32 *s, float angle,
             flags |= PLUMB_EST_NOTARGET;
         } else {
             /* Stopping rule on the outputs referenced to t = 0. */
-            const int ok = fabsf(target[0] - out->alpha_r) <= s->tol &&
+            const bool ok = fabsf(target[0] - out->alpha_r) <= s->tol &&
                            fabsf(target[1] - out->alpha_c) <= s->tol &&
                            fabsf(target[2] - out->alpha_s) <= s->tol;
             s->within = ok ? s->within + 1u : 0u;
@@ -175,8 +176,8 @@ void plumb_adaline_f32_step(plumb_adaline_f32 *s, float angle,
             }
         }
     }
-    if (s->mode == PLUMB_ADALINE_TRAINING) flags |= PLUMB_EST_TRAINING;
-    if (s->trained) flags |= PLUMB_EST_TRAINED;
+    if (s->mode == PLUMB_ADALINE_TRAINING) { flags |= PLUMB_EST_TRAINING; }
+    if (s->trained != 0u) { flags |= PLUMB_EST_TRAINED; }
     out->flags = flags;
     plumb_osc_ref_advance(&s->ref);
 }
@@ -184,19 +185,20 @@ void plumb_adaline_f32_step(plumb_adaline_f32 *s, float angle,
 plumb_status plumb_adaline_f32_export(const plumb_adaline_f32 *s, float *dst,
                                       uint32_t n)
 {
-    if (s == NULL || dst == NULL) return PLUMB_ERR_NULL;
-    if (n != 3u * s->dl.k) return PLUMB_ERR_SIZE;
-    memcpy(dst, s->w, (size_t)n * sizeof *dst);
+    if (s == NULL || dst == NULL) { return PLUMB_ERR_NULL; }
+    if (n != 3u * s->dl.k) { return PLUMB_ERR_SIZE; }
+    (void)memcpy(dst, s->w, (size_t)n * sizeof *dst);
     return PLUMB_OK;
 }
 
 plumb_status plumb_adaline_f32_load(plumb_adaline_f32 *s, const float *src,
                                     uint32_t n)
 {
-    if (s == NULL || src == NULL) return PLUMB_ERR_NULL;
-    if (n != 3u * s->dl.k) return PLUMB_ERR_SIZE;
-    for (uint32_t i = 0; i < n; i++)
-        if (!isfinite(src[i])) return PLUMB_ERR_VALUE;
-    memcpy(s->w, src, (size_t)n * sizeof *src);
+    if (s == NULL || src == NULL) { return PLUMB_ERR_NULL; }
+    if (n != 3u * s->dl.k) { return PLUMB_ERR_SIZE; }
+    for (uint32_t i = 0; i < n; i++) {
+        if (!isfinite(src[i])) { return PLUMB_ERR_VALUE; }
+    }
+    (void)memcpy(s->w, src, (size_t)n * sizeof *src);
     return PLUMB_OK;
 }

@@ -9,17 +9,17 @@ PLUMB_MAIN_LOOP
 plumb_status plumb_adaline_q31_init_begin(plumb_adaline_q31 *s, const plumb_adaline_config *cfg,
                                           double lsb_rad, plumb_lsq_designer *d, double *scratch)
 {
-    if (s == NULL || d == NULL) return PLUMB_ERR_NULL;
+    if (s == NULL || d == NULL) { return PLUMB_ERR_NULL; }
     plumb_status st = plumb_adaline_config_validate(cfg);
-    if (st != PLUMB_OK) return st;
-    if (!isfinite(lsb_rad) || lsb_rad <= 0.0) return PLUMB_ERR_LSB;
+    if (st != PLUMB_OK) { return st; }
+    if (!isfinite(lsb_rad) || lsb_rad <= 0.0) { return PLUMB_ERR_LSB; }
     const double eps = ceil(cfg->eps / (lsb_rad * lsb_rad));
     const double tol = floor(cfg->tol / lsb_rad * 256.0 + 0.5);
-    if (!(eps < 0x1p60) || !(tol < 2147483647.0)) return PLUMB_ERR_FIXED;
+    if (!(eps < 0x1p60) || !(tol < 2147483647.0)) { return PLUMB_ERR_FIXED; }
     const uint32_t k = cfg->window;
     const int64_t cap = ((int64_t)1 << PLUMB_Q31_SUM_BITS) / k;
     s->wcap = cap > INT32_MAX ? INT32_MAX : (int32_t)cap;
-    const plumb_lsq_config l = {cfg->model, k};
+    const plumb_lsq_config l = {.model = cfg->model, .window = k};
     plumb_lsq_designer_begin(d, &l, PLUMB_LSQ_OUT_Q31, s->w, s->shift, s->wcap / 4, NULL, scratch);
     s->eps = eps < 1.0 ? 1u : (uint64_t)eps;
     s->tol = tol < 1.0 ? 1 : (int32_t)tol;
@@ -32,8 +32,8 @@ plumb_status plumb_adaline_q31_init(plumb_adaline_q31 *s, const plumb_adaline_co
 {
     plumb_lsq_designer d;
     plumb_status st = plumb_adaline_q31_init_begin(s, cfg, lsb_rad, &d, NULL);
-    if (st == PLUMB_OK) st = plumb_lsq_designer_run(&d);
-    if (st == PLUMB_OK) plumb_adaline_q31_init_end(s, cfg);
+    if (st == PLUMB_OK) { st = plumb_lsq_designer_run(&d); }
+    if (st == PLUMB_OK) { plumb_adaline_q31_init_end(s, cfg); }
     return st;
 }
 
@@ -43,9 +43,11 @@ void plumb_adaline_q31_init_end(plumb_adaline_q31 *s, const plumb_adaline_config
     const uint32_t k = cfg->window;
     s->cfg = *cfg;
     s->mu_q14 = (int32_t)floor(cfg->mu * 16384.0 + 0.5);
-    if (s->mu_q14 < 1) s->mu_q14 = 1;
+    if (s->mu_q14 < 1) { s->mu_q14 = 1; }
     s->mode = PLUMB_ADALINE_FROZEN;
-    s->within = s->trained = s->updates = 0;
+    s->within = 0;
+    s->trained = 0;
+    s->updates = 0;
     plumb_dline_q31_init(&s->dl, k);
     plumb_osc_ref_init(&s->ref, &cfg->model);
 }
@@ -70,16 +72,17 @@ void plumb_adaline_q31_unfreeze(plumb_adaline_q31 *s) { s->mode = PLUMB_ADALINE_
 static unsigned bit_length64(uint64_t x)
 {
     unsigned n = 0;
-    if (x >> 32) { n = 32; x >>= 32; }
-    return n + (x ? 32u - (unsigned)__builtin_clz((uint32_t)x) : 0u);
+    uint64_t v = x;
+    if ((v >> 32) != 0u) { n = 32; v >>= 32; }
+    return n + (v != 0u ? 32u - (unsigned)__builtin_clz((uint32_t)v) : 0u);
 }
 
 /* g = t * 2^-sh (sh may be negative), rounded, saturated to int32. */
 static int32_t scale_gain(int64_t t, int sh)
 {
-    if (sh > 0) return plumb_sat32(sh >= 63 ? 0 : plumb_round_shift64(t, (unsigned)sh));
+    if (sh > 0) { return plumb_sat32(sh >= 63 ? 0 : plumb_round_shift64(t, (unsigned)sh)); }
     const int64_t lim = (int64_t)1 << (31 + sh < 0 ? 0 : 31 + sh);
-    if (sh <= -31 || t >= lim || t <= -lim) return t > 0 ? INT32_MAX : (t < 0 ? -INT32_MAX : 0);
+    if (sh <= -31 || t >= lim || t <= -lim) { return t > 0 ? INT32_MAX : (t < 0 ? -INT32_MAX : 0); }
     return (int32_t)(t * ((int64_t)1 << -sh));
 }
 
@@ -194,7 +197,7 @@ PLUMB_UPDATE_SSAT(24)
 static uint32_t update_blocks(int32_t *w, const int32_t *a, uint32_t k, int32_t g, unsigned b)
 {
     const uint32_t nblk = k / 4u;
-    if (nblk == 0u) return 0u;
+    if (nblk == 0u) { return 0u; }
     switch (b) {
     case 31: update_blocks_q(w, a, nblk, g); break;
 #if PLUMB_MAX_WINDOW > 256u
@@ -237,8 +240,8 @@ static uint32_t update_blocks(int32_t *w, const int32_t *a, uint32_t k, int32_t 
  * work for every K (no slower path for large windows). */
 static void update_row(int32_t *w, const int32_t *a, uint32_t k, int32_t g, unsigned b)
 {
-    if (g == 0) return; /* nothing to add */
-    for (uint32_t j = update_blocks(w, a, k, g, b); j < k; j++) w[j] = update_one(w[j], g, a[j], b);
+    if (g == 0) { return; } /* nothing to add */
+    for (uint32_t j = update_blocks(w, a, k, g, b); j < k; j++) { w[j] = update_one(w[j], g, a[j], b); }
 }
 
 static int32_t diff32(int32_t a, int32_t b) { return plumb_sat32((int64_t)a - b); }
@@ -257,7 +260,7 @@ void plumb_adaline_q31_step(plumb_adaline_q31 *s, int32_t code, const int32_t *t
     int64_t y[3];
     plumb_dot3_q31(s->w, a, k, y);
     int32_t yq[3];
-    for (int m = 0; m < 3; m++) yq[m] = plumb_round_sat32(y[m], (unsigned)s->shift[m] - PLUMB_Q_FRAC, &sat);
+    for (int m = 0; m < 3; m++) { yq[m] = plumb_round_sat32(y[m], (unsigned)s->shift[m] - PLUMB_Q_FRAC, &sat); }
     out->alpha_r = yq[0];
     plumb_osc_ref_to_abs_q31(&s->ref, yq[1], yq[2], &out->alpha_c, &out->alpha_s, &sat);
     out->innovation = 0;
@@ -283,6 +286,10 @@ void plumb_adaline_q31_step(plumb_adaline_q31 *s, int32_t code, const int32_t *t
                 const uint64_t den = s->eps + s->dl.energy;
                 const unsigned n = bit_length64(den);
                 const uint32_t d16 = (uint32_t)(n > 16u ? den >> (n - 16u) : den << (16u - n));
+                /* den >= eps >= 1 (init) and den < 2^60 + 2^62 (eps < 2^60, energy
+                 * <= K 2^46 < 2^62): n >= 1, d16 in [2^15, 2^16), never 0 (the
+                 * analyzer cannot know eps >= 1) */
+                /* NOLINTNEXTLINE(clang-analyzer-core.DivideZero): d16 >= 2^15, above */
                 const int64_t R = (int64_t)(0x80000000u / d16); /* (2^15, 2^16] */
                 int32_t g[3];
                 for (int m = 0; m < 3; m++) {
@@ -290,14 +297,14 @@ void plumb_adaline_q31_step(plumb_adaline_q31 *s, int32_t code, const int32_t *t
                     g[m] = scale_gain(t, 5 + (int)n - (int)s->shift[m]);
                 }
                 const unsigned b = clamp_bits(k);
-                for (int m = 0; m < 3; m++) update_row(s->w + (uint32_t)m * k, a, k, g[m], b);
+                for (int m = 0; m < 3; m++) { update_row(s->w + (size_t)m * k, a, k, g[m], b); }
                 s->updates++;
             }
         }
     }
-    if (s->mode == PLUMB_ADALINE_TRAINING) flags |= PLUMB_EST_TRAINING;
-    if (s->trained) flags |= PLUMB_EST_TRAINED;
-    if (sat) flags |= PLUMB_EST_SATURATED;
+    if (s->mode == PLUMB_ADALINE_TRAINING) { flags |= PLUMB_EST_TRAINING; }
+    if (s->trained != 0u) { flags |= PLUMB_EST_TRAINED; }
+    if (sat != 0u) { flags |= PLUMB_EST_SATURATED; }
     out->flags = flags;
     plumb_osc_ref_advance(&s->ref);
 }

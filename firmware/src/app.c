@@ -1,13 +1,17 @@
 #include "plumb/app.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <string.h>
 
+#include "ekf_core.h"
 #include "f32_range.h"
+#include "kf_cov.h"
 #include "main_loop.h"
 #include "plumb/cost.h"
 
+/* NOLINTNEXTLINE(misc-redundant-expression): equal by design, checked at compile time */
 _Static_assert((int)PLUMB_COST_EST_COUNT == (int)PLUMB_ESTIMATOR_COUNT &&
                    (int)PLUMB_COST_LSQ == (int)PLUMB_ESTIMATOR_LSQ &&
                    (int)PLUMB_COST_ADALINE_Q31 == (int)PLUMB_ESTIMATOR_ADALINE_Q31 &&
@@ -71,6 +75,12 @@ typedef struct {
     plumb_status (*wcheck)(const plumb_app_weights *w, uint32_t k);
     /* ekf: health and tracking figures */
     void (*health)(const plumb_est_any *e, plumb_ekf_health *h);
+    /* the Kalman filters: 1 while the covariance is healthy, checked after
+     * every step (0: the filter is reset, cov_resets) */
+    int (*cov_ok)(const plumb_est_any *e);
+    /* the float ADALINE: 1 when a weight is not finite (checked after a
+     * non-finite estimate: the slot is lost, weights_resets) */
+    int (*wlost)(const plumb_est_any *e);
 } plumb_estimator_desc;
 
 /* -- init: begin, end -- */
@@ -190,8 +200,8 @@ static void ekf_step(const plumb_app_slot *s, plumb_est_any *e, int32_t code, fl
 static int32_t quantise(float x, float scale, int32_t lo, int32_t hi)
 {
     const float v = floorf(x * scale + 0.5f);
-    if (!(v > (float)lo)) return lo; /* also NaN */
-    if (!(v < (float)hi)) return hi;
+    if (!(v > (float)lo)) { return lo; } /* also NaN */
+    if (!(v < (float)hi)) { return hi; }
     return (int32_t)v;
 }
 
@@ -229,8 +239,9 @@ static void adaline_q31_step(const plumb_app_slot *s, plumb_est_any *e, int32_t 
 {
     (void)angle;
     int32_t tq[3];
-    if (t != NULL)
-        for (int i = 0; i < 3; i++) tq[i] = quantise(t[i], s->inv_lsb * 256.0f, INT32_MIN, INT32_MAX);
+    if (t != NULL) {
+        for (int i = 0; i < 3; i++) { tq[i] = quantise(t[i], s->inv_lsb * 256.0f, INT32_MIN, INT32_MAX); }
+    }
     plumb_estimate_q31 q;
     plumb_adaline_q31_step(&e->adaline_q31, code, t != NULL ? tq : NULL, &q);
     fixed_out(s, &q, r);
@@ -266,7 +277,7 @@ static void adaline_q31_restart(plumb_est_any *e)
 
 static void dl_f32_carry(plumb_dline_f32 *d, const plumb_dline_f32 *s)
 {
-    memcpy(d->buf, s->buf, 2u * s->k * sizeof s->buf[0]);
+    (void)memcpy(d->buf, s->buf, (size_t)2u * s->k * sizeof s->buf[0]);
     d->k = s->k;
     d->pos = s->pos;
     d->count = s->count;
@@ -276,7 +287,7 @@ static void dl_f32_carry(plumb_dline_f32 *d, const plumb_dline_f32 *s)
 }
 static void dl_q31_carry(plumb_dline_q31 *d, const plumb_dline_q31 *s)
 {
-    memcpy(d->buf, s->buf, 2u * s->k * sizeof s->buf[0]);
+    (void)memcpy(d->buf, s->buf, (size_t)2u * s->k * sizeof s->buf[0]);
     d->k = s->k;
     d->pos = s->pos;
     d->count = s->count;
@@ -313,13 +324,13 @@ static void adaline_q31_carry(plumb_est_any *d, const plumb_est_any *s)
 
 static void adaline_train(plumb_est_any *e, int start)
 {
-    if (start) plumb_adaline_f32_train_start(&e->adaline);
-    else plumb_adaline_f32_freeze(&e->adaline);
+    if (start != 0) { plumb_adaline_f32_train_start(&e->adaline); }
+    else { plumb_adaline_f32_freeze(&e->adaline); }
 }
 static void adaline_q31_train(plumb_est_any *e, int start)
 {
-    if (start) plumb_adaline_q31_train_start(&e->adaline_q31);
-    else plumb_adaline_q31_freeze(&e->adaline_q31);
+    if (start != 0) { plumb_adaline_q31_train_start(&e->adaline_q31); }
+    else { plumb_adaline_q31_freeze(&e->adaline_q31); }
 }
 static void adaline_view_of(plumb_est_any *e, adaline_view *v)
 {
@@ -337,7 +348,7 @@ static plumb_status adaline_rule(plumb_est_any *e, const plumb_adaline_config *c
                                  int apply)
 {
     (void)lsb;
-    if (apply) {
+    if (apply != 0) {
         e->adaline.tol = (float)c->tol;
         e->adaline.cfg.tol = c->tol;
         e->adaline.cfg.hold = c->hold;
@@ -349,8 +360,8 @@ static plumb_status adaline_q31_rule(plumb_est_any *e, const plumb_adaline_confi
 {
     /* as plumb_adaline_q31_init_begin: tol in codes * 2^-8, at least 1 */
     const double tol = floor(c->tol / lsb * 256.0 + 0.5);
-    if (!(tol < 2147483647.0)) return PLUMB_ERR_FIXED;
-    if (apply) {
+    if (!(tol < 2147483647.0)) { return PLUMB_ERR_FIXED; }
+    if (apply != 0) {
         e->adaline_q31.tol = tol < 1.0 ? 1 : (int32_t)tol;
         e->adaline_q31.cfg.tol = c->tol;
         e->adaline_q31.cfg.hold = c->hold;
@@ -359,20 +370,46 @@ static plumb_status adaline_q31_rule(plumb_est_any *e, const plumb_adaline_confi
 }
 static plumb_status adaline_wcheck(const plumb_app_weights *w, uint32_t k)
 {
-    for (uint32_t i = 0; i < 3u * k; i++)
-        if (!isfinite(w->w.f[i])) return PLUMB_ERR_VALUE;
+    for (uint32_t i = 0; i < 3u * k; i++) {
+        if (!isfinite(w->w.f[i])) { return PLUMB_ERR_VALUE; }
+    }
     return PLUMB_OK;
 }
 /* adaline-q31's training clamp [-2^b, 2^b - 1], b = min(31, 39 - ceil(log2 K)) */
 static plumb_status adaline_q31_wcheck(const plumb_app_weights *w, uint32_t k)
 {
     unsigned lg = 0;
-    while (lg < 32u && ((uint64_t)1 << lg) < k) lg++;
+    while (lg < 32u && ((uint64_t)1 << lg) < k) { lg++; }
     const unsigned b = 39u - lg < 31u ? 39u - lg : 31u;
     const int64_t lo = -((int64_t)1 << b), hi = ((int64_t)1 << b) - 1;
-    for (uint32_t i = 0; i < 3u * k; i++)
-        if (w->w.q[i] < lo || w->w.q[i] > hi) return PLUMB_ERR_VALUE;
+    for (uint32_t i = 0; i < 3u * k; i++) {
+        if (w->w.q[i] < lo || w->w.q[i] > hi) { return PLUMB_ERR_VALUE; }
+    }
     return PLUMB_OK;
+}
+
+/* -- the Kalman filters: the covariance's health (kf_cov.h, ekf_core.h) -- */
+
+static int kf_cov_ok(const plumb_est_any *e) { return plumb_kf_ud_ok(e->kf.ud); }
+static int kf_q31_cov_ok(const plumb_est_any *e) { return plumb_kf_ud_ok(e->kf_q31.ud); }
+static int ekf_cov_ok_of(const plumb_est_any *e) { return ekf_cov_ok(&e->ekf.c); }
+static int ekf_q31_cov_ok(const plumb_est_any *e) { return ekf_cov_ok(&e->ekf_q31.c); }
+
+/* -- the float ADALINE: weights that are not finite -- */
+
+/* 1 when one of the 3 K weights is not finite: w - w is +0 for every
+ * finite w and NaN for an infinity or a NaN, so the sum stays 0 exactly
+ * until the first one. Only after a non-finite estimate (the rare path:
+ * one pass over 3 K words, about 5 instructions each on the M4, as the
+ * reset's clear of the delay line). adaline-q31's weights are integers,
+ * clamped: they cannot be lost. */
+static int adaline_wlost(const plumb_est_any *e)
+{
+    const float *w = e->adaline.w;
+    const uint32_t n = 3u * e->adaline.dl.k;
+    float z = 0.0f;
+    for (uint32_t i = 0; i < n; i++) { z += w[i] - w[i]; }
+    return z == 0.0f ? 0 : 1;
 }
 
 /* -- ekf: health -- */
@@ -392,14 +429,16 @@ static void ekf_q31_health(const plumb_est_any *e, plumb_ekf_health *h)
 
 static const plumb_estimator_desc estimators[PLUMB_ESTIMATOR_COUNT] = {
     [PLUMB_ESTIMATOR_KF] = {.name = "kf", .begin = kf_begin, .end = no_end, .reset = kf_reset,
-                            .step = kf_step},
+                            .step = kf_step, .cov_ok = kf_cov_ok},
     [PLUMB_ESTIMATOR_LSQ] = {.name = "lsq", .begin = lsq_begin, .end = lsq_end,
                              .reset = lsq_reset, .step = lsq_step, WINDOW_HOOKS(lsq)},
     [PLUMB_ESTIMATOR_ADALINE] = {.name = "adaline", .begin = adaline_begin, .end = adaline_end,
                                  .reset = adaline_reset, .step = adaline_step,
-                                 WINDOW_HOOKS(adaline), ADALINE_HOOKS(adaline)},
+                                 WINDOW_HOOKS(adaline), ADALINE_HOOKS(adaline),
+                                 .wlost = adaline_wlost},
     [PLUMB_ESTIMATOR_KF_Q31] = {.name = "kf-q31", .fixed = 1, .begin = kf_q31_begin,
-                                .end = no_end, .reset = kf_q31_reset, .step = kf_q31_step},
+                                .end = no_end, .reset = kf_q31_reset, .step = kf_q31_step,
+                                .cov_ok = kf_q31_cov_ok},
     [PLUMB_ESTIMATOR_LSQ_Q31] = {.name = "lsq-q31", .fixed = 1, .begin = lsq_q31_begin,
                                  .end = lsq_q31_end, .reset = lsq_q31_reset,
                                  .step = lsq_q31_step, WINDOW_HOOKS(lsq_q31)},
@@ -408,16 +447,17 @@ static const plumb_estimator_desc estimators[PLUMB_ESTIMATOR_COUNT] = {
                                      .reset = adaline_q31_reset, .step = adaline_q31_step,
                                      WINDOW_HOOKS(adaline_q31), ADALINE_HOOKS(adaline_q31)},
     [PLUMB_ESTIMATOR_EKF] = {.name = "ekf", .begin = ekf_begin, .end = no_end,
-                             .reset = ekf_reset, .step = ekf_step, .health = ekf_health},
+                             .reset = ekf_reset, .step = ekf_step, .health = ekf_health,
+                             .cov_ok = ekf_cov_ok_of},
     [PLUMB_ESTIMATOR_EKF_Q31] = {.name = "ekf-q31", .fixed = 1, .begin = ekf_q31_begin,
                                  .end = no_end, .reset = ekf_q31_reset, .step = ekf_q31_step,
-                                 .health = ekf_q31_health},
+                                 .health = ekf_q31_health, .cov_ok = ekf_q31_cov_ok},
 };
 
 /* The entry of a known id, NULL otherwise. */
 static const plumb_estimator_desc *desc_of(plumb_estimator_id id)
 {
-    return (unsigned)id < PLUMB_ESTIMATOR_COUNT ? &estimators[id] : NULL;
+    return (unsigned)id < (unsigned)PLUMB_ESTIMATOR_COUNT ? &estimators[id] : NULL;
 }
 
 MAIN_LOOP const char *plumb_estimator_name(plumb_estimator_id id)
@@ -446,9 +486,10 @@ MAIN_LOOP int plumb_estimator_is_ekf(plumb_estimator_id id)
 
 MAIN_LOOP int plumb_estimator_from_name(const char *name)
 {
-    if (name == NULL) return -1;
-    for (int i = 0; i < PLUMB_ESTIMATOR_COUNT; i++)
-        if (strcmp(estimators[i].name, name) == 0) return i;
+    if (name == NULL) { return -1; }
+    for (int i = 0; i < PLUMB_ESTIMATOR_COUNT; i++) {
+        if (strcmp(estimators[i].name, name) == 0) { return i; }
+    }
     return -1;
 }
 
@@ -464,19 +505,21 @@ MAIN_LOOP int plumb_estimator_from_name(const char *name)
  * checks the float32 range of what its filter holds), whichever runs. */
 MAIN_LOOP plumb_status plumb_app_config_check(const plumb_app_config *cfg)
 {
-    if (cfg == NULL) return PLUMB_ERR_NULL;
-    if (plumb_estimator_name(cfg->estimator) == NULL) return PLUMB_ERR_ESTIMATOR;
-    if (!plumb_f32_finite(cfg->scale_mps2_per_rad) || !plumb_f32_finite(cfg->null_rad))
+    if (cfg == NULL) { return PLUMB_ERR_NULL; }
+    if (plumb_estimator_name(cfg->estimator) == NULL) { return PLUMB_ERR_ESTIMATOR; }
+    if (!plumb_f32_finite(cfg->scale_mps2_per_rad) || !plumb_f32_finite(cfg->null_rad)) {
         return PLUMB_ERR_SCALE;
+    }
     if (!plumb_f32_finite(cfg->lsb_rad) || !(cfg->lsb_rad > 0.0) ||
         !plumb_f32_finite(1.0 / cfg->lsb_rad) || !((float)(cfg->lsb_rad / 256.0) > 0.0f) ||
-        !plumb_f32_finite(cfg->lsb_rad * 8388608.0))
+        !plumb_f32_finite(cfg->lsb_rad * 8388608.0)) {
         return PLUMB_ERR_LSB;
-    if (cfg->retune > 1u || cfg->step_restart > 1u) return PLUMB_ERR_VALUE;
+    }
+    if (cfg->retune > 1u || cfg->step_restart > 1u) { return PLUMB_ERR_VALUE; }
     plumb_status st = plumb_kf_config_validate(&cfg->kf);
-    if (st == PLUMB_OK) st = plumb_adaline_config_validate(&cfg->adaline);
-    if (st == PLUMB_OK) st = plumb_lsq_config_validate(&cfg->lsq);
-    if (st == PLUMB_OK) st = plumb_ekf_config_validate(&cfg->ekf);
+    if (st == PLUMB_OK) { st = plumb_adaline_config_validate(&cfg->adaline); }
+    if (st == PLUMB_OK) { st = plumb_lsq_config_validate(&cfg->lsq); }
+    if (st == PLUMB_OK) { st = plumb_ekf_config_validate(&cfg->ekf); }
     return st;
 }
 
@@ -490,24 +533,24 @@ MAIN_LOOP static const plumb_model_config *design_model(const plumb_app_config *
 MAIN_LOOP static uint8_t comp_bits(const plumb_app_config *c, uint8_t retune, uint8_t steps)
 {
     const plumb_estimator_desc *d = desc_of(c->estimator);
-    if (d == NULL || !d->window) return 0;
+    if (d == NULL || d->window == 0u) { return 0; }
     uint8_t b = 0;
-    if (retune && design_model(c)->equilibrium == PLUMB_EQ_STABLE) b |= PLUMB_APP_COMP_RETUNE;
-    if (steps) b |= PLUMB_APP_COMP_STEPS;
+    if (retune != 0u && design_model(c)->equilibrium == PLUMB_EQ_STABLE) { b |= PLUMB_APP_COMP_RETUNE; }
+    if (steps != 0u) { b |= PLUMB_APP_COMP_STEPS; }
     return b;
 }
 
 MAIN_LOOP int plumb_app_config_companion(const plumb_app_config *cfg)
 {
     const plumb_estimator_desc *d = cfg != NULL ? desc_of(cfg->estimator) : NULL;
-    if (d == NULL || !d->window) return 0;
+    if (d == NULL || !d->window) { return 0; }
     return cfg->retune || cfg->step_restart || d->train != NULL;
 }
 
 MAIN_LOOP int plumb_app_config_fits(const plumb_app_config *cfg, uint32_t sysclk_hz,
                                     uint32_t rate_hz)
 {
-    if (cfg == NULL || desc_of(cfg->estimator) == NULL) return 0;
+    if (cfg == NULL || desc_of(cfg->estimator) == NULL) { return 0; }
     const int adaline = plumb_estimator_is_adaline(cfg->estimator);
     const uint32_t k = adaline ? cfg->adaline.window : cfg->lsq.window;
     return plumb_cost_fits_with((plumb_cost_est)cfg->estimator, k, adaline,
@@ -534,19 +577,46 @@ MAIN_LOOP static plumb_app_slot *shadow_slot(plumb_app *app)
     return active_slot(app) == &app->slot[0] ? &app->slot[1] : &app->slot[0];
 }
 
-MAIN_LOOP int plumb_app_busy(const plumb_app *app) { return app->job != 0 && !app->job_retune; }
+/* The job under way is the app's own (a retune or a lost slot's rebuild,
+ * plumb_app_poll): a command's configure_begin cancels it. */
+MAIN_LOOP static int own_job(const plumb_app *app)
+{
+    return app->job_retune != 0u || app->job_recover != 0u;
+}
+
+MAIN_LOOP int plumb_app_busy(const plumb_app *app) { return app->job != 0u && !own_job(app); }
 
 MAIN_LOOP plumb_status plumb_app_configure_begin(plumb_app *app, const plumb_app_config *cfg)
 {
-    if (app == NULL) return PLUMB_ERR_NULL;
-    if (app->job != 0 && !app->job_retune) return PLUMB_ERR_BUSY;
+    if (app == NULL) { return PLUMB_ERR_NULL; }
+    if (app->job != 0u && !own_job(app)) { return PLUMB_ERR_BUSY; }
     const plumb_status st = plumb_app_config_check(cfg); /* first: a refusal changes nothing */
-    if (st != PLUMB_OK) return st;
-    /* a retune job in progress is dropped: only the shadow has changed */
+    if (st != PLUMB_OK) { return st; }
+    /* a retune or rebuild in progress is dropped: only the shadow has
+     * changed (the new configuration replaces a lost slot as well) */
     app->job_cfg = *cfg;
     app->job = 1;
     app->job_retune = 0;
+    app->job_recover = 0;
     return PLUMB_OK;
+}
+
+/* The same IEEE bits: a design is the same only bit for bit (-0 != +0). */
+MAIN_LOOP static int same_bits(double a, double b)
+{
+    uint64_t x, y;
+    (void)memcpy(&x, &a, sizeof x);
+    (void)memcpy(&y, &b, sizeof y);
+    return x == y;
+}
+
+/* The same model, member by member (a memcmp of the structures would
+ * compare their padding too, which an assignment need not copy). */
+MAIN_LOOP static int same_model(const plumb_model_config *a, const plumb_model_config *b)
+{
+    return same_bits(a->dt_s, b->dt_s) && same_bits(a->omega_rad_s, b->omega_rad_s) &&
+           same_bits(a->xi_per_s, b->xi_per_s) && a->equilibrium == b->equilibrium &&
+           same_bits(a->t0_s, b->t0_s);
 }
 
 /* Trained ADALINE weights: kept when the active ADALINE leaves, given back
@@ -554,7 +624,7 @@ MAIN_LOOP plumb_status plumb_app_configure_begin(plumb_app *app, const plumb_app
 MAIN_LOOP static int same_design(const plumb_app_weights *w, const plumb_app_config *c)
 {
     return w->valid && w->id == c->estimator && w->cfg.window == c->adaline.window &&
-           memcmp(&w->cfg.model, &c->adaline.model, sizeof w->cfg.model) == 0 &&
+           same_model(&w->cfg.model, &c->adaline.model) &&
            (!plumb_estimator_is_fixed(w->id) || w->lsb_rad == c->lsb_rad);
 }
 
@@ -569,30 +639,44 @@ MAIN_LOOP static void copy_weights(plumb_app_weights *w, plumb_app_slot *s,
     w->id = s->id;
     w->cfg = cfg->adaline;
     w->lsb_rad = cfg->lsb_rad;
-    if (v.shift != NULL) memcpy(w->shift, v.shift, sizeof w->shift);
-    else memset(w->shift, 0, sizeof w->shift);
-    memcpy(&w->w, v.w, (size_t)3u * v.k * v.wsize);
+    if (v.shift != NULL) { (void)memcpy(w->shift, v.shift, sizeof w->shift); }
+    else { (void)memset(w->shift, 0, sizeof w->shift); }
+    (void)memcpy(&w->w, v.w, (size_t)3u * v.k * v.wsize);
 }
 
 MAIN_LOOP static void keep_weights(plumb_app *app, plumb_app_slot *old, const plumb_app_config *cfg)
 {
     const plumb_estimator_desc *d = &estimators[old->id];
-    if (d->view == NULL) return;
+    if (d->view == NULL) { return; }
+    if (atomic_load_explicit(&old->lost, memory_order_relaxed) != 0u) { return; } /* never kept */
     adaline_view v;
     d->view(&old->est, &v);
-    if (*v.updates == 0u) return; /* never trained: nothing of its own */
+    if (*v.updates == 0u) { return; } /* never trained: nothing of its own */
     copy_weights(&app->weights, old, cfg);
+}
+
+/* Kept-apart weights that fail their variant's check (a float weight not
+ * finite) are dropped: never given back, never a backup (main loop, on the
+ * copy: the sample level need not be masked). */
+MAIN_LOOP static void drop_bad_weights(plumb_app *app)
+{
+    plumb_app_weights *w = &app->weights;
+    const plumb_estimator_desc *d = desc_of(w->id);
+    if (w->valid != 0u && (d == NULL || d->wcheck == NULL || w->cfg.window > PLUMB_MAX_WINDOW ||
+                           d->wcheck(w, w->cfg.window) != PLUMB_OK)) {
+        w->valid = 0;
+    }
 }
 
 MAIN_LOOP static void give_weights(plumb_app *app, plumb_app_slot *s, const plumb_app_config *cfg)
 {
     const plumb_app_weights *w = &app->weights;
     const plumb_estimator_desc *d = &estimators[s->id];
-    if (d->view == NULL || !same_design(w, cfg)) return;
+    if (d->view == NULL || !same_design(w, cfg)) { return; }
     adaline_view v;
     d->view(&s->est, &v);
-    if (v.shift != NULL && memcmp(w->shift, v.shift, sizeof w->shift) != 0) return;
-    memcpy(v.w, &w->w, (size_t)3u * v.k * v.wsize);
+    if (v.shift != NULL && memcmp(w->shift, v.shift, sizeof w->shift) != 0) { return; }
+    (void)memcpy(v.w, &w->w, (size_t)3u * v.k * v.wsize);
 }
 
 /* A new active slot: its training starts from nothing. */
@@ -602,28 +686,30 @@ MAIN_LOOP static void train_clear(plumb_app *app)
     app->train_backup = 0;
     app->train_updates0 = 0;
     app->train_teacher0 = app->cnt.teacher_missing;
-    app->train_err[0] = app->train_err[1] = app->train_err[2] = 0.0f;
+    app->train_err[0] = 0.0f;
+    app->train_err[1] = 0.0f;
+    app->train_err[2] = 0.0f;
 }
 
 MAIN_LOOP int plumb_app_configure_step(plumb_app *app, uint32_t budget)
 {
-    if (app->job == 0) return (int)PLUMB_OK;
+    if (app->job == 0u) { return (int)PLUMB_OK; }
     plumb_app_slot *sh = shadow_slot(app);
     const plumb_app_config *cfg = &app->job_cfg;
     const plumb_estimator_desc *e = &estimators[cfg->estimator];
-    if (app->job == 1) {
+    if (app->job == 1u) {
         int design = 0;
         plumb_status st = e->begin(sh, cfg, &app->designer, app->work.scratch, &design);
         if (st != PLUMB_OK) {
             app->job = 0;
             return (int)st;
         }
-        app->job = design ? 2 : 3;
-        if (design) return PLUMB_PENDING; /* begin may have cost a little: step next time */
+        app->job = design != 0 ? 2 : 3;
+        if (design != 0) { return PLUMB_PENDING; } /* begin may have cost a little: step next time */
     }
-    if (app->job == 2) {
+    if (app->job == 2u) {
         const int rc = plumb_lsq_designer_step(&app->designer, budget);
-        if (rc == PLUMB_PENDING) return rc;
+        if (rc == PLUMB_PENDING) { return rc; }
         if (rc != (int)PLUMB_OK) {
             app->job = 0;
             return rc;
@@ -637,20 +723,23 @@ MAIN_LOOP int plumb_app_configure_step(plumb_app *app, uint32_t budget)
      * A window estimator gets a new companion, built here (the designer's
      * scratch is free now) and copied in at the swap; a retune instead
      * continues the old slot's window and phase, and the companion runs on. */
-    const int retune = app->job_retune;
+    const bool retune = app->job_retune != 0u, recover = app->job_recover != 0u;
     e->end(sh, cfg);
     slot_conversions(sh, cfg);
     sh->comp = comp_bits(cfg, cfg->retune, cfg->step_restart);
-    const int fresh = !retune && e->window;
-    if (fresh) (void)plumb_ekf_f32_init(&app->work.comp_next, &cfg->ekf); /* cfg checked */
+    atomic_store_explicit(&sh->lost, 0u, memory_order_relaxed);
+    const bool fresh = !retune && e->window != 0u;
+    if (fresh) { (void)plumb_ekf_f32_init(&app->work.comp_next, &cfg->ekf); } /* cfg checked */
     plumb_app_slot *old = active_slot(app);
     hal_isr_lock();
     keep_weights(app, old, &app->cfg);
     hal_isr_unlock();
-    give_weights(app, sh, cfg);
+    drop_bad_weights(app);
+    if (!recover) { give_weights(app, sh, cfg); } /* a rebuild: the design's weights, untrained */
     hal_isr_lock();
-    if (retune) e->carry(&sh->est, &old->est);
-    else if (fresh) app->comp = app->work.comp_next;
+    if (retune) { e->carry(&sh->est, &old->est); }
+    else if (fresh) { app->comp = app->work.comp_next; }
+    else { /* a kf or an ekf: no companion */ }
     atomic_store_explicit(&app->active, sh, memory_order_release);
     hal_isr_unlock();
     app->cfg = *cfg;
@@ -665,46 +754,54 @@ MAIN_LOOP int plumb_app_configure_step(plumb_app *app, uint32_t budget)
     }
     app->job = 0;
     app->job_retune = 0;
+    app->job_recover = 0;
     return (int)PLUMB_OK;
 }
 
 MAIN_LOOP plumb_status plumb_app_configure(plumb_app *app, const plumb_app_config *cfg)
 {
     plumb_status st = plumb_app_configure_begin(app, cfg);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK) { return st; }
     int rc;
-    while ((rc = plumb_app_configure_step(app, UINT32_MAX)) == PLUMB_PENDING) {}
+    do {
+        rc = plumb_app_configure_step(app, UINT32_MAX);
+    } while (rc == PLUMB_PENDING);
     return (plumb_status)rc;
 }
 
 MAIN_LOOP plumb_status plumb_app_init(plumb_app *app, const plumb_app_config *cfg)
 {
-    if (app == NULL) return PLUMB_ERR_NULL;
+    if (app == NULL) { return PLUMB_ERR_NULL; }
     app->job = 0;
     app->job_retune = 0;
+    app->job_recover = 0;
     app->weights.valid = 0;
-    memset(&app->comp, 0, sizeof app->comp);
-    app->rt_armed = app->rt_held = 0;
-    app->rt_armed_at = app->rt_last = 0;
+    (void)memset(&app->comp, 0, sizeof app->comp);
+    app->rt_armed = 0;
+    app->rt_held = 0;
+    app->rt_armed_at = 0;
+    app->rt_last = 0;
     /* slot 1 stands as the (empty) active slot until the first swap, so
      * slot 0 is built first; it is no ADALINE, so nothing is kept from it */
     app->slot[1].id = PLUMB_ESTIMATOR_KF;
     app->slot[1].comp = 0;
+    atomic_store(&app->slot[1].lost, 0u);
     atomic_store(&app->active, &app->slot[1]);
     atomic_store(&app->target_head, 0u);
     atomic_store(&app->target_tail, 0u);
     plumb_spsc_init(&app->queue);
     app->cnt = (plumb_app_counters){0};
+    app->sensor = (plumb_app_sensor){0};
     train_clear(app);
     const plumb_status st = plumb_app_configure(app, cfg);
-    if (st != PLUMB_OK) atomic_store(&app->active, (plumb_app_slot *)NULL);
+    if (st != PLUMB_OK) { atomic_store(&app->active, (plumb_app_slot *)NULL); }
     return st;
 }
 
 MAIN_LOOP void plumb_app_set_scale(plumb_app *app, double scale_mps2_per_rad, double null_rad)
 {
     plumb_app_slot *s = active_slot(app);
-    if (s == NULL) return;
+    if (s == NULL) { return; }
     hal_isr_lock();
     s->scale = (float)scale_mps2_per_rad;
     s->null_rad = (float)null_rad;
@@ -726,43 +823,44 @@ MAIN_LOOP static void live_fields(plumb_app_config *d, const plumb_app_config *c
 
 MAIN_LOOP plumb_status plumb_app_set_live(plumb_app *app, const plumb_app_config *cfg)
 {
-    if (app == NULL || cfg == NULL) return PLUMB_ERR_NULL;
+    if (app == NULL || cfg == NULL) { return PLUMB_ERR_NULL; }
     plumb_status st = plumb_app_config_check(cfg);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK) { return st; }
     plumb_app_slot *s = active_slot(app);
-    if (s == NULL || cfg->estimator != app->cfg.estimator) return PLUMB_ERR_ESTIMATOR;
+    if (s == NULL || cfg->estimator != app->cfg.estimator) { return PLUMB_ERR_ESTIMATOR; }
     const plumb_estimator_desc *e = &estimators[s->id];
-    if (e->rule != NULL && (st = e->rule(&s->est, &cfg->adaline, app->cfg.lsb_rad, 0)) != PLUMB_OK)
+    if (e->rule != NULL && (st = e->rule(&s->est, &cfg->adaline, app->cfg.lsb_rad, 0)) != PLUMB_OK) {
         return st;
+    }
     const uint8_t bits = comp_bits(&app->cfg, cfg->retune, cfg->step_restart);
     hal_isr_lock();
     s->scale = (float)cfg->scale_mps2_per_rad;
     s->null_rad = (float)cfg->null_rad;
-    if (e->rule != NULL) (void)e->rule(&s->est, &cfg->adaline, app->cfg.lsb_rad, 1);
+    if (e->rule != NULL) { (void)e->rule(&s->est, &cfg->adaline, app->cfg.lsb_rad, 1); }
     const uint8_t was = s->comp;
     s->comp = (uint8_t)((was & PLUMB_APP_COMP_TEACHER) | bits);
-    if (was == 0u && s->comp != 0u) plumb_ekf_f32_reset(&app->comp); /* starts now */
+    if (was == 0u && s->comp != 0u) { plumb_ekf_f32_reset(&app->comp); } /* starts now */
     hal_isr_unlock();
     live_fields(&app->cfg, cfg);
-    if (app->job != 0 && app->job_retune) live_fields(&app->job_cfg, cfg);
-    if (!(bits & PLUMB_APP_COMP_RETUNE)) app->rt_armed = 0;
+    if (app->job != 0u && own_job(app)) { live_fields(&app->job_cfg, cfg); }
+    if (!(bits & PLUMB_APP_COMP_RETUNE)) { app->rt_armed = 0; }
     return PLUMB_OK;
 }
 
 MAIN_LOOP void plumb_app_reset(plumb_app *app)
 {
     plumb_app_slot *s = active_slot(app);
-    if (s == NULL) return;
+    if (s == NULL) { return; }
     hal_isr_lock();
     estimators[s->id].reset(&s->est);
-    if (estimators[s->id].window) plumb_ekf_f32_reset(&app->comp); /* the same sample 0 */
+    if (estimators[s->id].window != 0u) { plumb_ekf_f32_reset(&app->comp); } /* the same sample 0 */
     hal_isr_unlock();
 }
 
 MAIN_LOOP int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
 {
     const plumb_app_slot *s = active_slot(app);
-    if (s == NULL || estimators[s->id].health == NULL) return -1;
+    if (s == NULL || estimators[s->id].health == NULL) { return -1; }
     hal_isr_lock(); /* a consistent copy: the sample path writes these every sample */
     estimators[s->id].health(&s->est, h);
     hal_isr_unlock();
@@ -772,10 +870,10 @@ MAIN_LOOP int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
 MAIN_LOOP int plumb_app_companion_health(const plumb_app *app, plumb_ekf_health *h)
 {
     const plumb_app_slot *s = active_slot(app);
-    if (s == NULL) return -1;
+    if (s == NULL) { return -1; }
     hal_isr_lock(); /* comp too: the sample path clears its teacher bit */
-    const int running = s->comp != 0u;
-    if (running) plumb_ekf_f32_health(&app->comp, h);
+    const bool running = s->comp != 0u;
+    if (running) { plumb_ekf_f32_health(&app->comp, h); }
     hal_isr_unlock();
     return running ? 0 : -1;
 }
@@ -786,8 +884,8 @@ MAIN_LOOP int plumb_app_companion_health(const plumb_app *app, plumb_ekf_health 
 MAIN_LOOP static uint32_t period_samples(const plumb_model_config *m)
 {
     const double p = floor(TWO_PI / (m->omega_rad_s * m->dt_s) + 0.5);
-    return p >= 1.0 && p <= (double)(UINT32_MAX / (2u * PLUMB_APP_RETUNE_PERIODS)) ? (uint32_t)p
-                                                                                   : 1u;
+    const uint32_t pmax = UINT32_MAX / (2u * PLUMB_APP_RETUNE_PERIODS);
+    return p >= 1.0 && p <= (double)pmax ? (uint32_t)p : 1u;
 }
 
 /* Start a retune job when the rule says so: 1 when started. */
@@ -800,8 +898,8 @@ MAIN_LOOP static int retune_check(plumb_app *app)
     }
     plumb_ekf_health h;
     hal_isr_lock(); /* comp too: the sample path clears its teacher bit */
-    const int retune = (s->comp & PLUMB_APP_COMP_RETUNE) != 0u;
-    if (retune) plumb_ekf_f32_health(&app->comp, &h);
+    const bool retune = (s->comp & PLUMB_APP_COMP_RETUNE) != 0u;
+    if (retune) { plumb_ekf_f32_health(&app->comp, &h); }
     hal_isr_unlock();
     if (!retune) {
         app->rt_armed = 0;
@@ -826,8 +924,8 @@ MAIN_LOOP static int retune_check(plumb_app *app)
         app->rt_armed = 0;
         return 0;
     }
-    if (now - app->rt_armed_at < period) return 0;
-    if (app->rt_held && now - app->rt_last < PLUMB_APP_RETUNE_PERIODS * period) return 0;
+    if (now - app->rt_armed_at < period) { return 0; }
+    if (app->rt_held && now - app->rt_last < PLUMB_APP_RETUNE_PERIODS * period) { return 0; }
     app->job_cfg = app->cfg;
     app->job_cfg.lsq.model.omega_rad_s = (double)h.w;
     app->job_cfg.adaline.model.omega_rad_s = (double)h.w;
@@ -842,19 +940,40 @@ MAIN_LOOP static int retune_check(plumb_app *app)
     return 1;
 }
 
+/* 1 while the active slot is lost (its ADALINE weights not finite) or
+ * its rebuild runs. */
+MAIN_LOOP static int recovering(const plumb_app *app)
+{
+    const plumb_app_slot *s = active_slot(app);
+    return app->job_recover != 0u ||
+           (s != NULL && atomic_load_explicit(&s->lost, memory_order_relaxed) != 0u);
+}
+
 MAIN_LOOP int plumb_app_poll(plumb_app *app, uint32_t budget)
 {
-    if (app == NULL) return (int)PLUMB_ERR_NULL;
-    if (app->job != 0) {
-        if (!app->job_retune) return (int)PLUMB_OK; /* the caller's job */
+    if (app == NULL) { return (int)PLUMB_ERR_NULL; }
+    if (app->job != 0u) {
+        if (!own_job(app)) { return (int)PLUMB_OK; } /* the caller's job */
         const int rc = plumb_app_configure_step(app, budget);
-        if (rc != PLUMB_PENDING && rc != (int)PLUMB_OK) { /* nothing changed: hold off */
+        if (rc != PLUMB_PENDING && rc != (int)PLUMB_OK) { /* nothing changed */
+            if (app->job_retune != 0u) { /* hold off */
+                app->rt_last = app->cnt.processed;
+                app->rt_held = 1;
+                app->rt_armed = 0;
+            }
             app->job_retune = 0;
-            app->rt_last = app->cnt.processed;
-            app->rt_held = 1;
-            app->rt_armed = 0;
+            app->job_recover = 0; /* a rebuild is begun again by the next call */
         }
         return rc;
+    }
+    if (recovering(app) != 0) {
+        /* a lost slot: the same configuration built again (the design's
+         * weights, untrained) and swapped in, as a command's job */
+        app->job_cfg = app->cfg;
+        app->job = 1;
+        app->job_retune = 0;
+        app->job_recover = 1;
+        return PLUMB_PENDING;
     }
     return retune_check(app) ? PLUMB_PENDING : (int)PLUMB_OK;
 }
@@ -871,11 +990,12 @@ MAIN_LOOP static plumb_app_slot *adaline_slot(const plumb_app *app)
 MAIN_LOOP plumb_status plumb_app_train_start(plumb_app *app, int mode)
 {
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
-    if (mode != 0 && mode != 1) return PLUMB_ERR_VALUE;
-    /* a reconfiguration under way would end the training at its swap */
-    if (app->job != 0 && !app->job_retune) return PLUMB_ERR_BUSY;
-    if (app->job != 0) { /* a retune: dropped (none starts while training) */
+    if (s == NULL) { return PLUMB_ERR_ESTIMATOR; }
+    if (mode != 0 && mode != 1) { return PLUMB_ERR_VALUE; }
+    /* a reconfiguration under way (or a lost slot's rebuild) would end the
+     * training at its swap */
+    if ((app->job != 0u && app->job_retune == 0u) || recovering(app) != 0) { return PLUMB_ERR_BUSY; }
+    if (app->job != 0u) { /* a retune: dropped (none starts while training) */
         app->job = 0;
         app->job_retune = 0;
     }
@@ -886,9 +1006,10 @@ MAIN_LOOP plumb_status plumb_app_train_start(plumb_app *app, int mode)
     e->train(&s->est, 0); /* frozen: the weights stand still for the backup */
     hal_isr_unlock();
     copy_weights(&app->weights, s, &app->cfg);
+    drop_bad_weights(app);
     hal_isr_lock();
     if (mode == 1) {
-        if (s->comp == 0u) plumb_ekf_f32_reset(&app->comp); /* the companion starts now */
+        if (s->comp == 0u) { plumb_ekf_f32_reset(&app->comp); } /* the companion starts now */
         s->comp |= PLUMB_APP_COMP_TEACHER;
     } else {
         s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
@@ -896,7 +1017,9 @@ MAIN_LOOP plumb_status plumb_app_train_start(plumb_app *app, int mode)
     e->train(&s->est, 1);
     app->train_updates0 = *v.updates;
     app->train_teacher0 = app->cnt.teacher_missing;
-    app->train_err[0] = app->train_err[1] = app->train_err[2] = 0.0f;
+    app->train_err[0] = 0.0f;
+    app->train_err[1] = 0.0f;
+    app->train_err[2] = 0.0f;
     hal_isr_unlock();
     app->train_state = PLUMB_APP_TRAIN_RUNNING;
     app->train_backup = 1;
@@ -906,33 +1029,35 @@ MAIN_LOOP plumb_status plumb_app_train_start(plumb_app *app, int mode)
 MAIN_LOOP plumb_status plumb_app_train_stop(plumb_app *app)
 {
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
+    if (s == NULL) { return PLUMB_ERR_ESTIMATOR; }
     const plumb_estimator_desc *e = &estimators[s->id];
     adaline_view v;
     e->view(&s->est, &v);
     hal_isr_lock();
     e->train(&s->est, 0);
     s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
-    const int trained = *v.trained != 0u;
+    const bool trained = *v.trained != 0u;
     hal_isr_unlock();
-    if (app->train_state == PLUMB_APP_TRAIN_RUNNING)
+    if (app->train_state == PLUMB_APP_TRAIN_RUNNING) {
         app->train_state = trained ? PLUMB_APP_TRAIN_RULE : PLUMB_APP_TRAIN_STOPPED;
+    }
     return PLUMB_OK;
 }
 
 MAIN_LOOP plumb_status plumb_app_train_abort(plumb_app *app)
 {
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
+    if (s == NULL) { return PLUMB_ERR_ESTIMATOR; }
     const plumb_app_weights *w = &app->weights;
-    if (!app->train_backup || !same_design(w, &app->cfg)) return PLUMB_ERR_VALUE;
+    if (recovering(app) != 0) { return PLUMB_ERR_BUSY; }
+    if (!app->train_backup || !same_design(w, &app->cfg)) { return PLUMB_ERR_VALUE; }
     const plumb_estimator_desc *e = &estimators[s->id];
     adaline_view v;
     e->view(&s->est, &v);
     hal_isr_lock(); /* the sample path reads the weights every sample */
     e->train(&s->est, 0);
     s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
-    memcpy(v.w, &w->w, (size_t)3u * v.k * v.wsize);
+    (void)memcpy(v.w, &w->w, (size_t)3u * v.k * v.wsize);
     *v.trained = 0;
     *v.within = 0;
     hal_isr_unlock();
@@ -948,19 +1073,19 @@ MAIN_LOOP plumb_status plumb_app_train(plumb_app *app, int start)
 MAIN_LOOP int plumb_app_training(const plumb_app *app)
 {
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL) return 0;
+    if (s == NULL) { return 0; }
     adaline_view v;
     estimators[s->id].view(&s->est, &v);
     hal_isr_lock(); /* the stopping rule freezes it in the sample path */
-    const int training = *v.mode == PLUMB_ADALINE_TRAINING;
+    const bool training = *v.mode == PLUMB_ADALINE_TRAINING;
     hal_isr_unlock();
-    return training;
+    return training ? 1 : 0;
 }
 
 MAIN_LOOP int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained)
 {
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL) return -1;
+    if (s == NULL) { return -1; }
     adaline_view v;
     estimators[s->id].view(&s->est, &v);
     hal_isr_lock(); /* the two fields from one sample */
@@ -973,21 +1098,22 @@ MAIN_LOOP int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, in
 MAIN_LOOP int plumb_app_train_progress_get(const plumb_app *app, plumb_app_train_progress *p)
 {
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL || p == NULL) return -1;
+    if (s == NULL || p == NULL) { return -1; }
     adaline_view v;
     estimators[s->id].view(&s->est, &v);
     hal_isr_lock(); /* one sample's figures */
     p->updates = *v.updates - app->train_updates0;
     p->within = *v.within;
     p->teacher_missing = app->cnt.teacher_missing - app->train_teacher0;
-    memcpy(p->err, app->train_err, sizeof p->err);
-    const int trained = *v.trained != 0u, training = *v.mode == PLUMB_ADALINE_TRAINING;
+    (void)memcpy(p->err, app->train_err, sizeof p->err);
+    const bool trained = *v.trained != 0u, training = *v.mode == PLUMB_ADALINE_TRAINING;
     hal_isr_unlock();
     p->tol = (float)app->cfg.adaline.tol;
     p->hold = app->cfg.adaline.hold;
     uint8_t st = app->train_state;
-    if (st == PLUMB_APP_TRAIN_RUNNING && !training)
+    if (st == PLUMB_APP_TRAIN_RUNNING && !training) {
         st = trained ? PLUMB_APP_TRAIN_RULE : PLUMB_APP_TRAIN_STOPPED;
+    }
     p->state = st;
     return 0;
 }
@@ -995,46 +1121,49 @@ MAIN_LOOP int plumb_app_train_progress_get(const plumb_app *app, plumb_app_train
 MAIN_LOOP int plumb_app_weights_get(const plumb_app *app, plumb_app_weights *w)
 {
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL || w == NULL) return -1;
+    if (s == NULL || w == NULL || recovering(app) != 0) { return -1; } /* lost: never saved */
     /* only the main loop starts training: frozen now means frozen throughout */
     const int training = plumb_app_training(app);
-    if (training) hal_isr_lock();
+    if (training != 0) { hal_isr_lock(); }
     copy_weights(w, s, &app->cfg);
-    if (training) hal_isr_unlock();
+    if (training != 0) { hal_isr_unlock(); }
     return 0;
 }
 
 MAIN_LOOP plumb_status plumb_app_weights_set(plumb_app *app, const plumb_app_weights *w)
 {
-    if (app == NULL || w == NULL) return PLUMB_ERR_NULL;
+    if (app == NULL || w == NULL) { return PLUMB_ERR_NULL; }
     plumb_app_slot *s = adaline_slot(app);
-    if (s == NULL) return PLUMB_ERR_ESTIMATOR;
+    if (s == NULL) { return PLUMB_ERR_ESTIMATOR; }
+    if (recovering(app) != 0) { return PLUMB_ERR_BUSY; } /* the rebuild would replace them */
     const plumb_app_config *c = &app->cfg;
     const plumb_model_config *a = &w->cfg.model, *b = &c->adaline.model;
-    if (w->id != s->id) return PLUMB_ERR_VALUE;
-    if (w->cfg.window != c->adaline.window) return PLUMB_ERR_SIZE;
+    if (w->id != s->id) { return PLUMB_ERR_VALUE; }
+    if (w->cfg.window != c->adaline.window) { return PLUMB_ERR_SIZE; }
     if (a->dt_s != b->dt_s || a->omega_rad_s != b->omega_rad_s || a->xi_per_s != b->xi_per_s ||
-        a->equilibrium != b->equilibrium)
+        a->equilibrium != b->equilibrium) {
         return PLUMB_ERR_VALUE;
+    }
     const plumb_estimator_desc *e = &estimators[s->id];
     adaline_view v;
     e->view(&s->est, &v);
     if (v.shift != NULL &&
-        (w->lsb_rad != c->lsb_rad || memcmp(w->shift, v.shift, sizeof w->shift) != 0))
+        (w->lsb_rad != c->lsb_rad || memcmp(w->shift, v.shift, sizeof w->shift) != 0)) {
         return PLUMB_ERR_VALUE;
+    }
     const plumb_status st = e->wcheck(w, v.k);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK) { return st; }
     const size_t n = (size_t)3u * v.k * v.wsize;
     hal_isr_lock(); /* the sample path reads (and may train) the weights */
-    memcpy(v.w, &w->w, n);
+    (void)memcpy(v.w, &w->w, n);
     hal_isr_unlock();
     plumb_app_weights *k = &app->weights;
     if (k != w) {
         k->id = s->id;
         k->cfg = c->adaline;
         k->lsb_rad = c->lsb_rad;
-        memcpy(k->shift, w->shift, sizeof k->shift);
-        memcpy(&k->w, &w->w, n);
+        (void)memcpy(k->shift, w->shift, sizeof k->shift);
+        (void)memcpy(&k->w, &w->w, n);
     }
     k->valid = 1;
     return PLUMB_OK;
@@ -1057,7 +1186,7 @@ MAIN_LOOP int plumb_app_set_target(plumb_app *app, const float target[3], uint32
 {
     const uint32_t h = atomic_load_explicit(&app->target_head, memory_order_relaxed);
     const uint32_t t = atomic_load_explicit(&app->target_tail, memory_order_acquire);
-    if (h - t >= PLUMB_TARGET_RING) return -1;
+    if (h - t >= PLUMB_TARGET_RING) { return -1; }
     plumb_app_target *slot = &app->target[h % PLUMB_TARGET_RING];
     slot->seq = seq;
     slot->t[0] = target[0];
@@ -1073,11 +1202,13 @@ static int take_target(plumb_app *app, uint32_t seq, float out[3])
 {
     uint32_t t = atomic_load_explicit(&app->target_tail, memory_order_relaxed);
     const uint32_t h = atomic_load_explicit(&app->target_head, memory_order_acquire);
+    const uint32_t ring2 = 2u * PLUMB_TARGET_RING;
+    const int16_t ahead = (int16_t)ring2; /* nearer: for a later sample */
     int found = 0;
     while (t != h) {
         const plumb_app_target *x = &app->target[t % PLUMB_TARGET_RING];
         const int16_t d = (int16_t)(uint16_t)((uint16_t)x->seq - (uint16_t)seq);
-        if (d > 0 && d <= (int16_t)(2u * PLUMB_TARGET_RING)) break; /* for a later sample: leave it */
+        if (d > 0 && d <= ahead) { break; } /* for a later sample: leave it */
         if (d > 0) { /* far ahead (the sender's numbering restarted): it would block the ring */
             cnt_inc(&app->cnt.targets_dropped);
             t++;
@@ -1093,7 +1224,7 @@ static int take_target(plumb_app *app, uint32_t seq, float out[3])
             cnt_inc(&app->cnt.targets_dropped);
         }
         t++;
-        if (found) break;
+        if (found != 0) { break; }
     }
     atomic_store_explicit(&app->target_tail, t, memory_order_release);
     return found;
@@ -1109,13 +1240,20 @@ static int est_finite(const plumb_estimate *e)
 
 /* The companion ekf's sample, before the active estimator's: its step
  * alarm restarts the window, its local u, v become the teacher's targets
- * (referenced by the ADALINE's own phase). Returns the target to train on. */
+ * (referenced by the ADALINE's own phase). A broken covariance resets it
+ * (cov_resets): neither an alarm nor a teacher from that sample. Returns
+ * the target to train on. */
 static const float *companion_step(plumb_app *app, plumb_app_slot *s,
                                    const plumb_estimator_desc *e, float angle, const float *tp,
                                    float tgt[3])
 {
     plumb_estimate c;
     plumb_ekf_f32_step(&app->comp, angle, &c);
+    if (ekf_cov_ok(&app->comp.c) == 0) {
+        plumb_ekf_f32_reset(&app->comp);
+        cnt_inc(&app->cnt.cov_resets);
+        c.flags = 0u;
+    }
     if ((s->comp & PLUMB_APP_COMP_STEPS) && (c.flags & PLUMB_EST_STEP)) {
         e->restart(&s->est);
         cnt_inc(&app->cnt.step_restarts);
@@ -1132,38 +1270,178 @@ static const float *companion_step(plumb_app *app, plumb_app_slot *s,
     return tp;
 }
 
+/* ---- faults (app.h, docs/faults.md) -------------------------------------- */
+
+MAIN_LOOP int plumb_app_sensor_fault(const plumb_app *app)
+{
+    return atomic_load_explicit(&app->sensor.fault, memory_order_relaxed) != 0u ? 1 : 0;
+}
+
+/* The sensor checks of one sample: NULL when it is good, else the counter
+ * of the reason it is rejected. An ADC code at the rails (the converter
+ * clipped: the 24-bit limits the fixed-point estimators saturate to, and
+ * beyond), the PLUMB_SENSOR_STUCK_N-th sample of a run of one code and
+ * every further one, an angle in rad that is not finite (a code within the
+ * rails always scales to a finite angle: plumb_app_config_check bounds
+ * 2^23 lsb_rad). A sample in rad has no code: it ends a run. The common
+ * case, a code unlike the last one within the rails, is a compare, two
+ * stores and a range test. */
+static _Atomic uint32_t *sensor_check(plumb_app *app, const hal_sample *in, float angle)
+{
+    plumb_app_sensor *z = &app->sensor;
+    if (in->is_code == 0u) {
+        z->same = 0u;
+        return isfinite(angle) ? NULL : &app->cnt.rejected_nonfinite;
+    }
+    const int32_t c = in->code;
+    uint32_t stuck = 0u;
+    if (c != z->last || z->same == 0u) {
+        z->last = c;
+        z->same = 1u;
+    } else if (z->same < PLUMB_SENSOR_STUCK_N) {
+        z->same++;
+        if (z->same >= PLUMB_SENSOR_STUCK_N) { stuck = 1u; }
+    } else {
+        stuck = 1u;
+    }
+    /* c <= PLUMB_CODE_MIN or c >= PLUMB_CODE_MAX, as one unsigned range
+     * test: u = c + 2^23 is 0 .. 2^24 - 1 for a 24-bit code */
+    const uint32_t u = (uint32_t)c - (uint32_t)PLUMB_CODE_MIN;
+    if (u - 1u >= (uint32_t)PLUMB_CODE_MAX - (uint32_t)PLUMB_CODE_MIN - 1u) {
+        return &app->cnt.rejected_rails;
+    }
+    return stuck != 0u ? &app->cnt.rejected_stuck : NULL;
+}
+
+/* sensor_state's result besides the record's flags: this sample gets no
+ * estimate (rejected, or the slot is lost); never in a record. */
+#define NO_ESTIMATE 0x80000000u
+
+/* The rare part of the sample path, while `slow` is set: a rejected sample
+ * (counted, the fault raised at PLUMB_SENSOR_FAULT_N in a row), the first
+ * good sample after rejected ones (the estimator and the companion
+ * restart: their fixed-dt models lost samples), the fault cleared after
+ * PLUMB_SENSOR_CLEAR_N good ones in a row, a lost slot (no estimate until
+ * the main loop swaps in its rebuild). Returns the record's flags
+ * (PLUMB_EST_REJECTED, PLUMB_EST_SENSOR_FAULT) and NO_ESTIMATE; `slow`
+ * stays set while any of these may still need it. */
+static uint32_t sensor_state(plumb_app *app, plumb_app_slot *s, const plumb_estimator_desc *e,
+                             _Atomic uint32_t *why)
+{
+    plumb_app_sensor *z = &app->sensor;
+    uint32_t fault = atomic_load_explicit(&z->fault, memory_order_relaxed);
+    const uint32_t lost = atomic_load_explicit(&s->lost, memory_order_relaxed);
+    uint32_t flags = 0u;
+    if (why != NULL) {
+        cnt_inc(why);
+        z->good = 0u;
+        if (z->bad < UINT32_MAX) { z->bad++; }
+        if (z->bad >= PLUMB_SENSOR_FAULT_N && fault == 0u) {
+            fault = 1u;
+            atomic_store_explicit(&z->fault, 1u, memory_order_relaxed);
+            cnt_inc(&app->cnt.sensor_faults);
+        }
+        flags = PLUMB_EST_REJECTED | NO_ESTIMATE;
+    } else {
+        if (z->bad != 0u) {
+            z->bad = 0u;
+            e->reset(&s->est);
+            if (s->comp != 0u) { plumb_ekf_f32_reset(&app->comp); }
+        }
+        if (fault != 0u) {
+            z->good++;
+            if (z->good >= PLUMB_SENSOR_CLEAR_N) {
+                z->good = 0u;
+                fault = 0u;
+                atomic_store_explicit(&z->fault, 0u, memory_order_relaxed);
+            }
+        }
+    }
+    if (lost != 0u) { flags |= NO_ESTIMATE; }
+    if (fault != 0u) { flags |= PLUMB_EST_SENSOR_FAULT; }
+    z->slow = z->bad | fault | lost; /* non-zero: the next sample comes here too */
+    return flags;
+}
+
+/* No estimate for this sample (rejected, or the slot lost): NaN, not valid. */
+static void no_estimate(plumb_record *r, uint32_t flags)
+{
+    r->est.alpha_r = NAN;
+    r->est.alpha_c = NAN;
+    r->est.alpha_s = NAN;
+    r->est.innovation = NAN;
+    r->est.innov_var = NAN;
+    r->est.flags = flags;
+    r->accel_mps2 = NAN;
+}
+
+/* A good sample through the companion and the active estimator into *r;
+ * after the step the covariance check (Kalman filters: a broken one resets
+ * the filter) and the non-finite check (never published valid; a float
+ * ADALINE whose weights are themselves not finite is lost). */
+static void estimate(plumb_app *app, plumb_app_slot *s, const plumb_estimator_desc *e,
+                     const hal_sample *in, float angle, plumb_record *r)
+{
+    float tgt[3];
+    const float *tp = take_target(app, in->seq, tgt) ? tgt : NULL;
+    const int32_t code = in->is_code ? in->code : quantise(in->angle_rad, s->inv_lsb, INT32_MIN, INT32_MAX);
+    if (s->comp != 0u) { tp = companion_step(app, s, e, angle, tp, tgt); }
+    e->step(s, &s->est, code, angle, tp, r);
+    if (e->cov_ok != NULL && e->cov_ok(&s->est) == 0) {
+        r->est.flags &= ~(uint32_t)PLUMB_EST_VALID;
+        e->reset(&s->est);
+        cnt_inc(&app->cnt.cov_resets);
+    }
+    if (tp != NULL && (r->est.flags & PLUMB_EST_TRAINING) && (r->est.flags & PLUMB_EST_VALID)) {
+        app->train_err[0] = tp[0] - r->est.alpha_r; /* a trained sample: its error */
+        app->train_err[1] = tp[1] - r->est.alpha_c;
+        app->train_err[2] = tp[2] - r->est.alpha_s;
+    }
+    if ((s->comp & PLUMB_APP_COMP_TEACHER) && !(r->est.flags & PLUMB_EST_TRAINING)) {
+        s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
+    } /* the rule stopped it: no more teacher */
+    r->accel_mps2 = s->scale * (r->est.alpha_r - s->null_rad);
+    if (!est_finite(&r->est) || !isfinite(r->accel_mps2)) {
+        /* never published as valid: restart the estimator, count it */
+        r->est.flags &= ~(uint32_t)PLUMB_EST_VALID;
+        e->reset(&s->est);
+        cnt_inc(&app->cnt.nonfinite);
+        if (e->wlost != NULL && e->wlost(&s->est) != 0) {
+            /* the weights themselves: every later output would be NaN.
+             * Frozen, no estimate until plumb_app_poll has rebuilt the
+             * design (they are never kept nor saved) */
+            e->train(&s->est, 0);
+            atomic_store_explicit(&s->lost, 1u, memory_order_relaxed);
+            app->sensor.slow = 1u; /* the next samples look at `lost` */
+            cnt_inc(&app->cnt.weights_resets);
+        }
+    }
+}
+
 void plumb_app_process(plumb_app *app, const hal_sample *in)
 {
     plumb_app_slot *s = active_slot(app);
-    if (s == NULL) return;
+    if (s == NULL) { return; }
     const plumb_estimator_desc *e = &estimators[s->id];
-    float tgt[3];
-    const float *tp = take_target(app, in->seq, tgt) ? tgt : NULL;
     const float angle = in->is_code ? (float)in->code * s->lsb_rad : in->angle_rad;
-    const int32_t code = in->is_code ? in->code : quantise(in->angle_rad, s->inv_lsb, INT32_MIN, INT32_MAX);
-    if (s->comp != 0u) tp = companion_step(app, s, e, angle, tp, tgt);
     plumb_record r;
     r.seq = in->seq;
     r.estimator = (uint8_t)s->id;
     r.angle = angle;
-    r.fx[0] = r.fx[1] = r.fx[2] = 0;
-    e->step(s, &s->est, code, angle, tp, &r);
-    if (tp != NULL && (r.est.flags & PLUMB_EST_TRAINING) && (r.est.flags & PLUMB_EST_VALID)) {
-        app->train_err[0] = tp[0] - r.est.alpha_r; /* a trained sample: its error */
-        app->train_err[1] = tp[1] - r.est.alpha_c;
-        app->train_err[2] = tp[2] - r.est.alpha_s;
-    }
-    if ((s->comp & PLUMB_APP_COMP_TEACHER) && !(r.est.flags & PLUMB_EST_TRAINING))
-        s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER; /* the rule stopped it: no more teacher */
-    r.accel_mps2 = s->scale * (r.est.alpha_r - s->null_rad);
-    if (!est_finite(&r.est) || !isfinite(r.accel_mps2)) {
-        /* never published as valid: restart the estimator, count it */
-        r.est.flags &= ~(uint32_t)PLUMB_EST_VALID;
-        e->reset(&s->est);
-        app->cnt.nonfinite++;
+    r.fx[0] = 0;
+    r.fx[1] = 0;
+    r.fx[2] = 0;
+    _Atomic uint32_t *const why = sensor_check(app, in, angle);
+    uint32_t flags = 0u;
+    if (why != NULL || app->sensor.slow != 0u) { flags = sensor_state(app, s, e, why); }
+    if ((flags & NO_ESTIMATE) != 0u) {
+        no_estimate(&r, flags & ~NO_ESTIMATE); /* its target, if any, is dropped by the next sample */
+    } else {
+        estimate(app, s, e, in, angle, &r);
+        if (flags != 0u) { r.est.flags |= flags; }
     }
     cnt_inc(&app->cnt.processed);
-    if (plumb_spsc_push(&app->queue, &r) != 0) cnt_inc(&app->cnt.queue_full);
+    if (plumb_spsc_push(&app->queue, &r) != 0) { cnt_inc(&app->cnt.queue_full); }
 }
 
 void plumb_app_sample_handler(void *ctx, const hal_sample *s) { plumb_app_process(ctx, s); }

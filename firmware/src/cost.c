@@ -22,14 +22,14 @@ static const plumb_cost_line lines[PLUMB_COST_EST_COUNT][2] = {
 
 const plumb_cost_line *plumb_cost_line_of(plumb_cost_est est, int training)
 {
-    if ((unsigned)est >= PLUMB_COST_EST_COUNT) return NULL;
+    if ((unsigned)est >= (unsigned)PLUMB_COST_EST_COUNT) { return NULL; }
     return &lines[est][training ? 1 : 0];
 }
 
 uint32_t plumb_cost_step_insns(plumb_cost_est est, uint32_t k, int training)
 {
     const plumb_cost_line *l = plumb_cost_line_of(est, training);
-    if (l == NULL) return 0;
+    if (l == NULL) { return 0; }
     const uint64_t v = (uint64_t)l->a * 1000u + (uint64_t)l->b_x1000 * k;
     const uint64_t r = (v + 999u) / 1000u;
     return r > UINT32_MAX ? UINT32_MAX : (uint32_t)r;
@@ -38,7 +38,7 @@ uint32_t plumb_cost_step_insns(plumb_cost_est est, uint32_t k, int training)
 uint32_t plumb_cost_step_cycles(plumb_cost_est est, uint32_t k, int training)
 {
     const plumb_cost_line *l = plumb_cost_line_of(est, training);
-    if (l == NULL) return 0;
+    if (l == NULL) { return 0; }
     /* S * CPI * (a + b K), with S and CPI in 1/100 and b in 1/1000: the
      * product is in 1e-7 cycles; K <= 2^32 keeps it below 2^64 */
     const uint64_t insn_x1000 = (uint64_t)l->a * 1000u + (uint64_t)l->b_x1000 * k;
@@ -50,7 +50,7 @@ uint32_t plumb_cost_step_cycles(plumb_cost_est est, uint32_t k, int training)
 uint32_t plumb_cost_isr_cycles(plumb_cost_est est, uint32_t k, int training)
 {
     const uint32_t s = plumb_cost_step_cycles(est, k, training);
-    if (s == 0u) return 0;
+    if (s == 0u) { return 0; }
     return s > UINT32_MAX - PLUMB_COST_ISR_OVERHEAD_CYCLES ? UINT32_MAX
                                                            : s + PLUMB_COST_ISR_OVERHEAD_CYCLES;
 }
@@ -69,7 +69,7 @@ uint32_t plumb_cost_companion_cycles(void)
 uint32_t plumb_cost_isr_cycles_with(plumb_cost_est est, uint32_t k, int training, int companion)
 {
     const uint32_t c = plumb_cost_isr_cycles(est, k, training);
-    if (c == 0u || !companion) return c;
+    if (c == 0u || !companion) { return c; }
     const uint32_t e = plumb_cost_companion_cycles();
     return c > UINT32_MAX - e ? UINT32_MAX : c + e;
 }
@@ -77,9 +77,9 @@ uint32_t plumb_cost_isr_cycles_with(plumb_cost_est est, uint32_t k, int training
 int plumb_cost_fits_with(plumb_cost_est est, uint32_t k, int training, int companion,
                          uint32_t sysclk_hz, uint32_t rate_hz)
 {
-    if (sysclk_hz == 0u || rate_hz == 0u) return 0;
+    if (sysclk_hz == 0u || rate_hz == 0u) { return 0; }
     const uint32_t c = plumb_cost_isr_cycles_with(est, k, training, companion);
-    if (c == 0u) return 0;
+    if (c == 0u) { return 0; }
     /* c <= sysclk / (2 rate), exactly: 2 rate c <= sysclk */
     return (uint64_t)c * 2u * rate_hz <= sysclk_hz;
 }

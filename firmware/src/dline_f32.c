@@ -10,7 +10,7 @@ void plumb_dline_f32_init(plumb_dline_f32 *d, uint32_t k)
 
 void plumb_dline_f32_reset(plumb_dline_f32 *d)
 {
-    memset(d->buf, 0, sizeof d->buf);
+    (void)memset(d->buf, 0, sizeof d->buf);
     d->pos = d->k - 1u;
     d->count = 0;
     d->energy = 0.0f;
@@ -22,12 +22,12 @@ const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x)
 {
     const uint32_t k = d->k;
     uint32_t p = d->pos + 1u;
-    if (p == k) p = 0;
+    if (p == k) { p = 0; }
     const float oldest = d->buf[p]; /* leaves the window now */
     d->buf[p] = x;
     d->buf[p + k] = x;
     d->pos = p;
-    if (d->count < k) d->count++;
+    if (d->count < k) { d->count++; }
     const float sq = x * x;
     d->fresh += sq;
     if (p == k - 1u) {
@@ -38,7 +38,7 @@ const float *plumb_dline_f32_push(plumb_dline_f32 *d, float x)
         d->rebases++;
     } else {
         d->energy += sq - oldest * oldest;
-        if (d->energy < 0.0f) d->energy = 0.0f;
+        if (d->energy < 0.0f) { d->energy = 0.0f; }
     }
     return &d->buf[p + 1u];
 }
@@ -121,28 +121,28 @@ static void dot3_plain(const float *w, const float *a, uint32_t k, float y[3])
     uint32_t j = 0;
     for (; j + 16u <= k; j += 16u) {
         plumb_v8sf x, z, c;
-        memcpy(&x, a + j, sizeof x);
-        memcpy(&z, a + j + 8u, sizeof z);
-        memcpy(&c, w0 + j, sizeof c);
+        (void)memcpy(&x, a + j, sizeof x);
+        (void)memcpy(&z, a + j + 8u, sizeof z);
+        (void)memcpy(&c, w0 + j, sizeof c);
         lo0 += c * x;
-        memcpy(&c, w0 + j + 8u, sizeof c);
+        (void)memcpy(&c, w0 + j + 8u, sizeof c);
         hi0 += c * z;
-        memcpy(&c, w1 + j, sizeof c);
+        (void)memcpy(&c, w1 + j, sizeof c);
         lo1 += c * x;
-        memcpy(&c, w1 + j + 8u, sizeof c);
+        (void)memcpy(&c, w1 + j + 8u, sizeof c);
         hi1 += c * z;
-        memcpy(&c, w2 + j, sizeof c);
+        (void)memcpy(&c, w2 + j, sizeof c);
         lo2 += c * x;
-        memcpy(&c, w2 + j + 8u, sizeof c);
+        (void)memcpy(&c, w2 + j + 8u, sizeof c);
         hi2 += c * z;
     }
     lo0 += hi0;
     lo1 += hi1;
     lo2 += hi2;
     float s[3][8];
-    memcpy(s[0], &lo0, sizeof lo0);
-    memcpy(s[1], &lo1, sizeof lo1);
-    memcpy(s[2], &lo2, sizeof lo2);
+    (void)memcpy(s[0], &lo0, sizeof lo0);
+    (void)memcpy(s[1], &lo1, sizeof lo1);
+    (void)memcpy(s[2], &lo2, sizeof lo2);
     dot3_finish(w, a, k, j, s, y);
 }
 
@@ -156,7 +156,7 @@ plumb_dot3_x86_resolve(void)
 {
     __builtin_cpu_init();
 #ifndef PLUMB_DOT3_NO_FMA /* tests build without it to cover the other path */
-    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return dot3_fma;
+    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) { return dot3_fma; }
 #endif
     return dot3_plain;
 }
@@ -211,11 +211,14 @@ void plumb_dot3_f32(const float *w, const float *a, uint32_t k, float y[3])
 {
     float s[12] = {0};
     const uint32_t nblk = k / 4u;
-    if (nblk > 0u) dot3_blocks(w, w + k, w + 2u * k, a, nblk, s);
-    for (uint32_t j = 4u * nblk; j < k; j++)
-        for (uint32_t r = 0; r < 3u; r++) s[4u * r + (j & 3u)] += w[r * k + j] * a[j];
-    for (uint32_t r = 0; r < 3u; r++)
-        y[r] = (s[4u * r] + s[4u * r + 1u]) + (s[4u * r + 2u] + s[4u * r + 3u]);
+    if (nblk > 0u) { dot3_blocks(w, w + k, w + (size_t)2u * k, a, nblk, s); }
+    for (uint32_t j = 4u * nblk; j < k; j++) {
+        for (uint32_t r = 0; r < 3u; r++) { s[4u * r + (j & 3u)] += w[(size_t)r * k + j] * a[j]; }
+    }
+    for (uint32_t r = 0; r < 3u; r++) {
+        const float *p = &s[(size_t)4u * r];
+        y[r] = (p[0] + p[1]) + (p[2] + p[3]);
+    }
 }
 #endif
 
@@ -227,10 +230,11 @@ static void dot3_finish(const float *w, const float *a, uint32_t k, uint32_t j, 
 {
     for (; j < k; j++) {
         const float x = a[j];
-        for (uint32_t r = 0; r < 3u; r++) s[r][j & 7u] += w[r * k + j] * x;
+        for (uint32_t r = 0; r < 3u; r++) { s[r][j & 7u] += w[(size_t)r * k + j] * x; }
     }
-    for (uint32_t r = 0; r < 3u; r++)
+    for (uint32_t r = 0; r < 3u; r++) {
         y[r] = ((s[r][0] + s[r][4]) + (s[r][1] + s[r][5])) +
                ((s[r][2] + s[r][6]) + (s[r][3] + s[r][7]));
+    }
 }
 #endif

@@ -10,7 +10,7 @@ void plumb_dline_q31_init(plumb_dline_q31 *d, uint32_t k)
 
 void plumb_dline_q31_reset(plumb_dline_q31 *d)
 {
-    memset(d->buf, 0, sizeof d->buf);
+    (void)memset(d->buf, 0, sizeof d->buf);
     d->pos = d->k - 1u;
     d->count = 0;
     d->energy = 0;
@@ -20,12 +20,12 @@ const int32_t *plumb_dline_q31_push(plumb_dline_q31 *d, int32_t x)
 {
     const uint32_t k = d->k;
     uint32_t p = d->pos + 1u;
-    if (p == k) p = 0;
+    if (p == k) { p = 0; }
     const int32_t oldest = d->buf[p];
     d->buf[p] = x;
     d->buf[p + k] = x;
     d->pos = p;
-    if (d->count < k) d->count++;
+    if (d->count < k) { d->count++; }
     d->energy += (uint64_t)((int64_t)x * x);
     d->energy -= (uint64_t)((int64_t)oldest * oldest);
     return &d->buf[p + 1u];
@@ -58,7 +58,7 @@ static int64_t dot_row(const int32_t *w, const int32_t *a, uint32_t k)
         j = 4u * (k / 4u);
     }
 #endif
-    for (; j < k; j++) acc += (int64_t)a[j] * w[j];
+    for (; j < k; j++) { acc += (int64_t)a[j] * w[j]; }
     return acc;
 }
 
@@ -66,5 +66,5 @@ void plumb_dot3_q31(const int32_t *w, const int32_t *a, uint32_t k, int64_t y[3]
 {
     y[0] = dot_row(w, a, k);
     y[1] = dot_row(w + k, a, k);
-    y[2] = dot_row(w + 2u * k, a, k);
+    y[2] = dot_row(w + (size_t)2u * k, a, k);
 }

@@ -1,5 +1,6 @@
 #include "ekf_core.h"
 
+#include <stdbool.h>
 #include <stddef.h>
 #include <string.h>
 
@@ -11,7 +12,7 @@
 
 void plumb_ekf_config_default(plumb_ekf_config *cfg, const plumb_model_config *m, double sigma0)
 {
-    memset(cfg, 0, sizeof *cfg);
+    (void)memset(cfg, 0, sizeof *cfg);
     cfg->model = *m;
     cfg->sigma0 = sigma0;
     for (int i = 0; i < 3; i++) {
@@ -29,7 +30,7 @@ void plumb_ekf_config_default(plumb_ekf_config *cfg, const plumb_model_config *m
     /* 16 periods of samples */
     const double per = TWO_PI / (w0 * m->dt_s);
     cfg->nis_window = isfinite(per) && per > 0.0 && per < 1e8 ? (uint32_t)(16.0 * per + 0.5) : 1u;
-    if (cfg->nis_window == 0u) cfg->nis_window = 1u;
+    if (cfg->nis_window == 0u) { cfg->nis_window = 1u; }
     cfg->alpha_v_max = 0.2;
     cfg->valid_std = sigma0;
 }
@@ -43,7 +44,7 @@ static uint32_t block_len(const plumb_model_config *m)
 {
     const double turn = m->equilibrium == PLUMB_EQ_STABLE ? TWO_PI : 1.0;
     const double per = turn / (m->omega_rad_s * m->dt_s);
-    if (!(per < 1048576.0)) return 1048576u;
+    if (!(per < 1048576.0)) { return 1048576u; }
     const uint32_t b = (uint32_t)(per + 0.5);
     return b < 32u ? 32u : b;
 }
@@ -51,58 +52,64 @@ static uint32_t block_len(const plumb_model_config *m)
 PLUMB_MAIN_LOOP
 plumb_status plumb_ekf_config_validate(const plumb_ekf_config *cfg)
 {
-    if (cfg == NULL) return PLUMB_ERR_NULL;
+    if (cfg == NULL) { return PLUMB_ERR_NULL; }
     plumb_status st = plumb_model_validate(&cfg->model);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK) { return st; }
     /* the variances the float32 covariance holds, in rad^2 and (rad/s)^2,
      * within f32_range.h's range (q_r, q_v <= sigma_0^2 and q_w <= p0_w
      * below); ekf-q31 checks its codes^2 in its own init */
-    if (!finite_pos(cfg->sigma0) || !plumb_f32_var(cfg->sigma0 * cfg->sigma0))
+    if (!finite_pos(cfg->sigma0) || !plumb_f32_var(cfg->sigma0 * cfg->sigma0)) {
         return PLUMB_ERR_SIGMA;
+    }
     const double s2 = cfg->sigma0 * cfg->sigma0;
     for (int i = 0; i < 3; i++) {
-        if (!isfinite(cfg->x0[i]) || !plumb_f32_state(cfg->x0[i])) return PLUMB_ERR_X0;
+        if (!isfinite(cfg->x0[i]) || !plumb_f32_state(cfg->x0[i])) { return PLUMB_ERR_X0; }
         if (!finite_pos(cfg->p0[i]) || !plumb_f32_var(cfg->p0[i]) ||
-            cfg->p0[i] > PLUMB_EKF_MAX_P0_RATIO * s2 * (1.0 + 1e-9))
+            cfg->p0[i] > PLUMB_EKF_MAX_P0_RATIO * s2 * (1.0 + 1e-9)) {
             return PLUMB_ERR_P0;
+        }
     }
     const double w0 = cfg->model.omega_rad_s;
     /* w stays within +-50 % of w0 (the state is clamped there): a prior
      * wider than 20 % is not a nominal frequency any more */
     if (!finite_pos(cfg->p0_w) || !plumb_f32_var(cfg->p0_w) ||
-        cfg->p0_w > (0.2 * w0) * (0.2 * w0))
+        cfg->p0_w > (0.2 * w0) * (0.2 * w0)) {
         return PLUMB_ERR_P0;
-    if (!plumb_f32_pos(cfg->model.dt_s)) return PLUMB_ERR_RATE; /* dt in float32 */
-    if (!finite_nonneg(cfg->q_r) || !finite_nonneg(cfg->q_v) || !finite_nonneg(cfg->q_w))
+    }
+    if (!plumb_f32_pos(cfg->model.dt_s)) { return PLUMB_ERR_RATE; } /* dt in float32 */
+    if (!finite_nonneg(cfg->q_r) || !finite_nonneg(cfg->q_v) || !finite_nonneg(cfg->q_w)) {
         return PLUMB_ERR_Q;
-    if (cfg->q_r > s2 || cfg->q_v > s2 || cfg->q_w > cfg->p0_w) return PLUMB_ERR_Q;
-    if (!finite_nonneg(cfg->reopen_frac) || cfg->reopen_frac > 1e3) return PLUMB_ERR_TOL;
-    if (!finite_nonneg(cfg->step_threshold) || cfg->step_threshold > 1e3) return PLUMB_ERR_TOL;
-    if (!isfinite(cfg->nis_limit) || !(cfg->nis_limit > 1.0) || cfg->nis_limit > 1e6)
+    }
+    if (cfg->q_r > s2 || cfg->q_v > s2 || cfg->q_w > cfg->p0_w) { return PLUMB_ERR_Q; }
+    if (!finite_nonneg(cfg->reopen_frac) || cfg->reopen_frac > 1e3) { return PLUMB_ERR_TOL; }
+    if (!finite_nonneg(cfg->step_threshold) || cfg->step_threshold > 1e3) { return PLUMB_ERR_TOL; }
+    if (!isfinite(cfg->nis_limit) || !(cfg->nis_limit > 1.0) || cfg->nis_limit > 1e6) {
         return PLUMB_ERR_TOL;
-    if (cfg->nis_window == 0u) return PLUMB_ERR_HOLD;
-    if (!finite_pos(cfg->alpha_v_max) || cfg->alpha_v_max > 1e3) return PLUMB_ERR_VALUE;
-    if (!finite_pos(cfg->valid_std) || !plumb_f32_var(cfg->valid_std * cfg->valid_std))
+    }
+    if (cfg->nis_window == 0u) { return PLUMB_ERR_HOLD; }
+    if (!finite_pos(cfg->alpha_v_max) || cfg->alpha_v_max > 1e3) { return PLUMB_ERR_VALUE; }
+    if (!finite_pos(cfg->valid_std) || !plumb_f32_var(cfg->valid_std * cfg->valid_std)) {
         return PLUMB_ERR_VALID;
+    }
     /* the Taylor series of R(delta) holds for |delta| <= 0.05 rad: the
      * clamped w (+-50 %) at this rate must stay within it */
-    if (0.5 * w0 * cfg->model.dt_s > 0.05) return PLUMB_ERR_NYQUIST;
+    if (0.5 * w0 * cfg->model.dt_s > 0.05) { return PLUMB_ERR_NYQUIST; }
     /* the tracked w ranges over +-50 % of w0: w1 must stay real (stable:
      * xi < w0 / 2, with a margin) and the step angle's change within the
      * Taylor series' range at both ends */
     {
         const double xi = cfg->model.xi_per_s, dt = cfg->model.dt_s;
-        const int stable = cfg->model.equilibrium == PLUMB_EQ_STABLE;
-        if (stable && xi >= 0.45 * w0) return PLUMB_ERR_XI;
+        const bool stable = cfg->model.equilibrium == PLUMB_EQ_STABLE;
+        if (stable && xi >= 0.45 * w0) { return PLUMB_ERR_XI; }
         const double w10 = plumb_model_w1(&cfg->model);
         for (int k = -1; k <= 1; k += 2) {
-            const double w = w0 * (1.0 + 0.5 * k);
+            const double w = w0 * (1.0 + 0.5 * (double)k);
             const double w1 = stable ? sqrt(w * w - xi * xi) : sqrt(w * w + xi * xi);
-            if (fabs(w1 - w10) * dt > 0.05) return PLUMB_ERR_NYQUIST;
+            if (fabs(w1 - w10) * dt > 0.05) { return PLUMB_ERR_NYQUIST; }
         }
         /* unstable: the phase reference at sample 0, ch and sh of
          * w1 (t0 - dt), in float32 (plumb_ekf_core_init) */
-        if (!stable && !plumb_f32_finite(cosh(w10 * (cfg->model.t0_s - dt)))) return PLUMB_ERR_T0;
+        if (!stable && !plumb_f32_finite(cosh(w10 * (cfg->model.t0_s - dt)))) { return PLUMB_ERR_T0; }
     }
     return PLUMB_OK;
 }
@@ -110,10 +117,10 @@ plumb_status plumb_ekf_config_validate(const plumb_ekf_config *cfg)
 PLUMB_MAIN_LOOP
 void plumb_ekf_core_init(plumb_ekf_core *c, const plumb_ekf_config *cfg, double unit)
 {
-    memset(c, 0, sizeof *c);
+    (void)memset(c, 0, sizeof *c);
     const plumb_model_config *m = &cfg->model;
     const double u2 = unit * unit;
-    for (int i = 0; i < 3; i++) c->p0[i] = (float)(cfg->p0[i] / u2);
+    for (int i = 0; i < 3; i++) { c->p0[i] = (float)(cfg->p0[i] / u2); }
     c->p0[3] = (float)cfg->p0_w;
     c->q[0] = (float)(cfg->q_r / u2);
     c->q[1] = (float)(cfg->q_v / u2);
@@ -128,7 +135,7 @@ void plumb_ekf_core_init(plumb_ekf_core *c, const plumb_ekf_config *cfg, double 
     c->w10 = (float)w10;
     c->dt = (float)dt;
     const double d = exp(-xi * dt), th = w10 * dt;
-    if (c->stable) {
+    if (c->stable != 0u) {
         const double h = sin(0.5 * th);
         const double cm1 = -2.0 * h * h; /* cos(th) - 1 without cancellation */
         c->crm1 = (float)cm1;
@@ -175,7 +182,7 @@ void plumb_ekf_core_init(plumb_ekf_core *c, const plumb_ekf_config *cfg, double 
 /* Back to the prior (P0, w0), the detector emptied; time runs on. */
 static void soft_reset(plumb_ekf_core *c)
 {
-    memset(c->P, 0, sizeof c->P);
+    (void)memset(c->P, 0, sizeof c->P);
     c->P[0] = c->p0[0];
     c->P[4] = c->p0[1];
     c->P[7] = c->p0[2];
@@ -228,7 +235,7 @@ void plumb_ekf_core_reset(plumb_ekf_core *c)
 static void block_store(plumb_ekf_core *c)
 {
     const uint32_t nb = PLUMB_EKF_STEP_BLOCKS;
-    if (c->arm) { /* the start-up is still settling: no test, no history */
+    if (c->arm != 0u) { /* the start-up is still settling: no test, no history */
         c->arm--;
         return;
     }
@@ -248,7 +255,7 @@ static void block_store(plumb_ekf_core *c)
 void plumb_ekf_core_detector(plumb_ekf_core *c)
 {
     const uint32_t nb = PLUMB_EKF_STEP_BLOCKS;
-    if (c->stored) {
+    if (c->stored != 0u) {
         c->stored = 0;
         block_store(c);
         return;
@@ -275,7 +282,9 @@ void plumb_ekf_core_detector(plumb_ekf_core *c)
     c->rs_mean = (c->loc_y + c->cur_y) * inv_m;
     /* alpha_r's variance now (its value follows with the next unit) */
     c->P[0] = c->L * inv_m;
-    c->P[1] = c->P[2] = c->P[3] = 0.0f;
+    c->P[1] = 0.0f;
+    c->P[2] = 0.0f;
+    c->P[3] = 0.0f;
     c->nblocks = 0;
     c->in_block = 0;
     c->cur_e = 0.0f;
@@ -293,30 +302,33 @@ int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2)
 {
     /* w has converged when its uncertainty moves the prediction over a
      * period by less than reopen_frac sigma_0: forget the leak */
-    int settled = 0;
-    if (!c->warm) {
+    bool settled = false;
+    if (c->warm == 0u) {
         settled = c->P[9] * amp2 <= c->reopen_var;
         /* or var(w) has stopped falling (large amplitudes: q_w holds it
          * above the first rule): within 3 % over a period */
         if (++c->in_block >= c->block_len) {
             c->in_block = 0;
-            if (c->pww_last > 0.0f && c->P[9] >= 0.97f * c->pww_last) settled = 1;
+            if (c->pww_last > 0.0f && c->P[9] >= 0.97f * c->pww_last) { settled = true; }
             c->pww_last = c->P[9];
         }
     }
-    if (!settled) return EKF_NONE;
+    if (!settled) { return EKF_NONE; }
     /* re-open only when w has moved enough from w0 to have leaked: its
      * offset moves the prediction over a period by more than 3 reopen_frac
      * sigma_0 (else the leak is below the noise: keep the samples) */
     if (c->dw * c->dw * amp2 > c->leak_var) {
         c->P[0] = c->p0[0];
-        c->P[1] = c->P[2] = c->P[3] = 0.0f;
+        c->P[1] = 0.0f;
+        c->P[2] = 0.0f;
+        c->P[3] = 0.0f;
     }
     c->acquired = 1;
     c->since = 0;
     c->nblocks = 0;
     c->in_block = 0;
-    c->cur_e = c->cur_y = 0.0f;
+    c->cur_e = 0.0f;
+    c->cur_y = 0.0f;
     c->arm = EKF_ARM_BLOCKS;
     return EKF_REOPEN;
 }

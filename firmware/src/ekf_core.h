@@ -10,6 +10,7 @@
 #define PLUMB_EKF_CORE_H
 
 #include <math.h>
+#include <string.h>
 
 #include "plumb/ekf.h"
 
@@ -91,7 +92,7 @@ static inline void ekf_cov_step(plumb_ekf_core *c, const ekf_rot *r, const float
         P[6] = m1_3;
         P[7] = ((m2_1 * cc + m2_2 * e) + m2_3 * j2) + c->q[1];
         P[8] = m2_3;
-        if (!c->warm) P[9] = P[9] + c->q[2];
+        if (!c->warm) { P[9] = P[9] + c->q[2]; }
     }
     const float h0 = P[0] + P[1], h1 = P[1] + P[4], h2 = P[2] + P[5], h3 = P[3] + P[6];
     const float S = (h0 + h1) + c->L;
@@ -122,7 +123,7 @@ static inline void ekf_cov_step(plumb_ekf_core *c, const ekf_rot *r, const float
 /* Amplitudes referenced to t = 0 from the local (u, v) now (osc.h). */
 static inline void ekf_to_abs(const plumb_ekf_core *c, float u, float v, float *ac, float *as)
 {
-    if (c->stable) {
+    if (c->stable != 0u) {
         *ac = u * c->C - v * c->S;
         *as = u * c->S + v * c->C;
     } else {
@@ -172,7 +173,7 @@ void plumb_ekf_core_detector(plumb_ekf_core *c);
  * n blocks alarms when sum^2 > threshold^2 n B. */
 static inline int ekf_detector(plumb_ekf_core *c, float *restart_mean, uint32_t *flags)
 {
-    if (c->test_n) {
+    if (c->test_n != 0u) {
         const uint32_t n = c->test_n, last = c->nblocks - 1u;
         const float now = c->cum_e[last & EKF_CUM_MASK];
         const float sum = n < c->nblocks ? now - c->cum_e[(last - n) & EKF_CUM_MASK] : now;
@@ -187,9 +188,11 @@ static inline int ekf_detector(plumb_ekf_core *c, float *restart_mean, uint32_t 
         c->test_n = n << 1;
         if (c->test_n > PLUMB_EKF_STEP_BLOCKS || c->test_n > c->nblocks) {
             c->test_n = 0;
-            if (c->best_n) { /* an alarm: place the change, from the last block */
+            if (c->best_n != 0u) { /* an alarm: place the change, from the last block */
                 c->loc_k = 1;
-                c->loc_sa = c->loc_sy = c->loc_y = 0.0f;
+                c->loc_sa = 0.0f;
+                c->loc_sy = 0.0f;
+                c->loc_y = 0.0f;
                 c->loc_v = -1.0f;
                 c->loc_best = 1;
             }
@@ -226,7 +229,7 @@ static inline int ekf_after(plumb_ekf_core *c, float nu, float invS, float z_min
     *flags = 0;
     /* clipped: one start-up transient must not hold the average up */
     float nis = nu * nu * invS;
-    if (!(nis <= 100.0f)) nis = 100.0f;
+    if (!(nis <= 100.0f)) { nis = 100.0f; }
     c->nis += c->nis_a * (nis - c->nis);
     if (c->nis > c->nis_lim && c->acquired) { /* the start-up is not judged */
         if (++c->nis_over >= c->nis_window) {
@@ -238,29 +241,63 @@ static inline int ekf_after(plumb_ekf_core *c, float nu, float invS, float z_min
         c->nis_over = 0;
     }
     int r = EKF_NONE;
-    if (c->since < UINT32_MAX) c->since++;
-    if (c->warm && --c->warm == 0u) c->P[9] = c->p0[3]; /* now w is free */
+    if (c->since < UINT32_MAX) { c->since++; }
+    if (c->warm && --c->warm == 0u) { c->P[9] = c->p0[3]; } /* now w is free */
     if (!c->acquired) {
         r = plumb_ekf_core_acquire(c, amp2);
-    } else if (c->detect) {
+    } else if (c->detect != 0u) {
         c->cur_e += nu * sqrtf(invS);
         c->cur_y += z_minus_up_ref;
         if (++c->in_block == c->block_len) { /* stored by the next sample */
             c->done_e = c->cur_e;
             c->done_y = c->cur_y;
-            c->cur_e = c->cur_y = 0.0f;
+            c->cur_e = 0.0f;
+            c->cur_y = 0.0f;
             c->in_block = 0;
             c->stored = 1;
-        } else if (c->stored | c->test_n | c->loc_k) {
+        } else if ((c->stored | c->test_n | c->loc_k) != 0u) {
             r = ekf_detector(c, restart_mean, flags);
+        } else {
+            /* nothing pending: the detector waits for the block's end */
         }
+    } else {
+        /* acquired, no step detector */
     }
     /* valid once the first whole block after the (re)start has been tested
      * (a second alarm, after a large step placed inside a block, comes
      * then: see ekf.h), and P_rr is small enough */
-    if (c->acquired && c->since >= c->block_len + EKF_VALID_AFTER && c->P[0] <= c->valid_var)
+    if (c->acquired && c->since >= c->block_len + EKF_VALID_AFTER && c->P[0] <= c->valid_var) {
         *flags |= PLUMB_EST_VALID;
+    }
     return r;
+}
+
+/* The covariance's health, after a step (app.c, every sample;
+ * docs/faults.md): 1 when P_rr, P_uu, P_vv are positive, P_ww >= 0 (0
+ * while w is held: its row is 0 then), all finite, and every
+ * off-diagonal element within its Cauchy-Schwarz bound,
+ * P_ij^2 <= (1 + 2^-10) P_ii P_jj (the margin covers float32 rounding of a
+ * correlation near 1, as alpha_r's and u's right after the start); 0 (also
+ * for a NaN anywhere) when the filter must be reset. P is stored as its
+ * upper triangle, so it is symmetric by construction. */
+static inline int ekf_cov_ok(const plumb_ekf_core *c)
+{
+    const float *P = c->P; /* 00 01 02 03 11 12 13 22 23 33 */
+    uint32_t b0, b1, b2, b3;
+    (void)memcpy(&b0, &P[0], sizeof b0);
+    (void)memcpy(&b1, &P[4], sizeof b1);
+    (void)memcpy(&b2, &P[7], sizeof b2);
+    (void)memcpy(&b3, &P[9], sizeof b3);
+    /* the diagonal on its IEEE bits: positive and finite 1 .. 0x7F7FFFFF,
+     * P_ww non-negative and finite 0 .. 0x7F7FFFFF */
+    if (!(b0 - 1u < 0x7F7FFFFFu && b1 - 1u < 0x7F7FFFFFu && b2 - 1u < 0x7F7FFFFFu &&
+          b3 < 0x7F800000u)) {
+        return 0;
+    }
+    const float k = 1.0f + 0x1p-10f;
+    const float k0 = k * P[0], k1 = k * P[4], k2 = k * P[7];
+    return P[1] * P[1] <= k0 * P[4] && P[2] * P[2] <= k0 * P[7] && P[3] * P[3] <= k0 * P[9] &&
+           P[5] * P[5] <= k1 * P[7] && P[6] * P[6] <= k1 * P[9] && P[8] * P[8] <= k2 * P[9];
 }
 
 /* A non-finite state: count it and go back to the prior (time runs on). */

@@ -10,9 +10,9 @@
 PLUMB_MAIN_LOOP
 plumb_status plumb_ekf_f32_init(plumb_ekf_f32 *s, const plumb_ekf_config *cfg)
 {
-    if (s == NULL) return PLUMB_ERR_NULL;
+    if (s == NULL) { return PLUMB_ERR_NULL; }
     const plumb_status st = plumb_ekf_config_validate(cfg);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK) { return st; }
     s->cfg = *cfg;
     s->x0f[0] = (float)cfg->x0[0];
     s->x0f[1] = (float)(cfg->x0[0] - (double)s->x0f[0]);
@@ -70,6 +70,8 @@ void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
         s->y_ref = s->xr_hi;
     } else if (act == EKF_DIVERGED) {
         state_reset(s);
+    } else {
+        /* EKF_NONE: the state goes on */
     }
     const float ar = s->xr_hi + s->xr_lo;
     if (!isfinite((ar + s->u) + (s->v + c->dw) + c->P[0])) { /* NaN and inf propagate */
@@ -78,7 +80,7 @@ void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
         flags = PLUMB_EST_DIVERGED;
     }
     const float au = s->u < 0.0f ? -s->u : s->u;
-    if (!(au <= c->vmax)) flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+    if (!(au <= c->vmax)) { flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE; }
     out->alpha_r = ar;
     ekf_to_abs(c, s->u, s->v, &out->alpha_c, &out->alpha_s);
     out->innovation = nu;
@@ -90,3 +92,5 @@ void plumb_ekf_f32_health(const plumb_ekf_f32 *s, plumb_ekf_health *h)
 {
     plumb_ekf_core_health(&s->c, h);
 }
+
+int plumb_ekf_f32_cov_ok(const plumb_ekf_f32 *s) { return ekf_cov_ok(&s->c); }

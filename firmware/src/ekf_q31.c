@@ -11,22 +11,24 @@
 PLUMB_MAIN_LOOP
 plumb_status plumb_ekf_q31_init(plumb_ekf_q31 *s, const plumb_ekf_config *cfg, double lsb_rad)
 {
-    if (s == NULL) return PLUMB_ERR_NULL;
+    if (s == NULL) { return PLUMB_ERR_NULL; }
     const plumb_status st = plumb_ekf_config_validate(cfg);
-    if (st != PLUMB_OK) return st;
-    if (!isfinite(lsb_rad) || lsb_rad <= 0.0) return PLUMB_ERR_LSB;
+    if (st != PLUMB_OK) { return st; }
+    if (!isfinite(lsb_rad) || lsb_rad <= 0.0) { return PLUMB_ERR_LSB; }
     /* the float32 covariance in codes^2 (f32_range.h; q_r, q_v <= sigma_0^2
      * follow from L) and the range limit in codes */
     const double l2 = lsb_rad * lsb_rad;
     if (!plumb_f32_var(cfg->sigma0 * cfg->sigma0 / l2) ||
         !plumb_f32_var(cfg->valid_std * cfg->valid_std / l2) ||
-        !plumb_f32_finite(cfg->alpha_v_max / lsb_rad))
+        !plumb_f32_finite(cfg->alpha_v_max / lsb_rad)) {
         return PLUMB_ERR_FIXED;
-    for (int i = 0; i < 3; i++)
-        if (!plumb_f32_var(cfg->p0[i] / l2)) return PLUMB_ERR_FIXED;
+    }
+    for (int i = 0; i < 3; i++) {
+        if (!plumb_f32_var(cfg->p0[i] / l2)) { return PLUMB_ERR_FIXED; }
+    }
     s->cfg = *cfg;
     s->lsb = lsb_rad;
-    for (int i = 0; i < 3; i++) s->x0[i] = to_state(cfg->x0[i] / lsb_rad);
+    for (int i = 0; i < 3; i++) { s->x0[i] = to_state(cfg->x0[i] / lsb_rad); }
     plumb_ekf_core_init(&s->c, cfg, lsb_rad);
     plumb_ekf_q31_reset(s);
     return PLUMB_OK;
@@ -34,7 +36,7 @@ plumb_status plumb_ekf_q31_init(plumb_ekf_q31 *s, const plumb_ekf_config *cfg, d
 
 static void state_reset(plumb_ekf_q31 *s)
 {
-    for (int i = 0; i < 3; i++) s->x[i] = s->x0[i];
+    for (int i = 0; i < 3; i++) { s->x[i] = s->x0[i]; }
     s->y_ref = s->x[0];
 }
 
@@ -58,18 +60,18 @@ static float to_codes(int64_t x)
 static inline int64_t float_to_state(float x)
 {
     uint32_t b;
-    memcpy(&b, &x, sizeof b);
+    (void)memcpy(&b, &x, sizeof b);
     const int ex = (int)((b >> 23) & 0xFFu);
-    if (ex == 0) return 0; /* zero, subnormal */
+    if (ex == 0) { return 0; } /* zero, subnormal */
     const uint32_t m = (b & 0x7FFFFFu) | 0x800000u;
     const int sh = ex - 118;
     int64_t v;
     if (sh >= 0) {
-        v = sh > 36 ? STATE_LIMIT : (int64_t)((uint64_t)m << sh); /* < 2^60 */
+        v = sh > 36 ? STATE_LIMIT : (int64_t)((uint64_t)m << (unsigned)sh); /* < 2^60 */
     } else {
-        v = sh < -24 ? 0 : (int64_t)((m + (1u << (-sh - 1))) >> -sh);
+        v = sh < -24 ? 0 : (int64_t)((m + (1u << (unsigned)(-sh - 1))) >> (unsigned)-sh);
     }
-    return (b >> 31) ? -v : v;
+    return (b >> 31) != 0u ? -v : v;
 }
 
 /* float codes -> Q.8, rounded half away from zero, saturated */
@@ -121,6 +123,8 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
         s->y_ref = s->x[0];
     } else if (act == EKF_DIVERGED) {
         state_reset(s);
+    } else {
+        /* EKF_NONE: the state goes on */
     }
     if (!isfinite((c->dw + c->P[0]) + (c->P[4] + S))) { /* NaN and inf propagate */
         plumb_ekf_core_diverge(c);
@@ -133,7 +137,7 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
         v_now = to_codes(s->x[2]);
     }
     const float au = u_now < 0.0f ? -u_now : u_now;
-    if (!(au <= c->vmax)) flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+    if (!(au <= c->vmax)) { flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE; }
     out->alpha_r = to_q8(s->x[0], &sat);
     float ac, as;
     ekf_to_abs(c, u_now, v_now, &ac, &as);
@@ -149,3 +153,5 @@ void plumb_ekf_q31_health(const plumb_ekf_q31 *s, plumb_ekf_health *h)
 {
     plumb_ekf_core_health(&s->c, h);
 }
+
+int plumb_ekf_q31_cov_ok(const plumb_ekf_q31 *s) { return ekf_cov_ok(&s->c); }

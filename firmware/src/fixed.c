@@ -9,14 +9,14 @@
  * fits 32 bits, so each product is one SMULL on a Cortex-M4. */
 static void sincos_quarter(uint32_t p, int64_t *c, int64_t *s)
 {
-    const uint32_t idx = (p + (1u << 21)) >> 22;                      /* nearest entry 0..256 */
+    const uint32_t idx = (p + ((uint32_t)1u << 21)) >> 22;            /* nearest entry 0..256 */
     const int32_t dp = (int32_t)(p - (idx << 22));                    /* |dp| <= 2^21 */
     const int32_t d = (int32_t)plumb_round_shift64((int64_t)dp * TWO_PI_Q28, 22u); /* rad, Q38 */
     const int32_t d2 = (int32_t)plumb_round_shift64((int64_t)d * d, 38u);          /* delta^2 */
     const int32_t half = d2 >> 1;                                     /* delta^2/2 */
     const int32_t b = d - (int32_t)plumb_round_shift64((int64_t)d2 * d, 38u) / 6;  /* d - d^3/6 */
     const int32_t s0 = plumb_sin_table_q31[idx];
-    const int32_t c0 = plumb_sin_table_q31[PLUMB_SIN_STEPS - idx];
+    const int32_t c0 = plumb_sin_table_q31[(uint32_t)PLUMB_SIN_STEPS - idx];
     /* sin(x0 + d) = s0 (1 - d^2/2) + c0 (d - d^3/6); cos likewise. */
     *s = (int64_t)s0 - plumb_round_shift64((int64_t)s0 * half, 38u) +
          plumb_round_shift64((int64_t)c0 * b, 38u);

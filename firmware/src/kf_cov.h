@@ -22,7 +22,9 @@
 /* U = I, D = p0: P = diag(p0). */
 static inline void plumb_kf_ud_init(float ud[6], const float p0[3])
 {
-    ud[0] = ud[1] = ud[2] = 0.0f;
+    ud[0] = 0.0f;
+    ud[1] = 0.0f;
+    ud[2] = 0.0f;
     ud[3] = p0[0];
     ud[4] = p0[1];
     ud[5] = p0[2];
@@ -98,6 +100,25 @@ static inline void plumb_kf_cov_step(const float F[4], const float q[3], float L
     *S_out = al2;
 }
 
+/* The factors' health, after a step (app.c, every sample; docs/faults.md):
+ * 1 when D0, D1, D2 are positive and finite and U01, U02, U12 finite, so
+ * that P = U D U^T is symmetric positive definite; 0 (also for a NaN)
+ * when the filter must be reset. On the IEEE bits, integer compares only:
+ * positive and finite is 1 .. 0x7F7FFFFF (subnormals included), finite is
+ * an exponent other than all ones. */
+static inline int plumb_kf_ud_ok(const float ud[6])
+{
+    uint32_t u0, u1, u2, d0, d1, d2; /* one word each: loads, no copy */
+    (void)memcpy(&u0, &ud[0], sizeof u0);
+    (void)memcpy(&u1, &ud[1], sizeof u1);
+    (void)memcpy(&u2, &ud[2], sizeof u2);
+    (void)memcpy(&d0, &ud[3], sizeof d0);
+    (void)memcpy(&d1, &ud[4], sizeof d1);
+    (void)memcpy(&d2, &ud[5], sizeof d2);
+    return d0 - 1u < 0x7F7FFFFFu && d1 - 1u < 0x7F7FFFFFu && d2 - 1u < 0x7F7FFFFFu &&
+           (u0 << 1) < 0xFF000000u && (u1 << 1) < 0xFF000000u && (u2 << 1) < 0xFF000000u;
+}
+
 /* |x - x0| <= lim (also 0 for NaN) */
 static inline int plumb_kf_near(float x, float x0, float lim)
 {
@@ -125,7 +146,7 @@ static inline void plumb_kf_gains(const float F[4], const float q[3], float L, f
                                   uint32_t *steady, float kg_cache[3], float *S_cache,
                                   float Kg[3], float *S)
 {
-    if (*steady & 0x80000000u) {
+    if ((*steady & 0x80000000u) != 0u) {
         Kg[0] = kg_cache[0];
         Kg[1] = kg_cache[1];
         Kg[2] = kg_cache[2];
@@ -139,9 +160,9 @@ static inline void plumb_kf_gains(const float F[4], const float q[3], float L, f
         return;
     }
     float before[6];
-    memcpy(before, ud, sizeof before);
+    (void)memcpy(before, ud, sizeof before);
     plumb_kf_cov_step(F, q, L, ud, Kg, S);
-    if (plumb_kf_converged(before, ud)) {
+    if (plumb_kf_converged(before, ud) != 0) {
         *steady = 0x80000000u;
         kg_cache[0] = Kg[0];
         kg_cache[1] = Kg[1];

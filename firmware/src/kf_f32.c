@@ -6,6 +6,7 @@
 #include "main_loop.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 
 void plumb_kf_config_default(plumb_kf_config *cfg, const plumb_model_config *m,
@@ -15,7 +16,7 @@ void plumb_kf_config_default(plumb_kf_config *cfg, const plumb_model_config *m,
     cfg->form = form;
     cfg->sigma0 = sigma0;
     const double q = memory == 0u ? 0.0
-                                  : sigma0 * sigma0 * (2.0 / memory) * (2.0 / memory);
+                                  : sigma0 * sigma0 * (2.0 / (double)memory) * (2.0 / (double)memory);
     for (int i = 0; i < 3; i++) {
         cfg->x0[i] = 0.0;
         cfg->p0[i] = PLUMB_KF_MAX_P0_RATIO * sigma0 * sigma0;
@@ -38,39 +39,46 @@ static int finite_pos(double v) { return isfinite(v) && v > 0.0; }
 PLUMB_MAIN_LOOP
 plumb_status plumb_kf_config_validate(const plumb_kf_config *cfg)
 {
-    if (cfg == NULL) return PLUMB_ERR_NULL;
+    if (cfg == NULL) { return PLUMB_ERR_NULL; }
     plumb_status st = plumb_model_validate(&cfg->model);
-    if (st != PLUMB_OK) return st;
-    if (cfg->form != PLUMB_KF_FORM_QUADRATURE && cfg->form != PLUMB_KF_FORM_ODE)
+    if (st != PLUMB_OK) { return st; }
+    if (cfg->form != PLUMB_KF_FORM_QUADRATURE && cfg->form != PLUMB_KF_FORM_ODE) {
         return PLUMB_ERR_FORM;
-    if (!finite_pos(cfg->sigma0) || !plumb_f32_var(cfg->sigma0 * cfg->sigma0))
+    }
+    if (!finite_pos(cfg->sigma0) || !plumb_f32_var(cfg->sigma0 * cfg->sigma0)) {
         return PLUMB_ERR_SIGMA;
+    }
     const double w1 = plumb_model_w1(&cfg->model);
     for (int i = 0; i < 3; i++) {
-        if (!isfinite(cfg->x0[i]) || !plumb_f32_state(cfg->x0[i])) return PLUMB_ERR_X0;
-        if (!finite_pos(cfg->p0[i]) || !plumb_f32_var(cfg->p0[i])) return PLUMB_ERR_P0;
+        if (!isfinite(cfg->x0[i]) || !plumb_f32_state(cfg->x0[i])) { return PLUMB_ERR_X0; }
+        if (!finite_pos(cfg->p0[i]) || !plumb_f32_var(cfg->p0[i])) { return PLUMB_ERR_P0; }
         /* In alpha_v units (form 2 x3 is w1 times larger). */
         const double unit = (cfg->form == PLUMB_KF_FORM_ODE && i == 2) ? w1 * w1 : 1.0;
-        if (cfg->p0[i] / unit > PLUMB_KF_MAX_P0_RATIO * cfg->sigma0 * cfg->sigma0 * (1.0 + 1e-9))
+        if (cfg->p0[i] / unit > PLUMB_KF_MAX_P0_RATIO * cfg->sigma0 * cfg->sigma0 * (1.0 + 1e-9)) {
             return PLUMB_ERR_P0;
+        }
         /* at most the sensor's variance per sample (in alpha_v units), as
          * the ekf's: more leaves nothing to filter, and lets the float32
          * covariance grow past its range (q = 4.6e18 rad^2: NaN within
          * 400 samples) */
         if (!isfinite(cfg->q[i]) || !plumb_f32_q(cfg->q[i]) ||
-            cfg->q[i] / unit > cfg->sigma0 * cfg->sigma0 * (1.0 + 1e-9))
+            cfg->q[i] / unit > cfg->sigma0 * cfg->sigma0 * (1.0 + 1e-9)) {
             return PLUMB_ERR_Q;
+        }
     }
-    if (!finite_pos(cfg->valid_std) || !plumb_f32_var(cfg->valid_std * cfg->valid_std))
+    if (!finite_pos(cfg->valid_std) || !plumb_f32_var(cfg->valid_std * cfg->valid_std)) {
         return PLUMB_ERR_VALID;
+    }
     /* the float32 transition (unstable: ch, sh of w1 dt) and form 2's scales */
     double phi[4];
     plumb_kf_phi2(cfg, phi);
-    for (int i = 0; i < 4; i++)
-        if (!plumb_f32_finite(phi[i])) return PLUMB_ERR_OMEGA;
+    for (int i = 0; i < 4; i++) {
+        if (!plumb_f32_finite(phi[i])) { return PLUMB_ERR_OMEGA; }
+    }
     if (cfg->form == PLUMB_KF_FORM_ODE &&
-        (!plumb_f32_finite(1.0 / w1) || !plumb_f32_finite(cfg->model.xi_per_s / w1)))
+        (!plumb_f32_finite(1.0 / w1) || !plumb_f32_finite(cfg->model.xi_per_s / w1))) {
         return PLUMB_ERR_OMEGA;
+    }
     return PLUMB_OK;
 }
 
@@ -80,7 +88,7 @@ void plumb_kf_phi2(const plumb_kf_config *cfg, double phi[4])
     const double w = m->omega_rad_s, xi = m->xi_per_s, dt = m->dt_s;
     const double w1 = plumb_model_w1(m);
     const double d = exp(-xi * dt);
-    const int stable = m->equilibrium == PLUMB_EQ_STABLE;
+    const bool stable = m->equilibrium == PLUMB_EQ_STABLE;
     const double c = stable ? cos(w1 * dt) : cosh(w1 * dt);
     const double s = stable ? sin(w1 * dt) : sinh(w1 * dt);
     const double sg = stable ? -1.0 : 1.0; /* sign of w^2 in A */
@@ -100,14 +108,14 @@ void plumb_kf_phi2(const plumb_kf_config *cfg, double phi[4])
 PLUMB_MAIN_LOOP
 plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg)
 {
-    if (s == NULL) return PLUMB_ERR_NULL;
+    if (s == NULL) { return PLUMB_ERR_NULL; }
     plumb_status st = plumb_kf_config_validate(cfg);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK) { return st; }
     s->cfg = *cfg;
     double phi[4];
     plumb_kf_phi2(cfg, phi);
-    for (int i = 0; i < 4; i++) s->phi[i] = (float)phi[i];
-    for (int i = 0; i < 3; i++) s->q[i] = (float)cfg->q[i];
+    for (int i = 0; i < 4; i++) { s->phi[i] = (float)phi[i]; }
+    for (int i = 0; i < 3; i++) { s->q[i] = (float)cfg->q[i]; }
     s->L = (float)(cfg->sigma0 * cfg->sigma0);
     const double w1 = plumb_model_w1(&cfg->model);
     if (cfg->form == PLUMB_KF_FORM_ODE) {
@@ -158,9 +166,12 @@ void plumb_kf_f32_step(plumb_kf_f32 *s, float z, plumb_estimate *out)
     plumb_osc_ref_advance(&s->ref);
 }
 
+int plumb_kf_f32_cov_ok(const plumb_kf_f32 *s) { return plumb_kf_ud_ok(s->ud); }
+
 void plumb_kf_covariance(const float ud[6], double P[6])
 {
-    const double u01 = ud[0], u02 = ud[1], u12 = ud[2], d0 = ud[3], d1 = ud[4], d2 = ud[5];
+    const double u01 = (double)ud[0], u02 = (double)ud[1], u12 = (double)ud[2];
+    const double d0 = (double)ud[3], d1 = (double)ud[4], d2 = (double)ud[5];
     /* P = U D U^T, U = [[1, u01, u02], [0, 1, u12], [0, 0, 1]] */
     P[0] = d0 + u01 * u01 * d1 + u02 * u02 * d2;
     P[1] = u01 * d1 + u02 * u12 * d2;

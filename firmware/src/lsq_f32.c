@@ -8,7 +8,7 @@ PLUMB_MAIN_LOOP
 plumb_status plumb_lsq_f32_init_begin(plumb_lsq_f32 *s, const plumb_lsq_config *cfg,
                                       plumb_lsq_designer *d)
 {
-    if (s == NULL || cfg == NULL || d == NULL) return PLUMB_ERR_NULL;
+    if (s == NULL || cfg == NULL || d == NULL) { return PLUMB_ERR_NULL; }
     plumb_lsq_designer_begin(d, cfg, PLUMB_LSQ_OUT_F32, s->coef, NULL, 0, &s->info, NULL);
     return PLUMB_OK;
 }
@@ -26,8 +26,8 @@ plumb_status plumb_lsq_f32_init(plumb_lsq_f32 *s, const plumb_lsq_config *cfg)
 {
     plumb_lsq_designer d;
     plumb_status st = plumb_lsq_f32_init_begin(s, cfg, &d);
-    if (st == PLUMB_OK) st = plumb_lsq_designer_run(&d);
-    if (st == PLUMB_OK) plumb_lsq_f32_init_end(s, cfg);
+    if (st == PLUMB_OK) { st = plumb_lsq_designer_run(&d); }
+    if (st == PLUMB_OK) { plumb_lsq_f32_init_end(s, cfg); }
     return st;
 }
 

@@ -1,6 +1,7 @@
 #include "plumb/node.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <string.h>
 
@@ -39,9 +40,16 @@ static plumb_app_weights node_w NODE_WEIGHTS_ATTR;
 
 static void boot_load_weights(plumb_node *n);
 
+/* The build's salt for the derived key (docs/security.md): a string, e.g.
+ * CFLAGS='-DPLUMB_KEY_SALT=\"fleet-7-secret\"' at the first configure; none
+ * by default. */
+#ifndef PLUMB_KEY_SALT
+#define PLUMB_KEY_SALT ""
+#endif
+
 void plumb_node_send(plumb_node *n, const plumb_can_frame *f)
 {
-    if (hal_can_send(f) != 0) n->cnt.tx_dropped++;
+    if (hal_can_send(f) != 0) { n->cnt.tx_dropped++; }
 }
 
 static void send_version(plumb_node *n)
@@ -74,33 +82,167 @@ static void send_reset_report(plumb_node *n)
 plumb_status plumb_node_init(plumb_node *n, plumb_app *app, const plumb_params *params,
                              double dt_s, uint32_t node)
 {
-    if (n == NULL || app == NULL || params == NULL) return PLUMB_ERR_NULL;
-    if (node > PLUMB_NODE_MAX) return PLUMB_ERR_VALUE;
+    if (n == NULL || app == NULL || params == NULL) { return PLUMB_ERR_NULL; }
+    if (node > PLUMB_NODE_MAX) { return PLUMB_ERR_VALUE; }
     plumb_status st = plumb_params_validate(params, dt_s);
-    if (st != PLUMB_OK) return st;
+    if (st != PLUMB_OK) { return st; }
     plumb_app_config cfg;
-    memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
+    (void)memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
     plumb_params_to_config(params, dt_s, 0.0, &cfg);
     st = plumb_app_init(app, &cfg);
-    if (st != PLUMB_OK) return st;
-    memset(n, 0, sizeof *n);
+    if (st != PLUMB_OK) { return st; }
+    (void)memset(n, 0, sizeof *n);
     n->app = app;
     n->params = *params;
     n->dt_s = dt_s;
     n->node = node;
     n->design_budget = PLUMB_NODE_DESIGN_BUDGET;
+    uint32_t uid[3];
+    hal_device_uid(uid);
+    n->sec.key = plumb_node_key_from_uid(uid, PLUMB_KEY_SALT); /* closed: memset above */
     boot_load_weights(n);
     send_version(n);
     send_reset_report(n);
     return PLUMB_OK;
 }
 
+/* ---- maintenance mode (docs/security.md) --------------------------------- */
+
+static void fnv_bytes(uint64_t *h, const uint8_t *b, size_t len)
+{
+    for (size_t i = 0; i < len; i++) { *h = (*h ^ b[i]) * 0x100000001B3ull; }
+}
+
+uint64_t plumb_node_key_from_uid(const uint32_t uid[3], const char *salt)
+{
+    static const char tag[] = "plumb-unlock-1";
+    uint64_t h = 0xCBF29CE484222325ull; /* FNV-1a 64 */
+    fnv_bytes(&h, (const uint8_t *)tag, sizeof tag - 1u);
+    if (salt != NULL) { fnv_bytes(&h, (const uint8_t *)salt, strlen(salt)); }
+    const uint8_t zero = 0;
+    fnv_bytes(&h, &zero, 1u);
+    for (int i = 0; i < 3; i++) {
+        const uint8_t w[4] = {(uint8_t)uid[i], (uint8_t)(uid[i] >> 8), (uint8_t)(uid[i] >> 16),
+                              (uint8_t)(uid[i] >> 24)};
+        fnv_bytes(&h, w, sizeof w);
+    }
+    h ^= h >> 30; /* splitmix64's finaliser: every bit of the ID in every bit of the key */
+    h *= 0xBF58476D1CE4E5B9ull;
+    h ^= h >> 27;
+    h *= 0x94D049BB133111EBull;
+    h ^= h >> 31;
+    return h & PLUMB_KEY_MASK;
+}
+
+void plumb_node_set_key(plumb_node *n, uint64_t key)
+{
+    n->sec.key = key & PLUMB_KEY_MASK;
+    n->sec.unlocked = 0;
+}
+
+int plumb_node_unlocked(const plumb_node *n) { return n->sec.unlocked != 0u; }
+
+/* a >= b on a wrapping millisecond clock: the difference, as a signed
+ * offset (two's complement), is not negative */
+static bool due(uint32_t now, uint32_t at) { return (now - at) <= 0x7FFFFFFFu; }
+
+static void bump(uint32_t *c)
+{
+    if (*c < UINT32_MAX) { (*c)++; }
+}
+
+static uint16_t sat16(uint32_t v) { return v > 0xFFFFu ? 0xFFFFu : (uint16_t)v; }
+
+/* Close what has run out (the mode's timeout, the backoff). */
+static void security_expire(plumb_node *n)
+{
+    plumb_node_security *s = &n->sec;
+    if (s->unlocked && due(s->now_ms, s->until_ms)) { s->unlocked = 0; }
+    if (s->locked_out && due(s->now_ms, s->lockout_until_ms)) { s->locked_out = 0; }
+}
+
+/* The key an UNLOCK frame carries: index (byte 2) bits 32..39, the value's
+ * four bytes (4..7, little-endian) bits 0..31, as bytes, never as a float. */
+static uint64_t frame_key(const uint8_t d[8])
+{
+    return (uint64_t)d[2] << 32 | (uint64_t)d[4] | (uint64_t)d[5] << 8 | (uint64_t)d[6] << 16 |
+           (uint64_t)d[7] << 24;
+}
+
+static uint8_t unlock(plumb_node *n, uint64_t key, float *value)
+{
+    plumb_node_security *s = &n->sec;
+    security_expire(n);
+    if (s->locked_out != 0u) { /* not even checked: no guess counts while it lasts */
+        bump(&s->refusals);
+        const uint32_t left_s = (s->lockout_until_ms - s->now_ms + 999u) / 1000u; /* rounded up */
+        *value = (float)left_s;
+        return PLUMB_RESULT_RATE_LIMITED;
+    }
+    if (((key ^ s->key) & PLUMB_KEY_MASK) != 0u) {
+        bump(&s->key_failures);
+        bump(&s->fails);
+        *value = 0.0f;
+        if (s->fails >= PLUMB_UNLOCK_FREE_TRIES) {
+            const uint32_t k = s->fails - PLUMB_UNLOCK_FREE_TRIES;
+            uint32_t secs = PLUMB_UNLOCK_BACKOFF_MAX_S;
+            if (k < 31u && (1u << k) < PLUMB_UNLOCK_BACKOFF_MAX_S) { secs = 1u << k; }
+            s->locked_out = 1;
+            s->lockout_until_ms = s->now_ms + secs * 1000u;
+            *value = (float)secs;
+        }
+        return PLUMB_RESULT_BAD_KEY; /* an open mode stays open (LOCK closes it) */
+    }
+    s->fails = 0;
+    s->unlocked = 1;
+    s->until_ms = s->now_ms + PLUMB_UNLOCK_TIMEOUT_MS;
+    bump(&s->unlocks);
+    const uint32_t timeout_s = PLUMB_UNLOCK_TIMEOUT_MS / 1000u; /* whole seconds */
+    *value = (float)timeout_s;
+    return PLUMB_RESULT_OK;
+}
+
+/* Changes the configuration, the estimator state, training or storage. */
+static int privileged(uint8_t opcode)
+{
+    switch (opcode) {
+    case PLUMB_OP_SELECT_ESTIMATOR:
+    case PLUMB_OP_RESET:
+    case PLUMB_OP_TRAIN_START:
+    case PLUMB_OP_TRAIN_STOP:
+    case PLUMB_OP_TRAIN_ABORT:
+    case PLUMB_OP_SET_PARAM:
+    case PLUMB_OP_SAVE_CONFIG:
+    case PLUMB_OP_LOAD_CONFIG:
+    case PLUMB_OP_SAVE_WEIGHTS:
+    case PLUMB_OP_LOAD_WEIGHTS: return 1;
+    default: return 0;
+    }
+}
+
+/* A privileged command: 1 when the mode is open (its timeout renewed), 0
+ * when it is refused LOCKED (counted). */
+static int allowed(plumb_node *n)
+{
+    security_expire(n);
+    if (!n->sec.unlocked) {
+        bump(&n->sec.refusals);
+        return 0;
+    }
+    n->sec.until_ms = n->sec.now_ms + PLUMB_UNLOCK_TIMEOUT_MS;
+    return 1;
+}
+
+
 /* ---- commands ------------------------------------------------------------ */
 
+/* FAULT: a configuration error, or the app's sensor fault state
+ * (docs/faults.md: PLUMB_SENSOR_FAULT_N rejected samples in a row, until
+ * PLUMB_SENSOR_CLEAR_N good ones). */
 static uint8_t mode_of(const plumb_node *n)
 {
-    if (n->config_error) return PLUMB_MODE_FAULT;
-    if (plumb_app_training(n->app)) return PLUMB_MODE_TRAINING;
+    if (n->config_error != 0u || plumb_app_sensor_fault(n->app) != 0) { return PLUMB_MODE_FAULT; }
+    if (plumb_app_training(n->app) != 0) { return PLUMB_MODE_TRAINING; }
     return PLUMB_MODE_RUN;
 }
 
@@ -115,28 +257,29 @@ static uint8_t mode_of(const plumb_node *n)
  * host) do not check. */
 static int fits(const plumb_node *n, const plumb_app_config *cfg)
 {
-    if (n->cpu_hz == 0u) return 1;
+    if (n->cpu_hz == 0u) { return 1; }
     const double rate = 1.0 / n->dt_s;
-    if (!(rate >= 1.0 && rate <= 1e6)) return 0;
+    if (!(rate >= 1.0 && rate <= 1e6)) { return 0; }
     return plumb_app_config_fits(cfg, n->cpu_hz, (uint32_t)ceil(rate));
 }
 
 static uint8_t apply_params(plumb_node *n, const plumb_params *p, int redesign)
 {
-    if (n->pending) return PLUMB_RESULT_REJECTED; /* one job at a time */
-    if (plumb_params_validate(p, n->dt_s) != PLUMB_OK) return PLUMB_RESULT_REJECTED;
+    if (n->pending != 0u) { return PLUMB_RESULT_REJECTED; } /* one job at a time */
+    if (plumb_params_validate(p, n->dt_s) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
     plumb_app_config cfg;
-    memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
+    (void)memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
     plumb_params_to_config(p, n->dt_s, 0.0, &cfg);
     if (!redesign && cfg.estimator == n->app->cfg.estimator) {
         /* scale, null, the stopping rule, retune, step_restart: at once */
-        if (!fits(n, &cfg) || plumb_app_set_live(n->app, &cfg) != PLUMB_OK)
+        if (!fits(n, &cfg) || plumb_app_set_live(n->app, &cfg) != PLUMB_OK) {
             return PLUMB_RESULT_REJECTED;
+        }
         n->params = *p;
         return PLUMB_RESULT_OK;
     }
-    if (!fits(n, &cfg)) return PLUMB_RESULT_REJECTED;
-    if (plumb_app_configure_begin(n->app, &cfg) != PLUMB_OK) return PLUMB_RESULT_REJECTED;
+    if (!fits(n, &cfg)) { return PLUMB_RESULT_REJECTED; }
+    if (plumb_app_configure_begin(n->app, &cfg) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
     n->pend_params = *p;
     n->pending = 1;
     return RESULT_PENDING;
@@ -153,19 +296,20 @@ static uint32_t checksum(const saved_config *c)
 {
     const uint8_t *b = (const uint8_t *)c;
     uint32_t h = 2166136261u; /* FNV-1a over everything before sum */
-    for (size_t i = 0; i < offsetof(saved_config, sum); i++) h = (h ^ b[i]) * 16777619u;
+    const size_t end = offsetof(saved_config, sum);
+    for (size_t i = 0u; i < end; i++) { h = (h ^ b[i]) * 16777619u; }
     return h;
 }
 
 static uint8_t save_config(plumb_node *n)
 {
     saved_config c;
-    memset(&c, 0, sizeof c);
+    (void)memset(&c, 0, sizeof c);
     c.magic = CONFIG_MAGIC;
     c.count = PLUMB_P_COUNT;
-    memcpy(c.v, n->params.v, sizeof c.v);
+    (void)memcpy(c.v, n->params.v, sizeof c.v);
     c.sum = checksum(&c);
-    if (n->pending || hal_config_save_start(&c, sizeof c) != 0) return PLUMB_RESULT_STORAGE_ERROR;
+    if (n->pending || hal_config_save_start(&c, sizeof c) != 0) { return PLUMB_RESULT_STORAGE_ERROR; }
     return RESULT_PENDING;
 }
 
@@ -173,16 +317,17 @@ int plumb_node_stored_params(plumb_params *p)
 {
     saved_config c;
     if (hal_config_load(&c, sizeof c) != 0 || c.magic != CONFIG_MAGIC ||
-        c.count != PLUMB_P_COUNT || c.sum != checksum(&c))
+        c.count != (uint32_t)PLUMB_P_COUNT || c.sum != checksum(&c)) {
         return -1;
-    memcpy(p->v, c.v, sizeof p->v);
+    }
+    (void)memcpy(p->v, c.v, sizeof p->v);
     return 0;
 }
 
 static uint8_t load_config(plumb_node *n)
 {
     plumb_params p;
-    if (plumb_node_stored_params(&p) != 0) return PLUMB_RESULT_STORAGE_ERROR;
+    if (plumb_node_stored_params(&p) != 0) { return PLUMB_RESULT_STORAGE_ERROR; }
     return apply_params(n, &p, 1);
 }
 
@@ -194,7 +339,7 @@ static uint8_t load_config(plumb_node *n)
 static plumb_node_design design_of(uint8_t id, const plumb_adaline_config *a, double lsb_rad)
 {
     plumb_node_design d;
-    memset(&d, 0, sizeof d);
+    (void)memset(&d, 0, sizeof d);
     d.id = id;
     d.eq = (uint8_t)a->model.equilibrium;
     d.window = a->window;
@@ -211,7 +356,7 @@ static plumb_node_design design_now(const plumb_node *n)
     const plumb_app_config *c = &n->app->cfg;
     if (!plumb_estimator_is_adaline(c->estimator)) {
         plumb_node_design d;
-        memset(&d, 0, sizeof d);
+        (void)memset(&d, 0, sizeof d);
         d.id = 0xFFu;
         return d;
     }
@@ -223,10 +368,23 @@ static plumb_node_design design_of_meta(const plumb_weights_meta *m)
     return design_of(m->variant, &m->cfg, m->lsb_rad);
 }
 
-/* bit for bit, as plumb_weights_same_design */
-static int same_design(const plumb_node_design *a, const plumb_node_design *b)
+/* The same IEEE bits: a design is the same only bit for bit (-0 != +0). */
+static bool same_bits(double a, double b)
 {
-    return memcmp(a, b, sizeof *a) == 0;
+    uint64_t x, y;
+    (void)memcpy(&x, &a, sizeof x);
+    (void)memcpy(&y, &b, sizeof y);
+    return x == y;
+}
+
+/* bit for bit, as plumb_weights_same_design, member by member (a memcmp of
+ * the structures would compare their padding too, which an assignment need
+ * not copy) */
+static bool same_design(const plumb_node_design *a, const plumb_node_design *b)
+{
+    return a->id == b->id && a->eq == b->eq && a->window == b->window &&
+           same_bits(a->dt_s, b->dt_s) && same_bits(a->omega_rad_s, b->omega_rad_s) &&
+           same_bits(a->xi_per_s, b->xi_per_s) && same_bits(a->lsb_rad, b->lsb_rad);
 }
 
 /* The running ADALINE's design as an image header wants it (the q31
@@ -235,13 +393,14 @@ static int same_design(const plumb_node_design *a, const plumb_node_design *b)
 static int want_meta(plumb_node *n, plumb_weights_meta *want)
 {
     if (!plumb_estimator_is_adaline(n->app->cfg.estimator) ||
-        plumb_app_weights_get(n->app, &node_w) != 0)
+        plumb_app_weights_get(n->app, &node_w) != 0) {
         return -1;
-    memset(want, 0, sizeof *want);
+    }
+    (void)memset(want, 0, sizeof *want);
     want->variant = (uint8_t)node_w.id;
     want->cfg = node_w.cfg;
     want->lsb_rad = node_w.lsb_rad;
-    memcpy(want->shift, node_w.shift, sizeof want->shift);
+    (void)memcpy(want->shift, node_w.shift, sizeof want->shift);
     return 0;
 }
 
@@ -254,24 +413,24 @@ static int read_stored(plumb_node *n, int *validated, plumb_weights_meta *meta)
     *validated = 0;
     uint8_t *buf = (uint8_t *)hal_weights_buffer();
     const uint32_t cap = hal_weights_capacity();
-    if (buf == NULL || cap == 0u) return PLUMB_NODE_BOOT_NONE;
+    if (buf == NULL || cap == 0u) { return PLUMB_NODE_BOOT_NONE; }
     const int32_t len = hal_weights_load(buf, cap);
-    if (len <= 0) return PLUMB_NODE_BOOT_NONE;
+    if (len <= 0) { return PLUMB_NODE_BOOT_NONE; }
     int r = plumb_weights_validate(buf, (uint32_t)len, meta);
-    if (r != PLUMB_WEIGHTS_OK) return r;
+    if (r != (int)PLUMB_WEIGHTS_OK) { return r; }
     *validated = 1;
     plumb_weights_meta want;
-    if (want_meta(n, &want) != 0) return PLUMB_NODE_BOOT_NOT_ADALINE;
+    if (want_meta(n, &want) != 0) { return PLUMB_NODE_BOOT_NOT_ADALINE; }
     plumb_weights_meta got;
     r = plumb_weights_decode(buf, (uint32_t)len, &want, &got, &node_w.w,
-                             (uint32_t)(3u * PLUMB_MAX_WINDOW));
+                             3u * PLUMB_MAX_WINDOW);
     return r;
 }
 
 /* Give node_w (decoded from the image `m`) to the app; record it. */
 static int take_loaded(plumb_node *n, const plumb_weights_meta *m)
 {
-    if (plumb_app_weights_set(n->app, &node_w) != 0) return -1;
+    if (plumb_app_weights_set(n->app, &node_w) != PLUMB_OK) { return -1; }
     n->weights.state = PLUMB_WSTATE_LOADED;
     n->weights.version = m->version;
     n->weights.crc = m->crc;
@@ -287,39 +446,42 @@ static int take_loaded(plumb_node *n, const plumb_weights_meta *m)
 static void boot_load_weights(plumb_node *n)
 {
     plumb_node_weights *w = &n->weights;
-    memset(w, 0, sizeof *w);
+    (void)memset(w, 0, sizeof *w);
     w->design.id = 0xFFu;
     plumb_weights_meta m;
     int validated;
     const int r = read_stored(n, &validated, &m);
-    if (validated) w->stored_version = m.version;
+    if (validated != 0) { w->stored_version = m.version; }
     w->boot_result = r;
-    if (r == PLUMB_WEIGHTS_OK) {
-        if (take_loaded(n, &m) != 0) w->boot_result = PLUMB_NODE_BOOT_REFUSED;
-    } else if (r == PLUMB_WEIGHTS_E_DESIGN) {
+    if (r == (int)PLUMB_WEIGHTS_OK) {
+        if (take_loaded(n, &m) != 0) { w->boot_result = PLUMB_NODE_BOOT_REFUSED; }
+    } else if (r == (int)PLUMB_WEIGHTS_E_DESIGN) {
         w->state = PLUMB_WSTATE_MISMATCH;
         w->version = m.version;
         w->crc = m.crc;
         w->design = design_of_meta(&m);
     } else if (r < 0) {
         w->state = PLUMB_WSTATE_CORRUPT;
+    } else {
+        /* none stored, or not an ADALINE: the least-squares start (state none) */
     }
     n->weights_before_train = *w;
 }
 
 static uint8_t load_weights(plumb_node *n, float *value)
 {
-    if (n->pending == 3u) return PLUMB_RESULT_STORAGE_ERROR; /* a weights write runs */
+    if (n->pending == 3u) { return PLUMB_RESULT_STORAGE_ERROR; } /* a weights write runs */
     if (n->pending || !plumb_estimator_is_adaline(n->app->cfg.estimator) ||
-        plumb_app_training(n->app))
+        plumb_app_training(n->app)) {
         return PLUMB_RESULT_REJECTED;
+    }
     plumb_weights_meta m;
     int validated;
     const int r = read_stored(n, &validated, &m);
-    if (r == PLUMB_WEIGHTS_E_DESIGN) return PLUMB_RESULT_REJECTED;
-    if (r != PLUMB_WEIGHTS_OK) return PLUMB_RESULT_STORAGE_ERROR;
-    if (take_loaded(n, &m) != 0) return PLUMB_RESULT_REJECTED;
-    if (m.version > n->weights.stored_version) n->weights.stored_version = m.version;
+    if (r == (int)PLUMB_WEIGHTS_E_DESIGN) { return PLUMB_RESULT_REJECTED; }
+    if (r != (int)PLUMB_WEIGHTS_OK) { return PLUMB_RESULT_STORAGE_ERROR; }
+    if (take_loaded(n, &m) != 0) { return PLUMB_RESULT_REJECTED; }
+    if (m.version > n->weights.stored_version) { n->weights.stored_version = m.version; }
     n->weights_before_train = n->weights;
     *value = (float)m.version;
     return PLUMB_RESULT_OK;
@@ -329,28 +491,30 @@ static uint8_t load_weights(plumb_node *n, float *value)
  * writing them: answered by run_pending when the write ends. */
 static uint8_t save_weights(plumb_node *n)
 {
-    if (!plumb_estimator_is_adaline(n->app->cfg.estimator) || plumb_app_training(n->app))
+    if (!plumb_estimator_is_adaline(n->app->cfg.estimator) || plumb_app_training(n->app)) {
         return PLUMB_RESULT_REJECTED;
+    }
     uint8_t *buf = (uint8_t *)hal_weights_buffer();
-    if (n->pending || buf == NULL) return PLUMB_RESULT_STORAGE_ERROR;
+    if (n->pending || buf == NULL) { return PLUMB_RESULT_STORAGE_ERROR; }
     plumb_weights_meta m;
-    if (want_meta(n, &m) != 0) return PLUMB_RESULT_REJECTED;
+    if (want_meta(n, &m) != 0) { return PLUMB_RESULT_REJECTED; }
     uint32_t updates = 0;
     int trained = 0;
     (void)plumb_app_adaline_info(n->app, &updates, &trained);
     const plumb_node_design d = design_now(n);
-    const int unchanged = (n->weights.state == PLUMB_WSTATE_LOADED ||
-                           n->weights.state == PLUMB_WSTATE_SAVED) &&
-                          same_design(&n->weights.design, &d);
-    m.trained = (uint8_t)(trained || (unchanged && n->weights.trained));
+    const bool unchanged = (n->weights.state == PLUMB_WSTATE_LOADED ||
+                            n->weights.state == PLUMB_WSTATE_SAVED) &&
+                           same_design(&n->weights.design, &d);
+    m.trained = (trained != 0 || (unchanged && n->weights.trained != 0u)) ? 1u : 0u;
     m.updates = updates;
-    m.version = n->weights.stored_version + 1u;
-    if (m.version == 0u) m.version = 1u; /* 2^32 saves later */
+    /* the stored version + 1; after UINT32_MAX, 1 again (0 is no version) */
+    m.version = n->weights.stored_version < UINT32_MAX ? n->weights.stored_version + 1u : 1u;
     uint32_t len = 0;
     if (plumb_weights_encode(&m, &node_w.w, buf, hal_weights_capacity(), &len) !=
-            PLUMB_WEIGHTS_OK ||
-        hal_weights_save_start(buf, len) != 0)
+            (int)PLUMB_WEIGHTS_OK ||
+        hal_weights_save_start(buf, len) != 0) {
         return PLUMB_RESULT_STORAGE_ERROR;
+    }
     n->save_version = m.version;
     n->save_crc = m.crc;
     n->save_trained = m.trained;
@@ -363,7 +527,7 @@ static uint8_t save_weights(plumb_node *n)
 /* The weights write ended (rc 0 written and verified). */
 static uint8_t weights_saved(plumb_node *n, int rc)
 {
-    if (rc != 0) return PLUMB_RESULT_STORAGE_ERROR;
+    if (rc != 0) { return PLUMB_RESULT_STORAGE_ERROR; }
     plumb_node_weights *w = &n->weights;
     w->stored_version = n->save_version;
     const plumb_node_design d = design_now(n);
@@ -386,10 +550,11 @@ static uint8_t train_command(plumb_node *n, uint8_t opcode, float value)
 {
     plumb_node_weights *w = &n->weights;
     if (opcode == PLUMB_OP_TRAIN_START) {
-        if (!(value == (float)PLUMB_TRAIN_MODE_BUS || value == (float)PLUMB_TRAIN_MODE_EKF))
+        if (!(value == (float)PLUMB_TRAIN_MODE_BUS || value == (float)PLUMB_TRAIN_MODE_EKF)) {
             return PLUMB_RESULT_OUT_OF_RANGE;
+        }
         const uint8_t mode = (uint8_t)value;
-        if (plumb_app_train_start(n->app, mode) != PLUMB_OK) return PLUMB_RESULT_REJECTED;
+        if (plumb_app_train_start(n->app, mode) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
         n->train_mode = mode;
         n->tgt_mask = 0;
         n->weights_before_train = *w;
@@ -406,10 +571,11 @@ static uint8_t train_command(plumb_node *n, uint8_t opcode, float value)
         w->gen++;
         return PLUMB_RESULT_OK;
     }
-    if (opcode == PLUMB_OP_TRAIN_STOP)
+    if (opcode == PLUMB_OP_TRAIN_STOP) {
         return plumb_app_train_stop(n->app) == PLUMB_OK ? PLUMB_RESULT_OK : PLUMB_RESULT_REJECTED;
+    }
     /* TRAIN_ABORT: the weights from before TRAIN_START, and what was known of them */
-    if (plumb_app_train_abort(n->app) != PLUMB_OK) return PLUMB_RESULT_REJECTED;
+    if (plumb_app_train_abort(n->app) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
     const uint32_t stored = w->stored_version, gen = w->gen;
     *w = n->weights_before_train;
     w->stored_version = stored;
@@ -434,14 +600,28 @@ static void weights_report(const plumb_node *n, uint8_t *state, uint32_t *versio
     }
 }
 
-static uint8_t command(plumb_node *n, const struct plumb_can_command_t *c, float *value)
+static uint8_t command(plumb_node *n, const struct plumb_can_command_t *c, uint64_t key,
+                       float *value)
 {
+    if (privileged(c->opcode) && !allowed(n)) {
+        /* nothing changes; the value in force, as other refusals answer it */
+        if (c->opcode == PLUMB_OP_SET_PARAM && c->index < (uint8_t)PLUMB_P_COUNT) {
+            *value = (float)n->params.v[c->index];
+        } else if (c->opcode == PLUMB_OP_SELECT_ESTIMATOR) {
+            *value = (float)n->params.v[PLUMB_P_ESTIMATOR];
+        } else {
+            /* the other commands answer no value */
+        }
+        return PLUMB_RESULT_LOCKED;
+    }
     switch (c->opcode) {
     case PLUMB_OP_SELECT_ESTIMATOR: {
-        plumb_params p = n->params;
-        if (plumb_param_check(PLUMB_P_ESTIMATOR, c->value) != PLUMB_OK)
+        plumb_params p;
+        p = n->params;
+        if (plumb_param_check(PLUMB_P_ESTIMATOR, (double)c->value) != PLUMB_OK) {
             return PLUMB_RESULT_OUT_OF_RANGE;
-        p.v[PLUMB_P_ESTIMATOR] = c->value;
+        }
+        p.v[PLUMB_P_ESTIMATOR] = (double)c->value;
         const uint8_t r = apply_params(n, &p, 0);
         *value = (float)n->params.v[PLUMB_P_ESTIMATOR];
         return r;
@@ -455,32 +635,37 @@ static uint8_t command(plumb_node *n, const struct plumb_can_command_t *c, float
     case PLUMB_OP_SAVE_WEIGHTS: return save_weights(n);
     case PLUMB_OP_LOAD_WEIGHTS: return load_weights(n, value);
     case PLUMB_OP_GET_PARAM:
-        if (c->index >= PLUMB_P_COUNT) return PLUMB_RESULT_BAD_INDEX;
+        if (c->index >= (uint8_t)PLUMB_P_COUNT) { return PLUMB_RESULT_BAD_INDEX; }
         *value = (float)n->params.v[c->index];
         return PLUMB_RESULT_OK;
     case PLUMB_OP_SET_PARAM: {
-        if (c->index >= PLUMB_P_COUNT) return PLUMB_RESULT_BAD_INDEX;
-        if (plumb_param_check(c->index, c->value) != PLUMB_OK) {
+        if (c->index >= (uint8_t)PLUMB_P_COUNT) { return PLUMB_RESULT_BAD_INDEX; }
+        if (plumb_param_check(c->index, (double)c->value) != PLUMB_OK) {
             *value = (float)n->params.v[c->index];
             return PLUMB_RESULT_OUT_OF_RANGE;
         }
-        plumb_params p = n->params;
-        p.v[c->index] = c->value;
+        plumb_params p;
+        p = n->params;
+        p.v[c->index] = (double)c->value;
         const uint8_t r = apply_params(n, &p, plumb_param_redesigns(c->index));
         *value = (float)n->params.v[c->index];
         return r;
     }
     case PLUMB_OP_SAVE_CONFIG: {
         const uint8_t r = save_config(n);
-        if (r == RESULT_PENDING) n->pending = 2;
+        if (r == RESULT_PENDING) { n->pending = 2; }
         return r;
     }
     case PLUMB_OP_LOAD_CONFIG: return load_config(n);
-    case PLUMB_OP_GET_VERSION:
+    case PLUMB_OP_GET_VERSION: {
         send_version(n);
-        *value = (float)(PLUMB_PROTO_MAJOR * 256u + PLUMB_PROTO_MINOR);
+        const uint32_t version = PLUMB_PROTO_MAJOR * 256u + PLUMB_PROTO_MINOR;
+        *value = (float)version;
         return PLUMB_RESULT_OK;
+    }
     case PLUMB_OP_PING: *value = c->value; return PLUMB_RESULT_OK;
+    case PLUMB_OP_UNLOCK: return unlock(n, key, value);
+    case PLUMB_OP_LOCK: n->sec.unlocked = 0; return PLUMB_RESULT_OK;
     default: return PLUMB_RESULT_UNKNOWN_OPCODE;
     }
 }
@@ -494,7 +679,7 @@ static void training_target(plumb_node *n, const plumb_can_frame *in)
         n->cnt.rx_ignored++;
         return;
     }
-    if (seq != n->tgt_seq || n->tgt_mask == 0) {
+    if (seq != n->tgt_seq || n->tgt_mask == 0u) {
         n->tgt_seq = seq;
         n->tgt_mask = 0;
     }
@@ -503,14 +688,17 @@ static void training_target(plumb_node *n, const plumb_can_frame *in)
     /* with the ekf teacher, alpha_r alone is a target (the app takes
      * alpha_c, alpha_s from the teacher; components 1, 2 are not needed) */
     if (n->train_mode == PLUMB_TRAIN_MODE_EKF && comp == 0u) {
-        n->tgt[1] = n->tgt[2] = 0.0f;
+        n->tgt[1] = 0.0f;
+        n->tgt[2] = 0.0f;
         n->tgt_mask = 7u;
     } else if (n->train_mode == PLUMB_TRAIN_MODE_EKF) {
         n->tgt_mask = 0; /* (a component 1 or 2 after its component 0) */
         return;
+    } else {
+        /* the bus teaches all three components */
     }
     if (n->tgt_mask == 7u) {
-        if (plumb_app_set_target(n->app, n->tgt, seq) != 0) n->cnt.rx_ignored++;
+        if (plumb_app_set_target(n->app, n->tgt, seq) != 0) { n->cnt.rx_ignored++; }
         n->tgt_mask = 0;
     }
 }
@@ -546,8 +734,8 @@ int plumb_node_on_frame(plumb_node *n, const plumb_can_frame *in, plumb_can_fram
     }
     struct plumb_can_response_t r = {0};
     if (in->dlc != PLUMB_CAN_COMMAND_LENGTH) {
-        r.cmd_seq = in->dlc > 0 ? in->data[0] : 0;
-        r.opcode = in->dlc > 1 ? in->data[1] : 0;
+        r.cmd_seq = in->dlc > 0u ? in->data[0] : 0u;
+        r.opcode = in->dlc > 1u ? in->data[1] : 0u;
         r.result = PLUMB_RESULT_BAD_DLC;
     } else {
         struct plumb_can_command_t c;
@@ -556,7 +744,7 @@ int plumb_node_on_frame(plumb_node *n, const plumb_can_frame *in, plumb_can_fram
         r.opcode = c.opcode;
         r.index = c.index;
         float value = 0.0f;
-        r.result = command(n, &c, &value);
+        r.result = command(n, &c, frame_key(in->data), &value);
         r.value = value;
         if (r.result == RESULT_PENDING) { /* answered by plumb_node_poll */
             n->pend_seq = c.cmd_seq;
@@ -569,12 +757,12 @@ int plumb_node_on_frame(plumb_node *n, const plumb_can_frame *in, plumb_can_fram
     return 1;
 }
 
-int plumb_node_busy(const plumb_node *n) { return n->pending != 0; }
+int plumb_node_busy(const plumb_node *n) { return n->pending != 0u; }
 
 void plumb_node_route(plumb_node *n, const plumb_can_frame *f)
 {
     plumb_can_frame resp;
-    if (plumb_node_on_frame(n, f, &resp)) plumb_node_send(n, &resp);
+    if (plumb_node_on_frame(n, f, &resp) != 0) { plumb_node_send(n, &resp); }
 }
 
 /* The value a deferred answer carries (as the immediate one would). */
@@ -583,7 +771,7 @@ static float pending_value(const plumb_node *n)
     switch (n->pend_opcode) {
     case PLUMB_OP_SELECT_ESTIMATOR: return (float)n->params.v[PLUMB_P_ESTIMATOR];
     case PLUMB_OP_SET_PARAM:
-        return n->pend_index < PLUMB_P_COUNT ? (float)n->params.v[n->pend_index] : 0.0f;
+        return n->pend_index < (uint8_t)PLUMB_P_COUNT ? (float)n->params.v[n->pend_index] : 0.0f;
     case PLUMB_OP_SAVE_WEIGHTS: return (float)n->save_version;
     default: return 0.0f;
     }
@@ -593,18 +781,18 @@ static float pending_value(const plumb_node *n)
 static void run_pending(plumb_node *n)
 {
     uint8_t result;
-    if (n->pending == 1) {
+    if (n->pending == 1u) {
         const int rc = plumb_app_configure_step(n->app, n->design_budget);
-        if (rc == PLUMB_PENDING) return;
-        if (rc == (int)PLUMB_OK) n->params = n->pend_params;
+        if (rc == PLUMB_PENDING) { return; }
+        if (rc == (int)PLUMB_OK) { n->params = n->pend_params; }
         result = rc == (int)PLUMB_OK ? PLUMB_RESULT_OK : PLUMB_RESULT_REJECTED;
-    } else if (n->pending == 2) {
+    } else if (n->pending == 2u) {
         const int rc = hal_config_poll();
-        if (rc == HAL_CONFIG_PENDING) return;
+        if (rc == HAL_CONFIG_PENDING) { return; }
         result = rc == 0 ? PLUMB_RESULT_OK : PLUMB_RESULT_STORAGE_ERROR;
     } else {
         const int rc = hal_weights_poll();
-        if (rc == HAL_CONFIG_PENDING) return;
+        if (rc == HAL_CONFIG_PENDING) { return; }
         result = weights_saved(n, rc);
     }
     n->pending = 0;
@@ -621,6 +809,7 @@ static void run_pending(plumb_node *n)
 /* ---- periodic ------------------------------------------------------------ */
 
 static uint32_t sat24(uint32_t v) { return v > EKF_COUNT_MAX ? EKF_COUNT_MAX : v; }
+static uint8_t sat8(uint32_t v) { return v > 0xFFu ? 0xFFu : (uint8_t)v; }
 
 static void send_status(plumb_node *n)
 {
@@ -628,15 +817,16 @@ static void send_status(plumb_node *n)
     const hal_counters *h = &n->cnt.hal;
     struct plumb_can_status_t s = {.page = n->status_page};
     plumb_ekf_health eh = {0};
-    const int ekf = n->status_page == 0 || n->status_page == 12u || n->status_page == 13u
-                        ? plumb_app_ekf_health(n->app, &eh) == 0
-                        : 0;
+    const bool ekf = n->status_page == 0u || n->status_page == 12u || n->status_page == 13u
+                         ? plumb_app_ekf_health(n->app, &eh) == 0
+                         : false;
     switch (n->status_page) {
     case 0:
         /* a divergence since the previous page 0 (the count restarts with
          * every new ekf: any change then, as long as it is not 0) */
-        s.diverged = ekf && eh.divergences != n->last_divergences && eh.divergences > 0;
-        n->last_divergences = ekf ? eh.divergences : 0;
+        s.diverged = ekf && eh.divergences != n->last_divergences && eh.divergences > 0u;
+        s.unlocked = n->sec.unlocked;
+        n->last_divergences = ekf ? eh.divergences : 0u;
         /* flags over the last cycle of pages (about 2 s) */
         n->cnt.stale = h->samples_late != n->last_late;
         n->cnt.sensor_missing = h->samples_late != n->last_late && a->processed == n->last_processed;
@@ -647,8 +837,8 @@ static void send_status(plumb_node *n)
         s.estimator = (uint8_t)n->app->cfg.estimator;
         s.stale_sample = n->cnt.stale;
         s.sensor_missing = n->cnt.sensor_missing;
-        s.queue_overflow = a->queue_full > 0;
-        s.tx_overflow = n->cnt.tx_dropped > 0;
+        s.queue_overflow = a->queue_full > 0u;
+        s.tx_overflow = n->cnt.tx_dropped > 0u;
         s.bus_error = h->bus_error;
         s.error_passive = h->error_passive;
         s.bus_off = h->bus_off;
@@ -671,34 +861,53 @@ static void send_status(plumb_node *n)
     case 11: s.rx_overruns = h->rx_overruns; break;
     case 12:
         s.ekf_nis = ekf ? eh.nis : NAN;
-        s.ekf_steps = ekf ? sat24(eh.steps) : 0;
+        s.ekf_steps = ekf ? sat24(eh.steps) : 0u;
         break;
     case 13:
         s.ekf_w_hz = ekf ? (float)((double)eh.w / TWO_PI) : NAN;
-        s.ekf_divergences = ekf ? sat24(eh.divergences) : 0;
+        s.ekf_divergences = ekf ? sat24(eh.divergences) : 0u;
         break;
     case 14: case 15: case 16: case 17: {
         plumb_app_train_progress tp;
-        const int have = plumb_app_train_progress_get(n->app, &tp) == 0;
-        if (n->status_page == 14) {
-            s.train_updates = have ? tp.updates : 0;
-            s.train_within = have ? sat24(tp.within) : 0;
-        } else if (n->status_page == 15) {
+        const bool have = plumb_app_train_progress_get(n->app, &tp) == 0;
+        if (n->status_page == 14u) {
+            s.train_updates = have ? tp.updates : 0u;
+            s.train_within = have ? sat24(tp.within) : 0u;
+        } else if (n->status_page == 15u) {
             s.train_err_r = have ? tp.err[0] : NAN;
-            s.train_no_teacher = have ? sat24(tp.teacher_missing) : 0;
-        } else if (n->status_page == 16) {
+            s.train_no_teacher = have ? sat24(tp.teacher_missing) : 0u;
+        } else if (n->status_page == 16u) {
             s.train_err_c = have ? tp.err[1] : NAN;
-            s.train_state = have ? tp.state : 0;
+            s.train_state = have ? tp.state : 0u;
         } else {
             s.train_err_s = have ? tp.err[2] : NAN;
         }
         break;
     }
+    case 20:
+        s.unlock_state = n->sec.unlocked     ? PLUMB_UNLOCK_STATE_OPEN
+                         : n->sec.locked_out ? PLUMB_UNLOCK_STATE_LOCKED_OUT
+                                             : PLUMB_UNLOCK_STATE_LOCKED;
+        s.unlocks = sat16(n->sec.unlocks);
+        s.key_failures = sat16(n->sec.key_failures);
+        s.locked_refusals = sat16(n->sec.refusals);
+        break;
+    case 21: /* the sensor checks (docs/faults.md) */
+        s.rejected_rails = sat24(a->rejected_rails);
+        s.rejected_stuck = sat24(a->rejected_stuck);
+        s.sensor_faults = sat8(a->sensor_faults);
+        break;
+    case 22: /* the estimators' faults */
+        s.rejected_nonfinite = sat16(a->rejected_nonfinite);
+        s.nonfinite_estimates = sat16(a->nonfinite);
+        s.cov_resets = sat16(a->cov_resets);
+        s.weights_resets = sat8(a->weights_resets);
+        break;
     default: {
         uint8_t state;
         uint32_t version, crc;
         weights_report(n, &state, &version, &crc);
-        if (n->status_page == 18) {
+        if (n->status_page == 18u) {
             s.weights_version = version;
             s.weights_state = state;
         } else {
@@ -715,9 +924,11 @@ static void send_status(plumb_node *n)
 
 static void send_heartbeat(plumb_node *n, uint32_t now_ms)
 {
+    const uint8_t counter = n->hb_counter;
+    n->hb_counter++;
     const struct plumb_can_heartbeat_t h = {.uptime_ms = now_ms,
                                             .state = mode_of(n),
-                                            .counter = n->hb_counter++,
+                                            .counter = counter,
                                             .proto_major = PLUMB_PROTO_MAJOR,
                                             .proto_minor = PLUMB_PROTO_MINOR};
     plumb_can_frame f = {.id = plumb_proto_id(PLUMB_ID_HEARTBEAT, n->node)};
@@ -725,22 +936,30 @@ static void send_heartbeat(plumb_node *n, uint32_t now_ms)
     plumb_node_send(n, &f);
 }
 
-/* a >= b on a wrapping millisecond clock */
-static int due(uint32_t now, uint32_t at) { return (int32_t)(now - at) >= 0; }
-
 void plumb_node_poll(plumb_node *n, uint32_t now_ms)
 {
-    if (n->pending) run_pending(n);
-    (void)plumb_app_poll(n->app, n->design_budget); /* the app's own work (retuning) */
+    n->sec.now_ms = now_ms;
+    security_expire(n);
+    if (n->pending != 0u) { run_pending(n); }
+    (void)plumb_app_poll(n->app, n->design_budget); /* the app's own work (retuning, a rebuild) */
+    const uint32_t wr = n->app->cnt.weights_resets;
+    if (wr != n->last_weights_resets) { /* lost weights: rebuilt to the design's (docs/faults.md) */
+        n->last_weights_resets = wr;
+        n->weights.state = PLUMB_WSTATE_NONE;
+        n->weights.version = 0;
+        n->weights.crc = 0;
+        n->weights.trained = 0;
+        n->weights.gen++; /* a save begun before does not mark them saved */
+    }
     hal_counters_get(&n->cnt.hal);
     plumb_record r;
     const uint32_t divider = (uint32_t)n->params.v[PLUMB_P_TELEMETRY_DIVIDER];
     while (plumb_app_pop(n->app, &r) == 0) {
-        if (++n->decim < divider) continue;
+        if (++n->decim < divider) { continue; }
         n->decim = 0;
         plumb_can_frame f[3];
         plumb_proto_encode_record(&r, n->node, f);
-        for (int i = 0; i < 3; i++) plumb_node_send(n, &f[i]);
+        for (int i = 0; i < 3; i++) { plumb_node_send(n, &f[i]); }
     }
     if (due(now_ms, n->next_status_ms)) {
         send_status(n);

@@ -1,6 +1,7 @@
 #include "plumb/params.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 
 #define TWO_PI 6.283185307179586476925286766559
@@ -37,19 +38,19 @@ void plumb_params_default(plumb_params *p)
 
 const char *plumb_param_name(unsigned index)
 {
-    return index < PLUMB_P_COUNT ? names[index] : NULL;
+    return index < (unsigned)PLUMB_P_COUNT ? names[index] : NULL;
 }
 
-static int whole(double v, double lo, double hi) { return v == floor(v) && v >= lo && v <= hi; }
+static bool whole(double v, double lo, double hi) { return v == floor(v) && v >= lo && v <= hi; }
 
 plumb_status plumb_param_check(unsigned index, double v)
 {
-    if (index >= PLUMB_P_COUNT) return PLUMB_ERR_ESTIMATOR;
-    if (!isfinite(v)) return PLUMB_ERR_VALUE;
-    int ok = 0;
+    if (index >= (unsigned)PLUMB_P_COUNT) { return PLUMB_ERR_ESTIMATOR; }
+    if (!isfinite(v)) { return PLUMB_ERR_VALUE; }
+    bool ok = false;
     switch ((plumb_param_index)index) {
     case PLUMB_P_ESTIMATOR: ok = whole(v, 0, PLUMB_ESTIMATOR_COUNT - 1); break;
-    case PLUMB_P_OMEGA_HZ: ok = v > 0.0; break;
+    case PLUMB_P_OMEGA_HZ:
     case PLUMB_P_SIGMA: ok = v > 0.0; break;
     case PLUMB_P_WINDOW: ok = v == 0.0 || whole(v, 4, PLUMB_MAX_WINDOW); break;
     case PLUMB_P_XI: ok = v >= 0.0; break;
@@ -59,7 +60,7 @@ plumb_status plumb_param_check(unsigned index, double v)
     case PLUMB_P_Q_V: ok = v >= 0.0 || v == -1.0; break;
     case PLUMB_P_MU: ok = v > 0.0 && v < 2.0; break;
     case PLUMB_P_SCALE:
-    case PLUMB_P_NULL: ok = 1; break;
+    case PLUMB_P_NULL: ok = true; break;
     case PLUMB_P_LSB_RAD: ok = v > 0.0; break;
     case PLUMB_P_TELEMETRY_DIVIDER: ok = whole(v, 1, 65535); break;
     case PLUMB_P_Q_W:
@@ -77,16 +78,18 @@ int plumb_param_redesigns(unsigned index)
 {
     /* lsb_rad too: the fixed-point estimators' constants are in codes; not
      * train_tol, train_hold, retune, step_restart (plumb_app_set_live) */
-    return (index >= PLUMB_P_OMEGA_HZ && index <= PLUMB_P_MU) || index == PLUMB_P_LSB_RAD ||
-           index == PLUMB_P_Q_W || index == PLUMB_P_STEP_THRESHOLD;
+    return (index >= (unsigned)PLUMB_P_OMEGA_HZ && index <= (unsigned)PLUMB_P_MU) ||
+           index == (unsigned)PLUMB_P_LSB_RAD || index == (unsigned)PLUMB_P_Q_W ||
+           index == (unsigned)PLUMB_P_STEP_THRESHOLD;
 }
 
 uint32_t plumb_params_period(const plumb_params *p, double dt_s)
 {
     const double f = p->v[PLUMB_P_OMEGA_HZ];
     double k = (f > 0.0 && dt_s > 0.0) ? floor(1.0 / (f * dt_s) + 0.5) : 4.0;
-    if (!(k >= 4.0)) k = 4.0; /* also NaN */
-    if (k > (double)(UINT32_MAX / 16u)) k = (double)(UINT32_MAX / 16u);
+    if (!(k >= 4.0)) { k = 4.0; } /* also NaN */
+    const uint32_t kmax = UINT32_MAX / 16u;
+    if (k > (double)kmax) { k = (double)kmax; }
     return (uint32_t)k;
 }
 
@@ -95,7 +98,7 @@ uint32_t plumb_params_window(const plumb_params *p, double dt_s)
     double k = p->v[PLUMB_P_WINDOW];
     if (k == 0.0) {
         k = (double)plumb_params_period(p, dt_s);
-        if (k > PLUMB_MAX_WINDOW) k = PLUMB_MAX_WINDOW;
+        if (k > (double)PLUMB_MAX_WINDOW) { k = (double)PLUMB_MAX_WINDOW; }
     }
     return (uint32_t)k;
 }
@@ -117,7 +120,7 @@ void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
     /* the field choice: a memory of 16 periods, whatever the window */
     const uint32_t memory = PLUMB_PARAMS_KF_MEMORY_PERIODS * plumb_params_period(p, dt_s);
     plumb_kf_config_default(&cfg->kf, &m, form, sigma, memory);
-    if (v[PLUMB_P_Q_R] >= 0.0) cfg->kf.q[0] = v[PLUMB_P_Q_R];
+    if (v[PLUMB_P_Q_R] >= 0.0) { cfg->kf.q[0] = v[PLUMB_P_Q_R]; }
     if (v[PLUMB_P_Q_V] >= 0.0) {
         const double w1 = plumb_model_validate(&m) == PLUMB_OK ? plumb_model_w1(&m) : 1.0;
         cfg->kf.q[1] = v[PLUMB_P_Q_V];
@@ -132,10 +135,11 @@ void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
         const double sd = v[PLUMB_P_Q_W] * m.omega_rad_s; /* relative sd -> rad/s */
         cfg->ekf.q_w = sd * sd;
     }
-    if (v[PLUMB_P_STEP_THRESHOLD] >= 0.0) cfg->ekf.step_threshold = v[PLUMB_P_STEP_THRESHOLD];
-    if (v[PLUMB_P_TRAIN_TOL] > 0.0) cfg->adaline.tol = v[PLUMB_P_TRAIN_TOL];
-    if (v[PLUMB_P_TRAIN_HOLD] >= 1.0 && v[PLUMB_P_TRAIN_HOLD] <= 4294967295.0)
+    if (v[PLUMB_P_STEP_THRESHOLD] >= 0.0) { cfg->ekf.step_threshold = v[PLUMB_P_STEP_THRESHOLD]; }
+    if (v[PLUMB_P_TRAIN_TOL] > 0.0) { cfg->adaline.tol = v[PLUMB_P_TRAIN_TOL]; }
+    if (v[PLUMB_P_TRAIN_HOLD] >= 1.0 && v[PLUMB_P_TRAIN_HOLD] <= 4294967295.0) {
         cfg->adaline.hold = (uint32_t)v[PLUMB_P_TRAIN_HOLD];
+    }
     cfg->retune = v[PLUMB_P_RETUNE] == 1.0;
     cfg->step_restart = v[PLUMB_P_STEP_RESTART] == 1.0;
     cfg->scale_mps2_per_rad = v[PLUMB_P_SCALE];
@@ -145,8 +149,9 @@ void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
 
 plumb_status plumb_params_validate(const plumb_params *p, double dt_s)
 {
-    for (unsigned i = 0; i < PLUMB_P_COUNT; i++)
-        if (plumb_param_check(i, p->v[i]) != PLUMB_OK) return PLUMB_ERR_VALUE;
+    for (unsigned i = 0; i < (unsigned)PLUMB_P_COUNT; i++) {
+        if (plumb_param_check(i, p->v[i]) != PLUMB_OK) { return PLUMB_ERR_VALUE; }
+    }
     plumb_app_config cfg;
     plumb_params_to_config(p, dt_s, 0.0, &cfg);
     return plumb_app_config_check(&cfg);

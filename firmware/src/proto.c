@@ -10,8 +10,9 @@ uint32_t plumb_proto_base(uint32_t id, uint32_t node)
         PLUMB_ID_SENSOR_SAMPLE, PLUMB_ID_COMMAND, PLUMB_ID_RESPONSE, PLUMB_ID_TRAINING_TARGET,
         PLUMB_ID_ESTIMATE, PLUMB_ID_OSC_STATE, PLUMB_ID_ESTIMATE_INFO, PLUMB_ID_STATUS,
         PLUMB_ID_HEARTBEAT, PLUMB_ID_FW_VERSION, PLUMB_ID_RESET_REPORT};
-    for (unsigned i = 0; i < sizeof bases / sizeof bases[0]; i++)
-        if (id == bases[i] + node) return bases[i];
+    for (unsigned i = 0; i < sizeof bases / sizeof bases[0]; i++) {
+        if (id == bases[i] + node) { return bases[i]; }
+    }
     return 0;
 }
 
@@ -23,7 +24,7 @@ static void frame(plumb_can_frame *f, uint32_t base, uint32_t node, int len)
 
 void plumb_proto_encode_record(const plumb_record *r, uint32_t node, plumb_can_frame out[3])
 {
-    memset(out, 0, 3 * sizeof *out);
+    (void)memset(out, 0, 3u * sizeof *out);
     const struct plumb_can_estimate_t est = {.alpha_r = r->est.alpha_r, .accel = r->accel_mps2};
     frame(&out[0], PLUMB_ID_ESTIMATE, node, plumb_can_estimate_pack(out[0].data, &est, 8));
     const struct plumb_can_osc_state_t osc = {.alpha_c = r->est.alpha_c, .alpha_s = r->est.alpha_s};
@@ -36,6 +37,8 @@ void plumb_proto_encode_record(const plumb_record *r, uint32_t node, plumb_can_f
         .training = (fl & PLUMB_EST_TRAINING) ? 1u : 0u,
         .trained = (fl & PLUMB_EST_TRAINED) ? 1u : 0u,
         .no_target = (fl & PLUMB_EST_NOTARGET) ? 1u : 0u,
+        .rejected = (fl & PLUMB_EST_REJECTED) ? 1u : 0u,
+        .sensor_fault = (fl & PLUMB_EST_SENSOR_FAULT) ? 1u : 0u,
         .innovation = r->est.innovation};
     frame(&out[2], PLUMB_ID_ESTIMATE_INFO, node,
           plumb_can_estimate_info_pack(out[2].data, &info, 8));
@@ -45,8 +48,9 @@ int plumb_proto_decode_sample(const plumb_can_frame *f, uint16_t *seq, int32_t *
 {
     struct plumb_can_sensor_sample_t s;
     if (f->dlc != PLUMB_CAN_SENSOR_SAMPLE_LENGTH ||
-        plumb_can_sensor_sample_unpack(&s, f->data, f->dlc) != 0)
+        plumb_can_sensor_sample_unpack(&s, f->data, f->dlc) != 0) {
         return -1;
+    }
     *seq = s.seq;
     *code = s.code;
     return 0;
@@ -57,8 +61,9 @@ int plumb_proto_decode_target(const plumb_can_frame *f, uint8_t *component, uint
 {
     struct plumb_can_training_target_t t;
     if (f->dlc != PLUMB_CAN_TRAINING_TARGET_LENGTH ||
-        plumb_can_training_target_unpack(&t, f->data, f->dlc) != 0 || t.component > 2u)
+        plumb_can_training_target_unpack(&t, f->data, f->dlc) != 0 || t.component > 2u) {
         return -1;
+    }
     *component = t.component;
     *seq = t.seq;
     *value = t.value;

@@ -13,7 +13,7 @@ int plumb_spsc_push(plumb_spsc *q, const plumb_record *r)
 {
     const uint32_t h = atomic_load_explicit(&q->head, memory_order_relaxed);
     const uint32_t t = atomic_load_explicit(&q->tail, memory_order_acquire);
-    if (h - t >= PLUMB_SPSC_CAPACITY) return -1;
+    if (h - t >= PLUMB_SPSC_CAPACITY) { return -1; }
     q->slot[h & (PLUMB_SPSC_CAPACITY - 1u)] = *r;
     atomic_store_explicit(&q->head, h + 1u, memory_order_release);
     return 0;
@@ -23,7 +23,7 @@ int plumb_spsc_pop(plumb_spsc *q, plumb_record *r)
 {
     const uint32_t t = atomic_load_explicit(&q->tail, memory_order_relaxed);
     const uint32_t h = atomic_load_explicit(&q->head, memory_order_acquire);
-    if (h == t) return -1;
+    if (h == t) { return -1; }
     *r = q->slot[t & (PLUMB_SPSC_CAPACITY - 1u)];
     atomic_store_explicit(&q->tail, t + 1u, memory_order_release);
     return 0;

@@ -65,11 +65,11 @@
 #define STORE_DEV_PGAERR (1u << 5) /* programming alignment */
 #define STORE_DEV_PGPERR (1u << 6) /* programming parallelism (access size) */
 #define STORE_DEV_PGSERR (1u << 7) /* programming sequence (incl. 0 -> 1 over a programmed bit) */
-#define STORE_DEV_BSY (1u << 16)   /* operation in progress */
+#define STORE_DEV_BSY ((uint32_t)1u << 16) /* operation in progress */
 #define STORE_DEV_ERRORS                                                                      \
     (STORE_DEV_OPERR | STORE_DEV_WRPERR | STORE_DEV_PGAERR | STORE_DEV_PGPERR |              \
      STORE_DEV_PGSERR)
-#define STORE_DEV_OFF (1u << 31) /* not a F4 bit: the device does not answer (model: power off) */
+#define STORE_DEV_OFF ((uint32_t)1u << 31) /* not a F4 bit: the device does not answer (model: power off) */
 
 /**
  * The flash device. Addresses are device byte addresses (the slot bases

@@ -31,15 +31,15 @@ static int request(struct gpiod_line **dst, const char *spec, const char *what, 
     if (spec == NULL) return 0;
     struct gpiod_line *l = find_line(spec);
     if (l == NULL) {
-        snprintf(err, errlen, "GPIO line '%s' (%s) not found on chip %s", spec, what,
-                 gpiod_chip_name(chip));
+        (void)snprintf(err, errlen, "GPIO line '%s' (%s) not found on chip %s", spec, what,
+                       gpiod_chip_name(chip));
         return -1;
     }
     const int r = output ? gpiod_line_request_output(l, "plumb-hostsim", 0)
                          : gpiod_line_request_rising_edge_events(l, "plumb-hostsim");
     if (r < 0) {
-        snprintf(err, errlen, "cannot request GPIO line '%s' (%s) on %s: %s", spec, what,
-                 gpiod_chip_name(chip), strerror(errno));
+        (void)snprintf(err, errlen, "cannot request GPIO line '%s' (%s) on %s: %s", spec, what,
+                       gpiod_chip_name(chip), strerror(errno));
         return -1;
     }
     *dst = l;
@@ -62,8 +62,8 @@ int hal_linux_gpio_open(const char *chipname, const char *busy, const char *led,
 {
     chip = gpiod_chip_open_lookup(chipname);
     if (chip == NULL) {
-        snprintf(err, errlen, "GPIO chip '%s' not found: %s (gpiodetect lists the chips)",
-                 chipname, strerror(errno));
+        (void)snprintf(err, errlen, "GPIO chip '%s' not found: %s (gpiodetect lists the chips)",
+                       chipname, strerror(errno));
         return -1;
     }
     if (request(&busy_line, busy, "ISR busy", 1, err, errlen) < 0 ||

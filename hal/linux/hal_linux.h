@@ -49,8 +49,23 @@ int hal_linux_can_take(hal_can_frame *f);
 int hal_linux_can_open(const char *ifname, const uint32_t *ids, unsigned nids, char *err,
                        size_t errlen);
 /** Next received frame: 1 (error frames: *error_class != 0, also counted
- *  for hal_counters), 0 when the socket is empty, -1 on a socket error. */
+ *  for hal_counters), 0 when the socket is empty or the link is down,
+ *  HAL_LINUX_CAN_DOWN when the interface has just gone down or away (the
+ *  node keeps running; hal_counters' can_down is set until
+ *  hal_linux_can_retry brings it back), -1 on another socket error. */
 int hal_linux_can_recv(hal_can_frame *f, uint32_t *error_class);
+#define HAL_LINUX_CAN_DOWN 2
+/** 1 from a HAL_LINUX_CAN_DOWN until the link is back. */
+int hal_linux_can_link_down(void);
+/** How many times the link went down since the start. */
+uint32_t hal_linux_can_link_downs(void);
+/** While the link is down: reopen the interface by name (it may have been
+ *  removed and created again); 1 when it is up and a new socket is open
+ *  (hal_linux_can_fd changes), 0 while it is still down. Never blocks;
+ *  call it every 100 ms or so. 1 when the link is not down. */
+int hal_linux_can_retry(void);
+/** The socket to poll (changes when hal_linux_can_retry reopens it). */
+int hal_linux_can_fd(void);
 /** Transmit failures other than a full queue (the interface went away...). */
 unsigned long hal_linux_can_tx_errors(void);
 /** The CAN part of hal_counters (error frames seen, state flags). */

@@ -95,9 +95,9 @@ static int atomic_write(const char *path, const void *data, uint32_t len)
         return -1;
     }
     char dir[PATH_MAX];
-    snprintf(dir, sizeof dir, "%s", path);
+    (void)snprintf(dir, sizeof dir, "%s", path); /* fits: set_path keeps paths < PATH_MAX */
     char *slash = strrchr(dir, '/');
-    if (slash == NULL) snprintf(dir, sizeof dir, ".");
+    if (slash == NULL) (void)snprintf(dir, sizeof dir, ".");
     else if (slash == dir) slash[1] = '\0';
     else *slash = '\0';
     const int dfd = open(dir, O_RDONLY | O_DIRECTORY);
@@ -146,7 +146,7 @@ int hal_config_load(void *data, uint32_t len)
     FILE *f = fopen(config_path, "rb");
     if (f == NULL) return -1;
     const int ok = fread(data, 1, len, f) == len && fgetc(f) == EOF && !ferror(f);
-    fclose(f);
+    (void)fclose(f);
     return ok ? 0 : -1;
 }
 
@@ -185,7 +185,7 @@ int32_t hal_weights_load(void *data, uint32_t cap)
     const size_t n = fread(data, 1, cap, f);
     const int more = fgetc(f) != EOF; /* longer than cap: refused */
     const int err = ferror(f);
-    fclose(f);
+    (void)fclose(f);
     return more || err || n > (size_t)INT32_MAX ? -1 : (int32_t)n;
 }
 
@@ -202,6 +202,14 @@ void hal_counters_get(hal_counters *out)
 }
 
 void hal_reset_info_get(hal_reset_info *out) { *out = (hal_reset_info){.cause = HAL_RESET_POWER_ON}; }
+
+/* No unique ID here: the simulator's fixed one, "PLUMB-SIM" (hal.h). */
+void hal_device_uid(uint32_t uid[3])
+{
+    uid[0] = 0x4D554C50u;
+    uid[1] = 0x49532D42u;
+    uid[2] = 0x0000004Du;
+}
 
 /* ---- CAN transmit ---- */
 static int (*sender)(const hal_can_frame *);

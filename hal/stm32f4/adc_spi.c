@@ -58,15 +58,16 @@ static void pin(gpio_t *g, unsigned n, unsigned mode, unsigned af, unsigned spee
     g->MODER = (g->MODER & ~(3u << (2u * n))) | (mode << (2u * n));
     g->OSPEEDR = (g->OSPEEDR & ~(3u << (2u * n))) | (speed << (2u * n));
     g->PUPDR = (g->PUPDR & ~(3u << (2u * n))) | (pull << (2u * n));
-    g->OTYPER &= ~(1u << n); /* push-pull */
+    g->OTYPER &= ~((uint32_t)1u << n); /* push-pull */
     volatile uint32_t *afr = &g->AFR[n / 8u];
     *afr = (*afr & ~(0xFu << (4u * (n % 8u)))) | (af << (4u * (n % 8u)));
 }
 
 static int spi_wait(uint32_t mask)
 {
-    for (uint32_t i = 0; i < SPI_WAIT_LOOPS; i++)
-        if (SPI1->SR & mask) return 0;
+    for (uint32_t i = 0; i < SPI_WAIT_LOOPS; i++) {
+        if (SPI1->SR & mask) { return 0; }
+    }
     return -1;
 }
 
@@ -134,7 +135,7 @@ static int clkin_start(void)
 {
     const uint32_t tclk = board_apb2_hz == board_sysclk_hz ? board_apb2_hz : 2u * board_apb2_hz;
     const uint32_t div = tclk / PLUMB_ADC_CLKIN_HZ;
-    if (div < 2u || div * PLUMB_ADC_CLKIN_HZ != tclk) return -1; /* not exact: no sample clock */
+    if (div < 2u || div * PLUMB_ADC_CLKIN_HZ != tclk) { return -1; } /* not exact: no sample clock */
     RCC_APB2ENR |= RCC_APB2ENR_TIM1;
     TIM1_CR1 = 0;
     TIM1_PSC = 0;
@@ -170,14 +171,14 @@ int adc_init(void)
         return -1;
     }
     adc_err = ads131m02_init(&adc_dev);
-    if (adc_err != ADS131M02_OK) return -1;
+    if (adc_err != (int)ADS131M02_OK) { return -1; }
     /* DRDY: PB0 on EXTI0, falling edge, the sample priority */
     SYSCFG_EXTICR1 = (SYSCFG_EXTICR1 & ~0xFu) | 1u; /* port B */
     EXTI_FTSR |= 1u;
     EXTI_PR = 1u; /* an edge from the configuration frames */
     EXTI_IMR |= 1u;
     NVIC_IPR[IRQ_EXTI0] = 0x20;
-    NVIC_ISER(IRQ_EXTI0 / 32) = 1u << (IRQ_EXTI0 % 32);
+    NVIC_ISER(NVIC_WORD(IRQ_EXTI0)) = NVIC_BIT(IRQ_EXTI0);
     adc_up = 1;
     return 0;
 }
@@ -188,15 +189,15 @@ const char *adc_error_str(void) { return ads131m02_strerror(adc_err); }
 
 int adc_service(void)
 {
-    if (!adc_up || adc_data.ready) return 0;
+    if (!adc_up || adc_data.ready) { return 0; }
     /* the chip reset itself (status RESET flag): configure it again, the
      * sample interrupt off meanwhile (< 1 ms; those periods count as late) */
-    NVIC_ICER(IRQ_EXTI0 / 32) = 1u << (IRQ_EXTI0 % 32);
+    NVIC_ICER(NVIC_WORD(IRQ_EXTI0)) = NVIC_BIT(IRQ_EXTI0);
     adc_err = ads131m02_init(&adc_dev);
     EXTI_PR = 1u; /* edges seen while configuring: not conversions to read */
-    NVIC_ICPR(IRQ_EXTI0 / 32) = 1u << (IRQ_EXTI0 % 32);
-    if (adc_err != ADS131M02_OK) return -1;
-    NVIC_ISER(IRQ_EXTI0 / 32) = 1u << (IRQ_EXTI0 % 32);
+    NVIC_ICPR(NVIC_WORD(IRQ_EXTI0)) = NVIC_BIT(IRQ_EXTI0);
+    if (adc_err != (int)ADS131M02_OK) { return -1; }
+    NVIC_ISER(NVIC_WORD(IRQ_EXTI0)) = NVIC_BIT(IRQ_EXTI0);
     return 0;
 }
 
@@ -205,8 +206,9 @@ void EXTI0_IRQHandler(void)
     EXTI_PR = 1u;
     adc_seq++; /* one per data-ready: a refused frame leaves a gap */
     ads131m02_frame f;
-    if (ads131m02_read_frame(&adc_dev, &f) == ADS131M02_OK)
+    if (ads131m02_read_frame(&adc_dev, &f) == (int)ADS131M02_OK) {
         board_sample_deliver(f.ch[0], adc_seq);
-    else
+    } else {
         board_sample_bad();
+    }
 }

@@ -9,6 +9,8 @@
 #include <stdint.h>
 
 #include "hal/hal.h"
+#include "sample_clock.h" /* the ADC's sample clock (adc_spi.c below) */
+#include "slcan.h"        /* the SLCAN link (slcan.c below) */
 
 #ifndef PLUMB_HSE_HZ
 #define PLUMB_HSE_HZ 8000000u /* board crystal; -DPLUMB_HSE_HZ=... (multiple of 1 MHz) */
@@ -44,7 +46,6 @@ void console_printf(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 /* slcan.c: Lawicel ASCII on USART1 carrying the same classic CAN frames;
  * the link (codec, commands, admission by bandwidth) is hal/drivers/slcan.h.
  * Nothing waits: a frame beyond the link's bandwidth is dropped and counted. */
-#include "slcan.h"
 extern slcan_link board_slcan;             /* slcan.c; uart.c's handler */
 void slcan_start(uint32_t baud);           /* uart_init calls it */
 /* Traffic classes (the application's ids, a registration call): frames in
@@ -86,7 +87,6 @@ extern volatile uint32_t can_bus_off_events; /* entries into bus-off (ABOM recov
 /* adc_spi.c: TI ADS131M02 on SPI1 (logic in hal/drivers/ads131m02.c), CLKIN
  * from TIM1_CH1 (PA8), SYNC/RESET on PB1, DRDY on PB0/EXTI0 (priority 0x20):
  * DRDY is the sample clock; its exact rate and dt are in sample_clock.h. */
-#include "sample_clock.h"
 int adc_init(void);                        /* 0, or -1: adc_error() says why */
 int adc_error(void);                       /* ads131m02_err of the last init (0: up) */
 const char *adc_error_str(void);           /* its text, for the console */

@@ -64,8 +64,9 @@ const char *can_down_str(uint8_t reason)
 
 static int wait_msr(uint32_t mask, uint32_t want)
 {
-    for (uint32_t i = 0; i < CAN_WAIT_READS; i++)
-        if ((CAN1->MSR & mask) == want) return 0;
+    for (uint32_t i = 0; i < CAN_WAIT_READS; i++) {
+        if ((CAN1->MSR & mask) == want) { return 0; }
+    }
     return -1;
 }
 
@@ -76,17 +77,17 @@ static int bit_timing(uint32_t pclk, uint32_t bitrate, uint32_t *btr)
     uint32_t best = 0, best_n = 0;
     for (uint32_t brp = 1; brp <= 1024u; brp++) {
         const uint32_t n = pclk / (bitrate * brp);
-        if (n < 8u || n > 25u || n * brp * bitrate != pclk) continue;
-        if (best == 0 || (n > 16u ? n - 16u : 16u - n) < (best_n > 16u ? best_n - 16u : 16u - best_n)) {
+        if (n < 8u || n > 25u || n * brp * bitrate != pclk) { continue; }
+        if (best == 0u || (n > 16u ? n - 16u : 16u - n) < (best_n > 16u ? best_n - 16u : 16u - best_n)) {
             best = brp;
             best_n = n;
         }
     }
-    if (best == 0) return -1;
+    if (best == 0u) { return -1; }
     uint32_t bs2 = (best_n + 4u) / 8u;
-    if (bs2 < 2u) bs2 = 2u;
+    if (bs2 < 2u) { bs2 = 2u; }
     const uint32_t bs1 = best_n - 1u - bs2;
-    *btr = (0u << 24) | ((bs2 - 1u) << 20) | ((bs1 - 1u) << 16) | (best - 1u);
+    *btr = ((bs2 - 1u) << 20) | ((bs1 - 1u) << 16) | (best - 1u); /* SJW 1 tq: bits 24-25 zero */
     return 0;
 }
 
@@ -96,9 +97,9 @@ static void bring_up(void)
     NVIC_IPR[IRQ_CAN1_TX] = 0x40;
     NVIC_IPR[IRQ_CAN1_RX0] = 0x00; /* above the sample level: the 3-deep FIFO never overruns */
     NVIC_IPR[IRQ_CAN1_SCE] = 0x40;
-    NVIC_ISER(IRQ_CAN1_TX / 32) = 1u << (IRQ_CAN1_TX % 32);
-    NVIC_ISER(IRQ_CAN1_RX0 / 32) = 1u << (IRQ_CAN1_RX0 % 32);
-    NVIC_ISER(IRQ_CAN1_SCE / 32) = 1u << (IRQ_CAN1_SCE % 32);
+    NVIC_ISER(NVIC_WORD(IRQ_CAN1_TX)) = NVIC_BIT(IRQ_CAN1_TX);
+    NVIC_ISER(NVIC_WORD(IRQ_CAN1_RX0)) = NVIC_BIT(IRQ_CAN1_RX0);
+    NVIC_ISER(NVIC_WORD(IRQ_CAN1_SCE)) = NVIC_BIT(IRQ_CAN1_SCE);
     present = 1;
     down = CAN_UP;
 }
@@ -109,7 +110,7 @@ static uint8_t attempt(void)
     can_init_attempts = can_init_attempts + 1u;
     CAN1->MCR = CAN_MCR_RESET; /* master reset: sleep mode, registers at reset values */
     CAN1->MCR = CAN_MCR_INRQ;  /* leave sleep, request init */
-    if (wait_msr(CAN_MSR_INAK, CAN_MSR_INAK) != 0) return CAN_DOWN_NO_CONTROLLER;
+    if (wait_msr(CAN_MSR_INAK, CAN_MSR_INAK) != 0) { return CAN_DOWN_NO_CONTROLLER; }
     CAN1->MCR = CAN_MCR_INRQ | CAN_MCR_ABOM | CAN_MCR_TXFP;
     CAN1->BTR = cfg_btr;
     /* filter bank 0: 16-bit list mode, four identifiers, FIFO 0 */
@@ -128,7 +129,7 @@ static uint8_t attempt(void)
     CAN1->IER = CAN_IER_TMEIE | CAN_IER_FMPIE0 | CAN_IER_FOVIE0 | CAN_IER_BOFIE | CAN_IER_ERRIE;
     CAN1->MCR &= ~CAN_MCR_INRQ;
     /* INAK clears once the controller has seen 11 recessive bits */
-    if (wait_msr(CAN_MSR_INAK, 0u) != 0) return CAN_DOWN_NO_BUS;
+    if (wait_msr(CAN_MSR_INAK, 0u) != 0) { return CAN_DOWN_NO_BUS; }
     return CAN_UP;
 }
 
@@ -145,9 +146,9 @@ int can_init(uint32_t bitrate, uint32_t node)
     }
     RCC_AHB1ENR |= 1u << 1; /* GPIOB */
     RCC_APB1ENR |= 1u << 25; /* CAN1 */
-    for (unsigned pin = 8; pin <= 9; pin++) {
-        GPIOB->MODER = (GPIOB->MODER & ~(3u << (2 * pin))) | (2u << (2 * pin));
-        GPIOB->AFR[1] = (GPIOB->AFR[1] & ~(0xFu << (4 * (pin - 8)))) | (9u << (4 * (pin - 8)));
+    for (unsigned pin = 8u; pin <= 9u; pin++) {
+        GPIOB->MODER = (GPIOB->MODER & ~(3u << (2u * pin))) | (2u << (2u * pin));
+        GPIOB->AFR[1] = (GPIOB->AFR[1] & ~(0xFu << (4u * (pin - 8u)))) | (9u << (4u * (pin - 8u)));
     }
     down = attempt();
     if (down == CAN_UP) {
@@ -161,12 +162,12 @@ int can_init(uint32_t bitrate, uint32_t node)
 
 void can_service(uint32_t now_ms)
 {
-    if (down != CAN_DOWN_NO_CONTROLLER && down != CAN_DOWN_NO_BUS) return;
+    if (down != CAN_DOWN_NO_CONTROLLER && down != CAN_DOWN_NO_BUS) { return; }
     if (down == CAN_DOWN_NO_BUS && (CAN1->MSR & CAN_MSR_INAK) == 0u) {
         bring_up(); /* the bus went idle: the controller joined by itself */
         return;
     }
-    if ((int32_t)(now_ms - next_attempt_ms) < 0) return;
+    if (now_ms - next_attempt_ms >= 0x80000000u) { return; } /* still ahead, modulo 2^32 */
     down = attempt();
     if (down == CAN_UP) {
         bring_up();
@@ -185,7 +186,7 @@ void can_service(uint32_t now_ms)
 void CAN1_SCE_IRQHandler(void)
 {
     if (CAN1->MSR & CAN_MSR_ERRI) {
-        if (CAN1->ESR & CAN_ESR_BOFF) can_bus_off_events = can_bus_off_events + 1u;
+        if (CAN1->ESR & CAN_ESR_BOFF) { can_bus_off_events = can_bus_off_events + 1u; }
         CAN1->MSR = CAN_MSR_ERRI; /* rc_w1: clears ERRI only */
     }
 }
@@ -210,35 +211,35 @@ void CAN1_TX_IRQHandler(void)
 /* Main loop: queue a frame (the ring's only producer) and kick the ISR. */
 int can_send(const hal_can_frame *f)
 {
-    if (!present) return 0;
+    if (!present) { return 0; }
     if (tx_head - tx_tail >= TXR) {
         can_tx_dropped++;
         return -1;
     }
     txr[tx_head % TXR] = *f;
     tx_head = tx_head + 1u;
-    NVIC_ISPR(IRQ_CAN1_TX / 32) = 1u << (IRQ_CAN1_TX % 32);
+    NVIC_ISPR(NVIC_WORD(IRQ_CAN1_TX)) = NVIC_BIT(IRQ_CAN1_TX);
     return 0;
 }
 
 void CAN1_RX0_IRQHandler(void)
 {
-    if (CAN1->RF0R & CAN_RF0R_FOVR0) {
+    if ((CAN1->RF0R & CAN_RF0R_FOVR0) != 0u) {
         can_rx_overruns++;
         CAN1->RF0R = CAN_RF0R_FOVR0;
     }
-    while (CAN1->RF0R & CAN_RF0R_FMP0) {
+    while ((CAN1->RF0R & CAN_RF0R_FMP0) != 0u) {
         const can_rx_t *m = &CAN1->RX[0];
         hal_can_frame f;
         f.id = m->RIR >> 21;
         f.dlc = (uint8_t)(m->RDTR & 15u);
         const uint32_t lo = m->RDLR, hi = m->RDHR;
-        for (int i = 0; i < 4; i++) {
-            f.data[i] = (uint8_t)(lo >> (8 * i));
-            f.data[4 + i] = (uint8_t)(hi >> (8 * i));
+        for (unsigned i = 0; i < 4u; i++) {
+            f.data[i] = (uint8_t)(lo >> (8u * i));
+            f.data[4u + i] = (uint8_t)(hi >> (8u * i));
         }
         CAN1->RF0R = CAN_RF0R_RFOM0;
-        if (!(m->RIR & (1u << 2)) && rx_head - rx_tail < RXR) { /* standard ids only */
+        if ((m->RIR & (1u << 2)) == 0u && rx_head - rx_tail < RXR) { /* standard ids only */
             rxr[rx_head % RXR] = f;
             rx_head = rx_head + 1u;
         } else {
@@ -249,7 +250,7 @@ void CAN1_RX0_IRQHandler(void)
 
 int can_recv(hal_can_frame *f)
 {
-    if (rx_tail == rx_head) return 0;
+    if (rx_tail == rx_head) { return 0; }
     *f = rxr[rx_tail % RXR];
     rx_tail = rx_tail + 1u;
     return 1;
@@ -258,7 +259,7 @@ int can_recv(hal_can_frame *f)
 void can_poll_errors(uint8_t *bus_error, uint8_t *error_passive, uint8_t *bus_off,
                      uint32_t *bus_errors)
 {
-    if (!present) return;
+    if (!present) { return; }
     const uint32_t esr = CAN1->ESR;
     const uint32_t lec = (esr >> 4) & 7u;
     if (lec != 0u && lec != 7u) { /* a new error since the last poll */
@@ -266,6 +267,6 @@ void can_poll_errors(uint8_t *bus_error, uint8_t *error_passive, uint8_t *bus_of
         *bus_error = 1;
         CAN1->ESR = 7u << 4; /* mark "no new error" */
     }
-    if (esr & CAN_ESR_EPVF) *error_passive = 1;
-    if (esr & CAN_ESR_BOFF) *bus_off = 1; /* ABOM recovers by itself */
+    if ((esr & CAN_ESR_EPVF) != 0u) { *error_passive = 1; }
+    if ((esr & CAN_ESR_BOFF) != 0u) { *bus_off = 1; } /* ABOM recovers by itself */
 }

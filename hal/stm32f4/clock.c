@@ -28,10 +28,11 @@ uint8_t board_clock_fault;
 #define PLL_P 2u                        /* 168 MHz */
 #define PLL_Q 7u                        /* 48 MHz (USB, unused) */
 
-static int wait_set(volatile uint32_t *reg, uint32_t mask)
+static int wait_set(const volatile uint32_t *reg, uint32_t mask)
 {
-    for (uint32_t i = 0; i < 200000u; i++)
-        if (*reg & mask) return 0;
+    for (uint32_t i = 0; i < 200000u; i++) {
+        if ((*reg & mask) != 0u) { return 0; }
+    }
     return -1;
 }
 
@@ -55,7 +56,7 @@ void clock_init(void)
         return;
     }
     RCC_PLLCFGR = PLL_M | (PLL_N << 6) | (((PLL_P / 2u) - 1u) << 16) | (1u << 22) /* HSE */ |
-                  (PLL_Q << 24);
+                  ((uint32_t)PLL_Q << 24);
     RCC_CR |= RCC_CR_PLLON;
     if (wait_set(&RCC_CR, RCC_CR_PLLRDY) != 0) {
         stay_on_hsi(CLOCK_FAULT_PLL);

@@ -68,11 +68,11 @@ __attribute__((used)) void fault_capture(const uint32_t *frame, uint32_t exc_ret
 /* Read and clear the reset flags, update the record: once per boot. */
 static void reset_decode(void)
 {
-    if (reset_decoded) return;
+    if (reset_decoded != 0u) { return; }
     const uint32_t csr = RCC_CSR;
     RCC_CSR = csr | RCC_CSR_RMVF;
     resetlog_boot(&reset_record, csr, &reset_info);
-    board_reset_by_watchdog = reset_info.cause == HAL_RESET_WATCHDOG;
+    board_reset_by_watchdog = reset_info.cause == (uint8_t)HAL_RESET_WATCHDOG ? 1u : 0u;
     reset_decoded = 1;
 }
 
@@ -87,7 +87,7 @@ void fault_report_previous(void)
     reset_decode();
     console_printf("plumb: reset cause %s, %u watchdog/fault resets since power-on\n",
                    resetlog_cause_str(reset_info.cause), (unsigned)reset_info.count);
-    if (reset_info.cause == HAL_RESET_FAULT && last_fault.magic == FAULT_MAGIC) {
+    if (reset_info.cause == (uint8_t)HAL_RESET_FAULT && last_fault.magic == FAULT_MAGIC) {
         /* one line per call: console_printf formats at most 160 characters */
         console_printf("plumb: FAULT before this reset: pc %08lx lr %08lx psr %08lx\n",
                        (unsigned long)last_fault.pc, (unsigned long)last_fault.lr,
@@ -112,8 +112,8 @@ volatile uint32_t watchdog_kicks, watchdog_held, watchdog_last_kick_ms, watchdog
 void watchdog_init(uint32_t timeout_ms)
 {
     uint32_t reload = timeout_ms / 2u; /* 500 Hz counter: 32 kHz / 64 */
-    if (reload < 1u) reload = 1u;
-    if (reload > 0xFFFu) reload = 0xFFFu;
+    if (reload < 1u) { reload = 1u; }
+    if (reload > 0xFFFu) { reload = 0xFFFu; }
     IWDG_KR = 0xCCCCu; /* start: also starts the LSI */
     IWDG_KR = 0x5555u; /* unlock PR and RLR */
     IWDG_PR = 4u;      /* /64 */
@@ -137,7 +137,7 @@ int watchdog_service(uint32_t sample_ticks, uint32_t loop_passes)
     }
     IWDG_KR = 0xAAAAu;
     const uint32_t now = hal_millis(), gap = now - watchdog_last_kick_ms;
-    if (gap > watchdog_max_gap_ms) watchdog_max_gap_ms = gap;
+    if (gap > watchdog_max_gap_ms) { watchdog_max_gap_ms = gap; }
     watchdog_last_kick_ms = now;
     watchdog_kicks = watchdog_kicks + 1u;
     return 1;

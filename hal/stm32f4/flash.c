@@ -93,9 +93,9 @@ int flash_set_wait_hook(void (*hook)(void))
 /* ---- the real controller ----------------------------------------------- */
 
 #define RAMFUNC __attribute__((section(".ramfunc"), noinline, long_call))
-#define ACR_DCEN (1u << 10)
-#define ACR_DCRST (1u << 12)
-#define SYSTICK_COUNTFLAG (1u << 16)
+#define ACR_DCEN ((uint32_t)1u << 10)
+#define ACR_DCRST ((uint32_t)1u << 12)
+#define SYSTICK_COUNTFLAG ((uint32_t)1u << 16)
 #define FLASH_KEY1 0x45670123u
 #define FLASH_KEY2 0xCDEF89ABu
 
@@ -131,7 +131,7 @@ RAMFUNC static uint32_t ram_wait(uint32_t timeout_ms)
             wraps++;
             elapsed += period;
             void (*hook)(void) = wait_hook;
-            if (hook) hook(); /* RAM-resident (flash_set_wait_hook) */
+            if (hook != NULL) { hook(); } /* RAM-resident (flash_set_wait_hook) */
         }
         if (elapsed >= limit || ++spins >= limit / 4u) { /* >= 4 cycles per spin */
             flash_stats.timeouts++;
@@ -140,7 +140,7 @@ RAMFUNC static uint32_t ram_wait(uint32_t timeout_ms)
         }
     }
     flash_stats.systicks_masked += wraps;
-    if (wraps > flash_stats.wait_ticks_max) flash_stats.wait_ticks_max = wraps;
+    if (wraps > flash_stats.wait_ticks_max) { flash_stats.wait_ticks_max = wraps; }
     return FLASH_SR & STORE_DEV_ERRORS;
 }
 
@@ -149,7 +149,7 @@ RAMFUNC static uint32_t ram_wait(uint32_t timeout_ms)
 RAMFUNC static void dcache_reset(void)
 {
     const uint32_t acr = FLASH_ACR;
-    if (!(acr & ACR_DCEN)) return;
+    if ((acr & ACR_DCEN) == 0u) { return; }
     FLASH_ACR = acr & ~ACR_DCEN;
     FLASH_ACR = (acr & ~ACR_DCEN) | ACR_DCRST;
     FLASH_ACR = acr & ~ACR_DCEN;
@@ -166,7 +166,7 @@ RAMFUNC static uint32_t flash_ram_erase(uint32_t sector, uint32_t timeout_ms)
     FLASH_CR |= FLASH_CR_STRT;
     __asm volatile("dsb" ::: "memory");
     const uint32_t err = ram_wait(timeout_ms);
-    if (!(err & STORE_DEV_BSY)) { /* FLASH_CR/ACR writes would stall while busy */
+    if ((err & STORE_DEV_BSY) == 0u) { /* FLASH_CR/ACR writes would stall while busy */
         FLASH_CR = FLASH_CR_PSIZE_X32; /* SER off */
         dcache_reset();
     }
@@ -183,7 +183,7 @@ RAMFUNC static uint32_t flash_ram_program(uint32_t addr, uint32_t word)
     *(volatile uint32_t *)(uintptr_t)addr = word;
     __asm volatile("dsb" ::: "memory");
     const uint32_t err = ram_wait(FLASH_PROGRAM_TIMEOUT_MS);
-    if (!(err & STORE_DEV_BSY)) {
+    if ((err & STORE_DEV_BSY) == 0u) {
         FLASH_CR = FLASH_CR_PSIZE_X32; /* PG off */
         dcache_reset();
     }
@@ -230,16 +230,17 @@ static int in_slots(uint32_t addr, uint32_t len)
 static int dev_erase(void *dev, uint32_t addr)
 {
     flash_dev *d = dev;
-    const uint32_t sector = addr == FLASH_CONFIG_SLOT0    ? FLASH_CONFIG_SECTOR0
-                            : addr == FLASH_CONFIG_SLOT1  ? FLASH_CONFIG_SECTOR1
-                            : addr == FLASH_WEIGHTS_SLOT0 ? FLASH_WEIGHTS_SECTOR0
-                            : addr == FLASH_WEIGHTS_SLOT1 ? FLASH_WEIGHTS_SECTOR1
-                                                          : 0u;
+    uint32_t sector = 0u;
+    if (addr == FLASH_CONFIG_SLOT0) { sector = FLASH_CONFIG_SECTOR0; }
+    else if (addr == FLASH_CONFIG_SLOT1) { sector = FLASH_CONFIG_SECTOR1; }
+    else if (addr == FLASH_WEIGHTS_SLOT0) { sector = FLASH_WEIGHTS_SECTOR0; }
+    else if (addr == FLASH_WEIGHTS_SLOT1) { sector = FLASH_WEIGHTS_SECTOR1; }
+    else { /* not a slot: refused below */ }
     if (sector == 0u) { /* never anything but the four slots */
         d->last_sr = STORE_DEV_PGAERR;
         return -1;
     }
-    if (unlock_checked(d) != 0) return -1;
+    if (unlock_checked(d) != 0) { return -1; }
     flash_stats.erases++;
     d->last_sr = flash_ram_erase(sector, sector >= FLASH_WEIGHTS_SECTOR0 ? FLASH_ERASE128_TIMEOUT_MS
                                                                          : FLASH_ERASE_TIMEOUT_MS);
@@ -254,7 +255,7 @@ static int dev_program(void *dev, uint32_t addr, uint32_t word)
         d->last_sr = STORE_DEV_PGAERR;
         return -1;
     }
-    if (unlock_checked(d) != 0) return -1;
+    if (unlock_checked(d) != 0) { return -1; }
     flash_stats.programs++;
     d->last_sr = flash_ram_program(addr, word);
     lock();
@@ -264,8 +265,8 @@ static int dev_program(void *dev, uint32_t addr, uint32_t word)
 static int dev_read(void *dev, uint32_t addr, void *buf, uint32_t len)
 {
     (void)dev;
-    if (!in_slots(addr, len)) return -1;
-    memcpy(buf, (const void *)(uintptr_t)addr, len); /* memory-mapped; no operation is running */
+    if (!in_slots(addr, len)) { return -1; }
+    (void)memcpy(buf, (const void *)(uintptr_t)addr, len); /* memory-mapped; no operation is running */
     return 0;
 }
 
@@ -291,7 +292,7 @@ static void qemu_attach(flash_model *m, uint32_t *mem, uint32_t base, uint32_t s
                         uint32_t erase_us)
 {
     flash_model_config c;
-    memset(&c, 0, sizeof c);
+    (void)memset(&c, 0, sizeof c);
     c.base = base;
     c.nsectors = 2;
     c.sector_size[0] = c.sector_size[1] = sector;
@@ -314,7 +315,7 @@ static uint32_t qemu_wait(flash_model *m, uint32_t timeout_ms)
     for (uint32_t ms = 0; ms < timeout_ms && (m->sr & STORE_DEV_BSY); ms++) {
         flash_model_advance(m, 1000u);
         void (*hook)(void) = wait_hook;
-        if (hook) hook();
+        if (hook != NULL) { hook(); }
     }
     if (m->sr & STORE_DEV_BSY) {
         flash_stats.timeouts++;
@@ -389,7 +390,7 @@ static int open_one(store *st, flash_dev *d, uint32_t slot0, uint32_t slot1, uin
                     uint32_t version, uint32_t max_payload, uint32_t *buf)
 {
     store_config c;
-    memset(&c, 0, sizeof c);
+    (void)memset(&c, 0, sizeof c);
     c.ops = &ops;
     c.dev = d;
     c.slot_addr[0] = slot0;
@@ -405,7 +406,7 @@ static int open_one(store *st, flash_dev *d, uint32_t slot0, uint32_t slot1, uin
 
 static int ensure_open(void)
 {
-    if (opened) return opened == 1u ? 0 : -1;
+    if (opened) { return opened == 1u ? 0 : -1; }
 #ifdef PLUMB_BOARD_QEMU
     qemu_attach(&qm, qmem, FLASH_CONFIG_SLOT0, QEMU_SECTOR, 250000u);      /* the 16 KiB typical */
     qemu_attach(&qw, qwmem, FLASH_WEIGHTS_SLOT0, QEMU_W_SECTOR, 1000000u); /* the 128 KiB typical */
@@ -421,8 +422,8 @@ static int ensure_open(void)
 static int poll_result(store *st)
 {
     const store_result r = store_poll(st);
-    if (r == STORE_PENDING) return HAL_CONFIG_PENDING;
-    if (r == STORE_OK) return 0;
+    if (r == STORE_PENDING) { return HAL_CONFIG_PENDING; }
+    if (r == STORE_OK) { return 0; }
     flash_stats.last_error = st->last_error;
     flash_stats.last_flags = st->last_flags;
     return -1;
@@ -430,13 +431,13 @@ static int poll_result(store *st)
 
 int hal_config_save_start(const void *data, uint32_t len)
 {
-    if (ensure_open() != 0) return -1;
+    if (ensure_open() != 0) { return -1; }
     return store_save_start(&cfg_store, data, len);
 }
 
 int hal_config_poll(void)
 {
-    if (ensure_open() != 0) return -1;
+    if (ensure_open() != 0) { return -1; }
     return poll_result(&cfg_store);
 }
 
@@ -444,9 +445,9 @@ int hal_config_poll(void)
  * length is another layout: refused). */
 int hal_config_load(void *data, uint32_t len)
 {
-    if (ensure_open() != 0) return -1;
+    if (ensure_open() != 0) { return -1; }
     const int32_t n = store_load(&cfg_store, data, len);
-    if (n < 0) flash_stats.last_error = cfg_store.last_error;
+    if (n < 0) { flash_stats.last_error = cfg_store.last_error; }
     return n == (int32_t)len ? 0 : -1;
 }
 
@@ -456,20 +457,20 @@ void *hal_weights_buffer(void) { return wcopy; }
 
 int hal_weights_save_start(const void *data, uint32_t len)
 {
-    if (ensure_open() != 0) return -1;
+    if (ensure_open() != 0) { return -1; }
     return store_save_start(&w_store, data, len);
 }
 
 int hal_weights_poll(void)
 {
-    if (ensure_open() != 0) return -1;
+    if (ensure_open() != 0) { return -1; }
     return poll_result(&w_store);
 }
 
 int32_t hal_weights_load(void *data, uint32_t cap)
 {
-    if (ensure_open() != 0) return -1;
+    if (ensure_open() != 0) { return -1; }
     const int32_t n = store_load(&w_store, data, cap);
-    if (n < 0) flash_stats.last_error = w_store.last_error;
+    if (n < 0) { flash_stats.last_error = w_store.last_error; }
     return n;
 }

@@ -59,20 +59,20 @@ void board_cycles_init(void)
     DWT_CTRL |= 1u;
     const uint32_t a = DWT_CYCCNT;
     for (volatile int i = 0; i < 10; i++) {}
-    board_have_dwt = DWT_CYCCNT != a; /* QEMU has no DWT: reads 0 */
+    board_have_dwt = DWT_CYCCNT != a ? 1u : 0u; /* QEMU has no DWT: reads 0 */
 }
 
 /* Without DWT: elapsed SysTick counts (a down-counter reloading every
  * LOAD+1 cycles), good for intervals shorter than one reload. */
 uint32_t board_cycles(void)
 {
-    if (board_have_dwt) return DWT_CYCCNT;
+    if (board_have_dwt != 0u) { return DWT_CYCCNT; }
     return SYSTICK->LOAD - SYSTICK->VAL; /* counts up within one reload */
 }
 
 static uint32_t cycles_between(uint32_t a, uint32_t b)
 {
-    if (board_have_dwt) return b - a;
+    if (board_have_dwt != 0u) { return b - a; }
     const uint32_t period = SYSTICK->LOAD + 1u;
     return b >= a ? b - a : b + period - a;
 }
@@ -85,13 +85,13 @@ static void deliver(const hal_sample *smp)
 {
     GPIOC->BSRR = 1u << 8; /* ISR busy (PC8) */
     const uint32_t c0 = board_cycles();
-    if (handler != NULL) handler(handler_ctx, smp);
+    if (handler != NULL) { handler(handler_ctx, smp); }
     const uint32_t c = cycles_between(c0, board_cycles());
     GPIOC->BSRR = 1u << 24;
     board_isr.count++;
     board_isr.sum += c;
-    if (c < board_isr.min) board_isr.min = c;
-    if (c > board_isr.max) board_isr.max = c;
+    if (c < board_isr.min) { board_isr.min = c; }
+    if (c > board_isr.max) { board_isr.max = c; }
 }
 
 /* Supervision (hal/drivers/sampler.h): TIM2 counts from the last data
@@ -126,7 +126,7 @@ void board_sample_bad(void)
 
 void hal_sensor_feed(const hal_sample *smp)
 {
-    if (sampler_feed(&smp_state, smp)) board_sample_pend();
+    if (sampler_feed(&smp_state, smp) != 0) { board_sample_pend(); }
 }
 
 void TIM2_IRQHandler(void)
@@ -134,15 +134,15 @@ void TIM2_IRQHandler(void)
     const uint32_t sr = TIM2->SR;
     TIM2->SR = 0;
     board_sample_ticks++;
-    if (sr & 1u) { /* the period ended without a data ready */
+    if ((sr & 1u) != 0u) { /* the period ended without a data ready */
         const uint32_t next = sampler_timeout(&smp_state);
-        if (next != 0u) TIM2->ARR = period_ticks * next / 2u - 1u;
+        if (next != 0u) { TIM2->ARR = period_ticks * next / 2u - 1u; }
     }
     hal_sample smp;
-    while (sampler_next(&smp_state, &smp)) deliver(&smp);
+    while (sampler_next(&smp_state, &smp) != 0) { deliver(&smp); }
 }
 
-void board_sample_pend(void) { NVIC_ISPR(IRQ_TIM2 / 32) = 1u << (IRQ_TIM2 % 32); }
+void board_sample_pend(void) { NVIC_ISPR(NVIC_WORD(IRQ_TIM2)) = NVIC_BIT(IRQ_TIM2); }
 
 /* ---- time ------------------------------------------------------------- */
 static volatile uint32_t ticks;
@@ -199,7 +199,7 @@ void board_time_init(void)
 {
     SCB->SHPR[11] = 0x80; /* SysTick below the sample level */
     NVIC_IPR[IRQ_TIM2] = SAMPLE_PRIO;
-    NVIC_ISER(IRQ_TIM2 / 32) = 1u << (IRQ_TIM2 % 32);
+    NVIC_ISER(NVIC_WORD(IRQ_TIM2)) = NVIC_BIT(IRQ_TIM2);
     systick_start();
 }
 
@@ -246,6 +246,36 @@ void hal_counters_get(hal_counters *out)
     out->link_dropped = slcan_link_dropped();
     out->rx_overruns = can_rx_overruns + slcan_rx_overruns();
     can_poll_errors(&out->bus_error, &out->error_passive, &out->bus_off, &out->bus_errors);
-    out->clock_fault = board_clock_fault != 0;
+    out->clock_fault = board_clock_fault != 0u ? 1u : 0u;
     out->can_down = can_down_reason() != CAN_UP;
+}
+
+/* ---- device unique ID (the unlock key's source: docs/security.md) ------ */
+#define UID_BASE 0x1FFF7A10u /* RM0090 39.1: 96 bits, three words */
+
+/* Start-up only, so in flash: this file's code and constants are otherwise
+ * RAM-resident (stm32f405.ld places .text.* and .rodata.* of hal_board.c in
+ * .ramfunc; these section names match only the flash rules). */
+#define UID_FLASH_CODE __attribute__((section(".text_flash.hal_device_uid"), noinline))
+static const char uid_fmt[] __attribute__((section(".rodata_flash.uid_fmt"))) =
+    "device UID %08lX-%08lX-%08lX (unlock key: plumb-cmd key UID; docs/security.md)\n";
+
+UID_FLASH_CODE void hal_device_uid(uint32_t uid[3])
+{
+#ifdef PLUMB_BOARD_QEMU
+    /* QEMU's netduinoplus2 maps no system memory (a read there is a bus
+     * fault): the simulator's fixed ID (hal.h) */
+    uid[0] = 0x4D554C50u;
+    uid[1] = 0x49532D42u;
+    uid[2] = 0x0000004Du;
+#else
+    const volatile uint32_t *u = (const volatile uint32_t *)UID_BASE;
+    for (int i = 0; i < 3; i++) { uid[i] = u[i]; }
+#endif
+    static uint8_t told; /* once, at start (the node derives its key at init) */
+    if (told == 0u) {
+        told = 1u;
+        console_printf(uid_fmt, (unsigned long)uid[0], (unsigned long)uid[1],
+                       (unsigned long)uid[2]);
+    }
 }

@@ -32,6 +32,9 @@ typedef struct {
 #define NVIC_ICER(n) REG32(0xE000E180u + 4u * (n))
 #define NVIC_ISPR(n) REG32(0xE000E200u + 4u * (n))
 #define NVIC_IPR ((volatile uint8_t *)0xE000E400u)
+/* An interrupt's register (n of the above) and its bit there. */
+#define NVIC_WORD(irq) ((uint32_t)(irq) / 32u)
+#define NVIC_BIT(irq) ((uint32_t)1u << ((uint32_t)(irq) % 32u))
 
 #define DWT_CTRL REG32(0xE0001000u)
 #define DWT_CYCCNT REG32(0xE0001004u)
@@ -100,7 +103,7 @@ typedef struct {
 #define USART_CR1_RE (1u << 2)
 #define USART_CR1_TE (1u << 3)
 #define USART_CR1_RXNEIE (1u << 5)
-#define USART_CR1_UE (1u << 13)
+#define USART_CR1_UE ((uint32_t)1u << 13)
 
 /* ---- TIM2 ------------------------------------------------------------- */
 typedef struct {

@@ -27,11 +27,28 @@ void Reset_Handler(void)
     /* .ramfunc first, with volatile accesses so that the compiler cannot turn
      * the loop into a call to memcpy: memcpy itself lives in .ramfunc (and
      * the .data/.bss loops below may become memcpy/memset calls) */
-    for (volatile uint32_t *r = &_sramfunc, *l = &_siramfunc; r < &_eramfunc;) *r++ = *l++;
+    volatile uint32_t *r = &_sramfunc, *l = &_siramfunc;
+    while (r < &_eramfunc) {
+        *r = *l;
+        r++;
+        l++;
+    }
     uint32_t *src = &_sidata, *dst = &_sdata;
-    while (dst < &_edata) *dst++ = *src++;
-    for (dst = &_sbss; dst < &_ebss;) *dst++ = 0;
-    for (dst = &_sccm; dst < &_eccm;) *dst++ = 0;
+    while (dst < &_edata) {
+        *dst = *src;
+        dst++;
+        src++;
+    }
+    dst = &_sbss;
+    while (dst < &_ebss) {
+        *dst = 0;
+        dst++;
+    }
+    dst = &_sccm;
+    while (dst < &_eccm) {
+        *dst = 0;
+        dst++;
+    }
     vectors_to_ram();
     clock_init();
     (void)main();
@@ -110,7 +127,7 @@ static vector ram_vectors[16 + IRQ_COUNT] __attribute__((aligned(512)));
 static void vectors_to_ram(void)
 {
     volatile vector *r = ram_vectors; /* not memcpy (in .ramfunc, copied just before: fine, but keep it plain) */
-    for (unsigned i = 0; i < 16u + IRQ_COUNT; i++) r[i] = vectors[i];
+    for (unsigned i = 0; i < 16u + IRQ_COUNT; i++) { r[i] = vectors[i]; }
     SCB->VTOR = (uint32_t)(uintptr_t)ram_vectors;
     __asm volatile("dsb\n isb" ::: "memory");
 }

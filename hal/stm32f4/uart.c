@@ -45,7 +45,7 @@
 #ifndef USART_CR1_TXEIE
 #define USART_CR1_TXEIE (1u << 7)
 #endif
-#define USART1_BIT (1u << (IRQ_USART1 % 32u))
+#define USART1_BIT NVIC_BIT(IRQ_USART1)
 #define TX_IRQ_PROBE_LOOPS 20000u /* a few hundred microseconds at most */
 
 static uint8_t tx_irq;              /* 1: TX by interrupt; 0: pumped by the main loop */
@@ -55,8 +55,8 @@ static uint32_t slcan_baud;          /* actual line rate, bit/s */
 
 static void pin_af7(gpio_t *g, unsigned pin)
 {
-    g->MODER = (g->MODER & ~(3u << (2 * pin))) | (2u << (2 * pin));
-    g->AFR[pin / 8] = (g->AFR[pin / 8] & ~(0xFu << (4 * (pin % 8)))) | (7u << (4 * (pin % 8)));
+    g->MODER = (g->MODER & ~(3u << (2u * pin))) | (2u << (2u * pin));
+    g->AFR[pin / 8u] = (g->AFR[pin / 8u] & ~(0xFu << (4u * (pin % 8u)))) | (7u << (4u * (pin % 8u)));
 }
 
 /* BRR for oversampling by 16 (mantissa.fraction = pclk / baud in 1/16);
@@ -71,11 +71,11 @@ static uint32_t usart_setup(usart_t *u, uint32_t pclk, uint32_t baud, uint32_t c
 
 static void usart1_irq_mask(void)
 {
-    NVIC_ICER(IRQ_USART1 / 32) = USART1_BIT;
+    NVIC_ICER(NVIC_WORD(IRQ_USART1)) = USART1_BIT;
     __asm volatile("dsb\n isb" ::: "memory");
 }
 
-static void usart1_irq_unmask(void) { NVIC_ISER(IRQ_USART1 / 32) = USART1_BIT; }
+static void usart1_irq_unmask(void) { NVIC_ISER(NVIC_WORD(IRQ_USART1)) = USART1_BIT; }
 
 void uart_init(void)
 {
@@ -95,8 +95,8 @@ void uart_init(void)
      * clears TXEIE and says so) */
     tx_irq = 1;
     USART1->CR1 |= USART_CR1_TXEIE;
-    for (uint32_t i = 0; i < TX_IRQ_PROBE_LOOPS && !tx_irq_seen; i++) {}
-    if (!tx_irq_seen) {
+    for (uint32_t i = 0; i < TX_IRQ_PROBE_LOOPS && tx_irq_seen == 0u; i++) {}
+    if (tx_irq_seen == 0u) {
         usart1_irq_mask();
         USART1->CR1 &= ~USART_CR1_TXEIE;
         tx_irq = 0;
@@ -110,19 +110,19 @@ int uart_slcan_tx_irq(void) { return tx_irq; }
 void USART1_IRQHandler(void)
 {
     const uint32_t sr = USART1->SR;
-    if (sr & (USART_SR_RXNE | USART_SR_ORE)) {
-        if (!tx_irq && slcan_link_rx_free(&board_slcan) == 0) {
+    if ((sr & (USART_SR_RXNE | USART_SR_ORE)) != 0u) {
+        if (tx_irq == 0u && slcan_link_rx_free(&board_slcan) == 0u) {
             /* pumped mode: leave the byte in DR, mask until there is room */
-            NVIC_ICER(IRQ_USART1 / 32) = USART1_BIT;
+            NVIC_ICER(NVIC_WORD(IRQ_USART1)) = USART1_BIT;
             rx_held = 1;
         } else {
             const uint8_t c = (uint8_t)USART1->DR; /* SR then DR: clears RXNE and ORE */
-            if (sr & USART_SR_ORE) slcan_link_rx_overrun(&board_slcan);
-            if (sr & USART_SR_RXNE) (void)slcan_link_rx_put(&board_slcan, c);
+            if ((sr & USART_SR_ORE) != 0u) { slcan_link_rx_overrun(&board_slcan); }
+            if ((sr & USART_SR_RXNE) != 0u) { (void)slcan_link_rx_put(&board_slcan, c); }
         }
     }
     const uint32_t cr1 = USART1->CR1;
-    if ((cr1 & USART_CR1_TXEIE) && (sr & USART_SR_TXE)) {
+    if ((cr1 & USART_CR1_TXEIE) != 0u && (sr & USART_SR_TXE) != 0u) {
         const int b = slcan_link_tx_next(&board_slcan);
         if (b >= 0) {
             USART1->DR = (uint32_t)b;
@@ -138,7 +138,7 @@ void USART1_IRQHandler(void)
 void uart_slcan_tx_start(void *ctx)
 {
     (void)ctx;
-    if (!tx_irq) return; /* uart_slcan_service pumps */
+    if (tx_irq == 0u) { return; } /* uart_slcan_service pumps */
     usart1_irq_mask();
     USART1->CR1 |= USART_CR1_TXEIE;
     usart1_irq_unmask();
@@ -146,16 +146,16 @@ void uart_slcan_tx_start(void *ctx)
 
 void uart_slcan_service(void)
 {
-    if (tx_irq) return;
+    if (tx_irq != 0u) { return; }
     /* SR only when there is something to send: in QEMU every SR read polls
      * the chardev (expensive), and an idle main loop passes here often */
     const uint32_t n = slcan_link_tx_pending(&board_slcan);
-    for (uint32_t i = 0; i < n && i < SLCAN_POLL_MAX && (USART1->SR & USART_SR_TXE); i++) {
+    for (uint32_t i = 0; i < n && i < SLCAN_POLL_MAX && (USART1->SR & USART_SR_TXE) != 0u; i++) {
         const int b = slcan_link_tx_next(&board_slcan);
-        if (b < 0) break;
+        if (b < 0) { break; }
         USART1->DR = (uint32_t)b;
     }
-    if (rx_held && slcan_link_rx_free(&board_slcan) > 0) {
+    if (rx_held != 0u && slcan_link_rx_free(&board_slcan) > 0u) {
         rx_held = 0;
         usart1_irq_unmask();
     }
@@ -165,15 +165,15 @@ void uart_slcan_service(void)
 
 static void put(usart_t *u, char c)
 {
-    for (uint32_t i = 0; i < 100000u && !(u->SR & USART_SR_TXE); i++) {}
+    for (uint32_t i = 0; i < 100000u && (u->SR & USART_SR_TXE) == 0u; i++) {}
     u->DR = (uint8_t)c;
 }
 
 void console_puts(const char *s)
 {
-    for (; *s; s++) {
-        if (*s == '\n') put(USART2, '\r');
-        put(USART2, *s);
+    for (const char *p = s; *p != '\0'; p++) {
+        if (*p == '\n') { put(USART2, '\r'); }
+        put(USART2, *p);
     }
 }
 
@@ -182,7 +182,7 @@ void console_printf(const char *fmt, ...)
     char line[160];
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(line, sizeof line, fmt, ap);
+    (void)vsnprintf(line, sizeof line, fmt, ap); /* a longer line is cut: console only */
     va_end(ap);
     console_puts(line);
 }

@@ -18,12 +18,12 @@ static void fail(char *err, size_t len, const char *path, size_t line, const cha
     char msg[320];
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(msg, sizeof msg, fmt, ap);
+    (void)vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
     if (line > 0)
-        snprintf(err, len, "%s:%zu: %s", path, line, msg);
+        (void)snprintf(err, len, "%s:%zu: %s", path, line, msg);
     else
-        snprintf(err, len, "%s: %s", path, msg);
+        (void)snprintf(err, len, "%s: %s", path, msg);
 }
 
 /* ---- lines, bounded: a block buffer and one line buffer, whatever the file ---- */
@@ -339,7 +339,7 @@ int recording_read(const char *path, recording *rec, char *err, size_t errlen)
 out:
     free(line);
     free(rd.block);
-    fclose(f);
+    (void)fclose(f);
     if (rc != 0) recording_free(rec);
     return rc;
 }

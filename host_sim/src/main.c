@@ -20,15 +20,15 @@ static const char usage[] =
 int main(int argc, char **argv)
 {
     if (argc < 2) {
-        fputs(usage, stderr);
+        (void)fputs(usage, stderr);
         return 2;
     }
     if (!strcmp(argv[1], "-h") || !strcmp(argv[1], "--help")) {
-        fputs(usage, stdout);
+        (void)fputs(usage, stdout);
         return 0;
     }
     if (!strcmp(argv[1], "offline")) return hostsim_offline(argc - 1, argv + 1);
     if (!strcmp(argv[1], "run")) return hostsim_run(argc - 1, argv + 1);
-    fprintf(stderr, "plumb-hostsim: unknown command '%s'\n%s", argv[1], usage);
+    (void)fprintf(stderr, "plumb-hostsim: unknown command '%s'\n%s", argv[1], usage);
     return 2;
 }

@@ -86,7 +86,8 @@ static const char offline_usage[] =
     "                      '  ekf: steps N divergences N w_hz F sd_w_hz F nis F\n"
     "                      acquired 0|1' (step alarms, divergence resets, w/(2 pi)\n"
     "                      and its sd, the mean NIS, alpha_r re-opened after w\n"
-    "                      converged), at the end of the recording\n"
+    "                      converged), at the end of the recording; and the\n"
+    "                      fault counters (docs/faults.md) in one '  faults:' line\n"
     "\n"
     "Exit: 0 done, 2 usage error (an option or its value), 3 bad input file\n"
     "(FILE:LINE: what; also a recording whose t_s spacing the model cannot use),\n"
@@ -97,8 +98,8 @@ static const char offline_usage[] =
 
 static void print_offline_usage(FILE *f)
 {
-    fprintf(f, offline_usage, est_opts_help);
-    fprintf(f, "(This build: PLUMB_MAX_WINDOW = %u.)\n", PLUMB_MAX_WINDOW);
+    (void)fprintf(f, offline_usage, est_opts_help);
+    (void)fprintf(f, "(This build: PLUMB_MAX_WINDOW = %u.)\n", PLUMB_MAX_WINDOW);
 }
 
 #define usage_error(...) hostsim_usage_error("offline", __VA_ARGS__)
@@ -112,12 +113,13 @@ static double now_s(void)
 
 /* ---- outputs: what may be replaced, and how ---------------------------- */
 
-/* The directory part of `path` ("." when it has none) in buf. */
+/* The directory part of `path` ("." when it has none) in buf (cap PATH_MAX:
+ * a longer path is cut, and cannot be opened either: ENAMETOOLONG). */
 static void dir_of(const char *path, char *buf, size_t cap)
 {
-    snprintf(buf, cap, "%s", path);
+    (void)snprintf(buf, cap, "%s", path);
     char *slash = strrchr(buf, '/');
-    if (slash == NULL) snprintf(buf, cap, ".");
+    if (slash == NULL) (void)snprintf(buf, cap, ".");
     else if (slash == buf) slash[1] = '\0';
     else *slash = '\0';
 }
@@ -159,35 +161,35 @@ static int check_output(const char *path)
 {
     struct stat st;
     if (path[0] == '\0') {
-        fprintf(stderr, "plumb-hostsim offline: cannot write '': an empty path\n");
+        (void)fprintf(stderr, "plumb-hostsim offline: cannot write '': an empty path\n");
         return -1;
     }
     if (lstat(path, &st) == 0) {
         if (S_ISLNK(st.st_mode)) {
-            fprintf(stderr, "plumb-hostsim offline: cannot write %s: a symbolic link, refused "
-                            "(it would be replaced by a file; give the file it points to)\n",
-                    path);
+            (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: a symbolic link, refused "
+                                  "(it would be replaced by a file; give the file it points to)\n",
+                          path);
             return -1;
         }
         if (!S_ISREG(st.st_mode)) {
-            fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s, refused (only a "
-                            "regular file is replaced)\n", path, kind_of(st.st_mode));
+            (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s, refused (only a "
+                                  "regular file is replaced)\n", path, kind_of(st.st_mode));
             return -1;
         }
         if ((st.st_mode & 0222) == 0 || access(path, W_OK) != 0) {
-            fprintf(stderr, "plumb-hostsim offline: cannot write %s: a read-only file, refused "
-                            "(left as it is)\n", path);
+            (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: a read-only file, refused "
+                                  "(left as it is)\n", path);
             return -1;
         }
     } else if (errno != ENOENT) {
-        fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
+        (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
         return -1;
     }
     char dir[PATH_MAX];
     dir_of(path, dir, sizeof dir);
     if (access(dir, W_OK | X_OK) != 0) {
-        fprintf(stderr, "plumb-hostsim offline: cannot write %s: directory %s: %s\n", path, dir,
-                strerror(errno));
+        (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: directory %s: %s\n", path, dir,
+                      strerror(errno));
         return -1;
     }
     return 0;
@@ -198,8 +200,8 @@ static int check_distinct(const char *out_opt, const char *out, const char *othe
                           const char *other)
 {
     if (other == NULL || !same_file(out, other)) return 0;
-    fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s is the same file as %s %s, "
-                    "refused (it would be replaced)\n", out, out_opt, other_opt, other);
+    (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s is the same file as %s %s, "
+                          "refused (it would be replaced)\n", out, out_opt, other_opt, other);
     return -1;
 }
 
@@ -209,7 +211,7 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
     size_t plen = strlen(path);
     char *tmp = malloc(plen + 32);
     if (tmp == NULL) return -1;
-    snprintf(tmp, plen + 32, "%s.tmp.%ld", path, (long)getpid());
+    (void)snprintf(tmp, plen + 32, "%s.tmp.%ld", path, (long)getpid());
     /* a file of our own (never through a link or over anything there), with
      * the permissions of the file it replaces */
     struct stat old;
@@ -218,7 +220,7 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
                         had ? (old.st_mode & 07777) : 0666);
     FILE *f = fd >= 0 ? fdopen(fd, "w") : NULL;
     if (f == NULL) {
-        fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", tmp, strerror(errno));
+        (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", tmp, strerror(errno));
         if (fd >= 0) {
             close(fd);
             unlink(tmp);
@@ -228,19 +230,23 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
     }
     if (had) (void)fchmod(fd, old.st_mode & 07777); /* exactly, whatever the umask */
     static char iobuf[1 << 16];
-    setvbuf(f, iobuf, _IOFBF, sizeof iobuf);
-    fputs(fixed ? "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,"
-                  "alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated\n"
-                : "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2\n", f);
+    (void)setvbuf(f, iobuf, _IOFBF, sizeof iobuf); /* refused: the default buffer, slower */
+    /* the writes' results are not checked one by one: the stream's error is
+     * sticky, ferror() and fclose() below decide */
+    (void)fputs(fixed ? "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,"
+                        "alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated\n"
+                      : "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2\n", f);
     for (size_t i = 0; i < rec->n; i++) {
         const plumb_record *r = &out[i];
-        fprintf(f, "%.12g,%d,%.9g,%.9g,%.9g,%.9g", rec->t[i],
-                (r->est.flags & PLUMB_EST_VALID) ? 1 : 0, (double)r->est.alpha_r,
-                (double)r->est.alpha_c, (double)r->est.alpha_s, (double)r->accel_mps2);
-        if (fixed) /* q / 256 is exact in 8 decimals */
-            fprintf(f, ",%.8f,%.8f,%.8f,%d", r->fx[0] / 256.0, r->fx[1] / 256.0, r->fx[2] / 256.0,
-                    (r->est.flags & PLUMB_EST_SATURATED) ? 1 : 0);
-        fputc('\n', f);
+        (void)fprintf(f, "%.12g,%d,%.9g,%.9g,%.9g,%.9g", rec->t[i],
+                      (r->est.flags & PLUMB_EST_VALID) ? 1 : 0, (double)r->est.alpha_r,
+                      (double)r->est.alpha_c, (double)r->est.alpha_s, (double)r->accel_mps2);
+        if (fixed && (r->est.flags & PLUMB_EST_REJECTED)) /* no estimate (docs/faults.md) */
+            (void)fputs(",nan,nan,nan,0", f);
+        else if (fixed) /* q / 256 is exact in 8 decimals */
+            (void)fprintf(f, ",%.8f,%.8f,%.8f,%d", r->fx[0] / 256.0, r->fx[1] / 256.0, r->fx[2] / 256.0,
+                          (r->est.flags & PLUMB_EST_SATURATED) ? 1 : 0);
+        (void)fputc('\n', f);
     }
     int bad = ferror(f);
     if (fclose(f) != 0) bad = 1;
@@ -248,16 +254,16 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
      * again here, just before the rename) */
     struct stat now;
     if (!bad && lstat(path, &now) == 0 && !S_ISREG(now.st_mode)) {
-        fprintf(stderr, "plumb-hostsim offline: cannot write %s: became %s while running, "
-                        "refused\n", path, S_ISLNK(now.st_mode) ? "a symbolic link"
-                                                                : kind_of(now.st_mode));
+        (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: became %s while running, "
+                              "refused\n", path, S_ISLNK(now.st_mode) ? "a symbolic link"
+                                                                      : kind_of(now.st_mode));
         unlink(tmp);
         free(tmp);
         return -1;
     }
     if (!bad && rename(tmp, path) != 0) bad = 1;
     if (bad) {
-        fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
+        (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
         unlink(tmp);
     }
     free(tmp);
@@ -273,14 +279,14 @@ static int load_weights(plumb_app *app, const char *path, plumb_weights_meta *me
     uint8_t *buf = hal_weights_buffer();
     FILE *probe = fopen(path, "rb");
     if (probe == NULL) {
-        fprintf(stderr, "plumb-hostsim offline: --weights %s: %s\n", path, strerror(errno));
+        (void)fprintf(stderr, "plumb-hostsim offline: --weights %s: %s\n", path, strerror(errno));
         return -1;
     }
-    fclose(probe);
+    (void)fclose(probe);
     const int32_t len = hal_weights_load(buf, hal_weights_capacity());
     if (len < 0) {
-        fprintf(stderr, "plumb-hostsim offline: --weights %s: cannot read it (or larger than "
-                        "any image)\n", path);
+        (void)fprintf(stderr, "plumb-hostsim offline: --weights %s: cannot read it (or larger than "
+                              "any image)\n", path);
         return -1;
     }
     if (plumb_app_weights_get(app, &w) != 0) return -1;
@@ -293,12 +299,12 @@ static int load_weights(plumb_app *app, const char *path, plumb_weights_meta *me
     const int r = plumb_weights_decode(buf, (uint32_t)len, &want, meta, &w.w,
                                        (uint32_t)(3u * PLUMB_MAX_WINDOW));
     if (r != PLUMB_WEIGHTS_OK) {
-        fprintf(stderr, "plumb-hostsim offline: --weights %s: refused: %s\n", path,
-                plumb_weights_result_str(r));
+        (void)fprintf(stderr, "plumb-hostsim offline: --weights %s: refused: %s\n", path,
+                      plumb_weights_result_str(r));
         return -1;
     }
     if (plumb_app_weights_set(app, &w) != 0) {
-        fprintf(stderr, "plumb-hostsim offline: --weights %s: refused by the estimator\n", path);
+        (void)fprintf(stderr, "plumb-hostsim offline: --weights %s: refused by the estimator\n", path);
         return -1;
     }
     return 0;
@@ -337,17 +343,17 @@ static int save_weights(plumb_app *app, const char *path, uint32_t version)
     uint32_t len = 0;
     const int r = plumb_weights_encode(&m, &w.w, buf, hal_weights_capacity(), &len);
     if (r != PLUMB_WEIGHTS_OK) {
-        fprintf(stderr, "plumb-hostsim offline: --save-weights %s: %s\n", path,
-                plumb_weights_result_str(r));
+        (void)fprintf(stderr, "plumb-hostsim offline: --save-weights %s: %s\n", path,
+                      plumb_weights_result_str(r));
         return -1;
     }
     if (hal_weights_save_start(buf, len) != 0 || hal_weights_poll() != 0) {
-        fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
+        (void)fprintf(stderr, "plumb-hostsim offline: cannot write %s: %s\n", path, strerror(errno));
         return -1;
     }
-    fprintf(stderr, "plumb-hostsim offline: weights written to %s: version %u, crc 0x%08X, %s "
-                    "(%u NLMS updates)\n",
-            path, m.version, m.crc, m.trained ? "trained" : "stopping rule not met", m.updates);
+    (void)fprintf(stderr, "plumb-hostsim offline: weights written to %s: version %u, crc 0x%08X, %s "
+                          "(%u NLMS updates)\n",
+                  path, m.version, m.crc, m.trained ? "trained" : "stopping rule not met", m.updates);
     return 0;
 }
 
@@ -361,7 +367,7 @@ int hostsim_offline(int argc, char **argv)
         {"save-weights", required_argument, 0, O_SAVE_WEIGHTS},
         {"teacher", required_argument, 0, O_TEACHER}, EST_LONG_OPTIONS};
     const char *input = NULL, *output = NULL, *wfile = NULL, *save_wfile = NULL;
-    double rate = NAN;
+    double rate = (double)NAN;
     int stats = 0, teacher = 0;
     est_opts eo;
     est_opts_init(&eo);
@@ -418,12 +424,12 @@ int hostsim_offline(int argc, char **argv)
     recording rec;
     char err[512];
     if (recording_read(input, &rec, err, sizeof err) != 0) {
-        fprintf(stderr, "plumb-hostsim offline: %s\n", err);
+        (void)fprintf(stderr, "plumb-hostsim offline: %s\n", err);
         return EXIT_INPUT;
     }
     if (train && rec.truth == NULL) {
-        fprintf(stderr, "plumb-hostsim offline: %s: --train needs the columns "
-                        "true_alpha_r,true_alpha_c,true_alpha_s\n", input);
+        (void)fprintf(stderr, "plumb-hostsim offline: %s: --train needs the columns "
+                              "true_alpha_r,true_alpha_c,true_alpha_s\n", input);
         recording_free(&rec);
         return EXIT_INPUT;
     }
@@ -432,8 +438,8 @@ int hostsim_offline(int argc, char **argv)
     if (!isnan(rate)) { /* the board's dt exactly, as long as the file agrees */
         dt = 1.0 / rate;
         if (fabs(rec.dt - dt) > 1e-6 * dt) {
-            fprintf(stderr, "plumb-hostsim offline: %s: t_s spacing %.9g s does not match "
-                            "--rate-hz %g\n", input, rec.dt, rate);
+            (void)fprintf(stderr, "plumb-hostsim offline: %s: t_s spacing %.9g s does not match "
+                                  "--rate-hz %g\n", input, rec.dt, rate);
             recording_free(&rec);
             return EXIT_INPUT;
         }
@@ -456,15 +462,15 @@ int hostsim_offline(int argc, char **argv)
         const int timing = st == PLUMB_ERR_RATE || st == PLUMB_ERR_NYQUIST || st == PLUMB_ERR_T0 ||
                            (default_window && (st == PLUMB_ERR_SINGULAR || st == PLUMB_ERR_WINDOW));
         if (timing) {
-            fprintf(stderr, "plumb-hostsim offline: %s: t_s spacing %.9g s (%.9g Hz) cannot be "
-                            "used with --omega-hz %g: %s (window %u)\n",
-                    input, dt, 1.0 / dt, eo.omega_hz, plumb_status_str(st), k);
+            (void)fprintf(stderr, "plumb-hostsim offline: %s: t_s spacing %.9g s (%.9g Hz) cannot be "
+                                  "used with --omega-hz %g: %s (window %u)\n",
+                          input, dt, 1.0 / dt, eo.omega_hz, plumb_status_str(st), k);
             recording_free(&rec);
             return EXIT_INPUT;
         }
-        fprintf(stderr, "plumb-hostsim offline: configuration refused: %s (window %u, dt %.9g s)\n"
-                        "Try 'plumb-hostsim offline --help'.\n",
-                plumb_status_str(st), k, rec.dt);
+        (void)fprintf(stderr, "plumb-hostsim offline: configuration refused: %s (window %u, dt %.9g s)\n"
+                              "Try 'plumb-hostsim offline --help'.\n",
+                      plumb_status_str(st), k, rec.dt);
         recording_free(&rec);
         return EXIT_USAGE;
     }
@@ -481,7 +487,7 @@ int hostsim_offline(int argc, char **argv)
     plumb_record *out = malloc(rec.n * sizeof *out);
     if (out == NULL) {
         recording_free(&rec);
-        fprintf(stderr, "plumb-hostsim offline: out of memory for %zu rows\n", rec.n);
+        (void)fprintf(stderr, "plumb-hostsim offline: out of memory for %zu rows\n", rec.n);
         return EXIT_INPUT;
     }
     size_t saturated = 0;
@@ -502,7 +508,7 @@ int hostsim_offline(int argc, char **argv)
         (void)plumb_app_poll(&app, UINT32_MAX);
         if (plumb_app_pop(&app, &out[i]) != 0) {
             /* Cannot happen offline: one fresh sample per call. */
-            fprintf(stderr, "plumb-hostsim offline: internal error: no estimate for row %zu\n", i);
+            (void)fprintf(stderr, "plumb-hostsim offline: internal error: no estimate for row %zu\n", i);
             free(out);
             recording_free(&rec);
             return 1;
@@ -510,8 +516,15 @@ int hostsim_offline(int argc, char **argv)
     }
     const double t_proc = now_s() - t_start;
     if (saturated)
-        fprintf(stderr, "plumb-hostsim offline: warning: %zu samples saturated the 24-bit ADC "
-                        "range at --lsb-rad %g\n", saturated, lsb);
+        (void)fprintf(stderr, "plumb-hostsim offline: warning: %zu samples saturated the 24-bit ADC "
+                              "range at --lsb-rad %g\n", saturated, lsb);
+    const plumb_app_counters *cn = &app.cnt;
+    const uint32_t rejected = cn->rejected_rails + cn->rejected_stuck + cn->rejected_nonfinite;
+    if (rejected)
+        (void)fprintf(stderr, "plumb-hostsim offline: warning: %u samples rejected, no estimate "
+                              "(%u at the rails, %u stuck, %u not finite; docs/faults.md)\n",
+                      rejected, (unsigned)cn->rejected_rails, (unsigned)cn->rejected_stuck,
+                      (unsigned)cn->rejected_nonfinite);
     const double t_w0 = now_s();
     int wrc = write_output(output, &rec, out, plumb_estimator_is_fixed(id));
     if (wrc == 0 && save_wfile) {
@@ -521,25 +534,31 @@ int hostsim_offline(int argc, char **argv)
     }
     const double t_write = now_s() - t_w0;
     if (stats) {
-        fprintf(stderr,
-                "plumb-hostsim offline: %zu samples, estimator %s, K %u\n"
-                "  estimator loop: %.6f s, %.0f samples/s\n"
-                "  output write:   %.6f s, %.0f rows/s\n",
-                rec.n, plumb_estimator_name(id), k, t_proc, (double)rec.n / t_proc, t_write,
-                (double)rec.n / t_write);
+        (void)fprintf(stderr,
+                      "plumb-hostsim offline: %zu samples, estimator %s, K %u\n"
+                      "  estimator loop: %.6f s, %.0f samples/s\n"
+                      "  output write:   %.6f s, %.0f rows/s\n",
+                      rec.n, plumb_estimator_name(id), k, t_proc, (double)rec.n / t_proc, t_write,
+                      (double)rec.n / t_write);
         /* per-estimator lines from the app's accessors (no estimator ids here) */
         const char *name = plumb_estimator_name(id);
         uint32_t updates;
         int trained;
         if (plumb_app_adaline_info(&app, &updates, &trained) == 0)
-            fprintf(stderr, "  %s: %u NLMS updates, stopping rule %s\n", name, updates,
-                    trained ? "met" : "not met");
+            (void)fprintf(stderr, "  %s: %u NLMS updates, stopping rule %s\n", name, updates,
+                          trained ? "met" : "not met");
+        (void)fprintf(stderr, "  faults: rejected rails %u stuck %u nonfinite %u sensor_faults %u "
+                              "nonfinite_estimates %u cov_resets %u weights_resets %u\n",
+                      (unsigned)cn->rejected_rails, (unsigned)cn->rejected_stuck,
+                      (unsigned)cn->rejected_nonfinite, (unsigned)cn->sensor_faults,
+                      (unsigned)cn->nonfinite, (unsigned)cn->cov_resets,
+                      (unsigned)cn->weights_resets);
         plumb_ekf_health h;
         if (plumb_app_ekf_health(&app, &h) == 0) /* one line; the benchmark parses it */
-            fprintf(stderr, "  %s: steps %u divergences %u w_hz %.9g sd_w_hz %.9g nis %.9g "
-                            "acquired %d\n",
-                    name, h.steps, h.divergences, (double)h.w / TWO_PI, (double)h.sd_w / TWO_PI,
-                    (double)h.nis, h.acquired ? 1 : 0);
+            (void)fprintf(stderr, "  %s: steps %u divergences %u w_hz %.9g sd_w_hz %.9g nis %.9g "
+                                  "acquired %d\n",
+                          name, h.steps, h.divergences, (double)h.w / TWO_PI, (double)h.sd_w / TWO_PI,
+                          (double)h.nis, h.acquired ? 1 : 0);
     }
     free(out);
     recording_free(&rec);

@@ -55,9 +55,9 @@ int hostsim_usage_error(const char *cmd, const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
-    fprintf(stderr, "plumb-hostsim %s: ", cmd);
-    vfprintf(stderr, fmt, ap);
-    fprintf(stderr, "\nTry 'plumb-hostsim %s --help'.\n", cmd);
+    (void)fprintf(stderr, "plumb-hostsim %s: ", cmd);
+    (void)vfprintf(stderr, fmt, ap);
+    (void)fprintf(stderr, "\nTry 'plumb-hostsim %s --help'.\n", cmd);
     va_end(ap);
     return 2;
 }
@@ -73,8 +73,9 @@ int hostsim_parse_double(const char *s, double *v)
 static int parse_triple(const char *s, double v[3])
 {
     char buf[256];
-    if (strlen(s) >= sizeof buf) return 0;
-    strcpy(buf, s);
+    const size_t len = strlen(s);
+    if (len >= sizeof buf) return 0; /* refused, never cut: no three numbers are this long */
+    (void)memcpy(buf, s, len + 1u); /* with its terminator */
     char *save = NULL, *tok = strtok_r(buf, ",", &save);
     for (int i = 0; i < 3; i++) {
         if (tok == NULL || !hostsim_parse_double(tok, &v[i])) return 0;
@@ -151,8 +152,8 @@ int est_opts_check(const est_opts *o, const char *cmd, plumb_estimator_id *id)
         for (int i = 0; i < PLUMB_ESTIMATOR_COUNT; i++) { /* from the estimator table */
             const size_t n = strlen(names);
             const char *sep = i == 0 ? "" : i + 1 < PLUMB_ESTIMATOR_COUNT ? ", " : " or ";
-            snprintf(names + n, sizeof names - n, "%s%s", sep,
-                     plumb_estimator_name((plumb_estimator_id)i));
+            (void)snprintf(names + n, sizeof names - n, "%s%s", sep,
+                           plumb_estimator_name((plumb_estimator_id)i));
         }
         return hostsim_usage_error(cmd, "--estimator must be %s, not '%s'", names, o->estimator);
     }

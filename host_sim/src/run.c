@@ -39,7 +39,7 @@
 static const char run_usage[] =
     "usage: plumb-hostsim run --can IFACE --estimator E --omega-hz F --sigma S\n"
     "           [--node N] [--lockstep | --rate-hz R] [--duration-s T]\n"
-    "           [--config-file FILE] [--weights FILE] [--no-rt]\n"
+    "           [--config-file FILE] [--weights FILE] [--key KEY | --key-file FILE] [--no-rt]\n"
     "           [--gpio-chip C [--gpio-isr-line L] [--gpio-led-line L] [--gpio-drdy-line D]]\n"
     "           [estimator options]\n"
     "\n"
@@ -67,6 +67,14 @@ static const char run_usage[] =
     "                      'loaded'; else 'mismatch' or 'corrupt', the least-squares\n"
     "                      start). Default: none (SAVE_WEIGHTS answers STORAGE_ERROR).\n"
     "                      The same rules as --config-file for links and devices\n"
+    "  --key KEY           the unlock key (docs/security.md): 1 to 10 hex digits\n"
+    "                      (40 bits, optional 0x). The commands that change the\n"
+    "                      configuration, the estimator, training or storage are\n"
+    "                      refused (LOCKED) until UNLOCK with this key (plumb-cmd\n"
+    "                      --key KEY ...). Default: the key derived from the\n"
+    "                      simulator's fixed device ID, printed at start\n"
+    "  --key-file FILE     the key from the first line of FILE (not on the command\n"
+    "                      line, where other users of the machine can read it)\n"
     "  --no-rt             do not try SCHED_FIFO and mlockall for the timer\n"
     "  --train             start ADALINE training at once (targets: TRAINING_TARGET)\n"
     "  --gpio-chip C       GPIO chip (name, path, label or number) for the lines below\n"
@@ -78,6 +86,10 @@ static const char run_usage[] =
     "%s"
     "  (--x0, --p0, --eps, --tol and --hold are offline-only.)\n"
     "\n"
+    "If the interface goes down or away while it runs, it says so on stderr,\n"
+    "runs on (STATUS can_down; telemetry counted dropped) and opens it again\n"
+    "when it is back (tried every 100 ms). Frames the kernel drops because\n"
+    "the receive queue is full are counted (STATUS rx_overruns).\n"
     "On exit (SIGINT, SIGTERM, --duration-s) it prints the counters and, in\n"
     "real-time mode, the timer's lateness (min, max, p99) and overruns.\n"
     "Exit: 0 done, 1 bus or system error, 2 usage error (also a --config-file or\n"
@@ -128,8 +140,8 @@ static void *timer_main(void *arg)
         struct sched_param sp = {.sched_priority = 80};
         const int e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp);
         if (e != 0)
-            snprintf(t->warn, sizeof t->warn, "SCHED_FIFO not permitted (%s): timer runs "
-                                              "with normal priority", strerror(e));
+            (void)snprintf(t->warn, sizeof t->warn, "SCHED_FIFO not permitted (%s): timer runs "
+                                                    "with normal priority", strerror(e));
     }
     const int fd = timerfd_create(CLOCK_MONOTONIC, 0);
     if (fd < 0) {
@@ -214,31 +226,34 @@ static void print_stats(const char *mode, const timer_ctx *t, double secs)
     const plumb_app_counters *a = &app.cnt;
     hal_counters h;
     hal_counters_get(&h);
-    fprintf(stderr,
-            "plumb-hostsim run: %s, %.3f s\n"
-            "  samples received   %u\n"
-            "  samples processed  %u\n"
-            "  samples missed     %u  (overwritten before an ISR took them)\n"
-            "  samples late       %u  (timer ticks with no new sample)\n"
-            "  telemetry dropped  %u\n"
-            "  frames ignored     %u\n"
-            "  bus errors         %u\n",
-            mode, secs, h.samples_received, a->processed, h.samples_missed, h.samples_late,
-            node.cnt.tx_dropped, node.cnt.rx_ignored, h.bus_errors);
+    (void)fprintf(stderr,
+                  "plumb-hostsim run: %s, %.3f s\n"
+                  "  samples received   %u\n"
+                  "  samples processed  %u\n"
+                  "  samples missed     %u  (overwritten before an ISR took them)\n"
+                  "  samples late       %u  (timer ticks with no new sample)\n"
+                  "  telemetry dropped  %u\n"
+                  "  frames ignored     %u\n"
+                  "  bus errors         %u\n"
+                  "  frames lost        %u  (the socket's receive queue full)\n"
+                  "  link down          %u  (times the interface went down or away)\n",
+                  mode, secs, h.samples_received, a->processed, h.samples_missed, h.samples_late,
+                  node.cnt.tx_dropped, node.cnt.rx_ignored, h.bus_errors, h.rx_overruns,
+                  hal_linux_can_link_downs());
     unsigned long rise, fall, bad;
     hal_linux_gpio_stats(&rise, &fall, &bad);
     if (rise || fall)
-        fprintf(stderr, "  ISR busy line      %lu rising, %lu falling edges (read-back mismatches %lu)\n",
-                rise, fall, bad);
+        (void)fprintf(stderr, "  ISR busy line      %lu rising, %lu falling edges (read-back mismatches %lu)\n",
+                      rise, fall, bad);
     if (t != NULL && t->ticks > 0 && t->late_hist == NULL)
-        fprintf(stderr, "  data ready: %llu edges ran the ISR; ISR max %.1f us\n",
-                (unsigned long long)t->ticks, h.isr_max / 1e3);
+        (void)fprintf(stderr, "  data ready: %llu edges ran the ISR; ISR max %.1f us\n",
+                      (unsigned long long)t->ticks, h.isr_max / 1e3);
     else if (t != NULL && t->ticks > 0)
-        fprintf(stderr,
-                "  timer: %llu ticks, %llu overruns; lateness min %.1f us, max %.1f us, "
-                "p99 <= %.0f us; ISR max %.1f us, mean %.2f%% of the period\n",
-                (unsigned long long)t->ticks, (unsigned long long)t->overruns, t->late_min_us,
-                t->late_max_us, late_p99(t), h.isr_max / 1e3, h.isr_load_x100 / 100.0);
+        (void)fprintf(stderr,
+                      "  timer: %llu ticks, %llu overruns; lateness min %.1f us, max %.1f us, "
+                      "p99 <= %.0f us; ISR max %.1f us, mean %.2f%% of the period\n",
+                      (unsigned long long)t->ticks, (unsigned long long)t->overruns, t->late_min_us,
+                      t->late_max_us, late_p99(t), h.isr_max / 1e3, h.isr_load_x100 / 100.0);
 }
 
 /* What the boot load did with --weights FILE, in one line. */
@@ -246,19 +261,19 @@ static void print_boot_weights(const char *path, const plumb_node_weights *w)
 {
     const int r = w->boot_result;
     if (r == PLUMB_WEIGHTS_OK && w->state == PLUMB_WSTATE_LOADED)
-        fprintf(stderr, "plumb-hostsim run: weights %s loaded: version %u, crc 0x%08X%s\n", path,
-                w->version, w->crc, w->trained ? ", trained" : "");
+        (void)fprintf(stderr, "plumb-hostsim run: weights %s loaded: version %u, crc 0x%08X%s\n", path,
+                      w->version, w->crc, w->trained ? ", trained" : "");
     else if (r == PLUMB_NODE_BOOT_NONE)
-        fprintf(stderr, "plumb-hostsim run: weights %s: none stored yet (SAVE_WEIGHTS writes "
-                        "it)\n", path);
+        (void)fprintf(stderr, "plumb-hostsim run: weights %s: none stored yet (SAVE_WEIGHTS writes "
+                              "it)\n", path);
     else if (r == PLUMB_NODE_BOOT_NOT_ADALINE)
-        fprintf(stderr, "plumb-hostsim run: weights %s: not loaded (the estimator is not an "
-                        "ADALINE)\n", path);
+        (void)fprintf(stderr, "plumb-hostsim run: weights %s: not loaded (the estimator is not an "
+                              "ADALINE)\n", path);
     else if (r == PLUMB_NODE_BOOT_REFUSED)
-        fprintf(stderr, "plumb-hostsim run: weights %s: refused by the estimator\n", path);
+        (void)fprintf(stderr, "plumb-hostsim run: weights %s: refused by the estimator\n", path);
     else
-        fprintf(stderr, "plumb-hostsim run: weights %s refused: %s; the least-squares start\n",
-                path, plumb_weights_result_str(r));
+        (void)fprintf(stderr, "plumb-hostsim run: weights %s refused: %s; the least-squares start\n",
+                      path, plumb_weights_result_str(r));
 }
 
 /* --config-file / --weights FILE: a path the system takes (shorter than
@@ -288,10 +303,55 @@ static int check_store_file(const char *opt, const char *path)
     return 0;
 }
 
+/* KEY: 1..10 hex digits, optional 0x (PLUMB_KEY_BITS bits). 1 and *key, or 0. */
+static int parse_key(const char *s, uint64_t *key)
+{
+    if (s[0] == '0' && (s[1] == 'x' || s[1] == 'X')) s += 2;
+    const size_t n = strlen(s);
+    if (n == 0 || n > (PLUMB_KEY_BITS + 3u) / 4u) return 0;
+    uint64_t v = 0;
+    for (size_t i = 0; i < n; i++) {
+        const char c = s[i];
+        const int d = c >= '0' && c <= '9'   ? c - '0'
+                      : c >= 'a' && c <= 'f' ? c - 'a' + 10
+                      : c >= 'A' && c <= 'F' ? c - 'A' + 10
+                                             : -1;
+        if (d < 0) return 0;
+        v = v << 4 | (uint64_t)d;
+    }
+    *key = v;
+    return 1;
+}
+
+/* --key-file FILE: its first line, surrounding blanks dropped. 0, or 2
+ * after a usage error. */
+static int read_key_file(const char *path, uint64_t *key)
+{
+    FILE *f = fopen(path, "r");
+    if (f == NULL) return usage_error("--key-file %s: %s", path, strerror(errno));
+    char line[128];
+    const int got = fgets(line, sizeof line, f) != NULL;
+    struct stat st;
+    const int loose = fstat(fileno(f), &st) == 0 && (st.st_mode & 0077u) != 0u;
+    (void)fclose(f);
+    if (!got) return usage_error("--key-file %s is empty", path);
+    char *b = line;
+    while (*b == ' ' || *b == '\t') b++;
+    size_t n = strlen(b);
+    while (n > 0 && (b[n - 1] == '\n' || b[n - 1] == '\r' || b[n - 1] == ' ' || b[n - 1] == '\t'))
+        b[--n] = '\0';
+    if (!parse_key(b, key))
+        return usage_error("--key-file %s: the first line is not a key (1 to 10 hex digits)", path);
+    if (loose)
+        (void)fprintf(stderr, "plumb-hostsim run: warning: --key-file %s is readable by other users "
+                              "(chmod 600)\n", path);
+    return 0;
+}
+
 int hostsim_run(int argc, char **argv)
 {
     enum { O_CAN = 256, O_NODE, O_LOCK, O_RATE, O_DUR, O_CFG, O_NORT, O_HELP, O_GCHIP, O_GBUSY,
-           O_GLED, O_GDRDY, O_WEIGHTS };
+           O_GLED, O_GDRDY, O_WEIGHTS, O_KEY, O_KEYFILE };
     static const struct option opts[] = {
         {"can", required_argument, 0, O_CAN},        {"node", required_argument, 0, O_NODE},
         {"lockstep", no_argument, 0, O_LOCK},        {"rate-hz", required_argument, 0, O_RATE},
@@ -299,9 +359,12 @@ int hostsim_run(int argc, char **argv)
         {"no-rt", no_argument, 0, O_NORT},           {"help", no_argument, 0, O_HELP},
         {"gpio-chip", required_argument, 0, O_GCHIP}, {"gpio-isr-line", required_argument, 0, O_GBUSY},
         {"gpio-led-line", required_argument, 0, O_GLED}, {"gpio-drdy-line", required_argument, 0, O_GDRDY},
-        {"weights", required_argument, 0, O_WEIGHTS}, EST_LONG_OPTIONS};
+        {"weights", required_argument, 0, O_WEIGHTS}, {"key", required_argument, 0, O_KEY},
+        {"key-file", required_argument, 0, O_KEYFILE}, EST_LONG_OPTIONS};
     const char *gchip = NULL, *gbusy = NULL, *gled = NULL, *gdrdy = NULL;
-    const char *iface = NULL, *cfgfile = NULL, *wfile = NULL;
+    const char *iface = NULL, *cfgfile = NULL, *wfile = NULL, *keyfile = NULL;
+    uint64_t key = 0;
+    int have_key = 0;
     double node_d = 0, rate = 1000.0, duration = INFINITY;
     int lockstep = 0, rt = 1;
     est_opts eo;
@@ -327,13 +390,20 @@ int hostsim_run(int argc, char **argv)
             break;
         case O_CFG: cfgfile = optarg; break;
         case O_WEIGHTS: wfile = optarg; break;
+        case O_KEY:
+            if (!parse_key(optarg, &key))
+                return usage_error("--key must be 1 to 10 hex digits (a 40-bit key), not '%s'",
+                                   optarg);
+            have_key = 1;
+            break;
+        case O_KEYFILE: keyfile = optarg; break;
         case O_NORT: rt = 0; break;
         case O_GCHIP: gchip = optarg; break;
         case O_GBUSY: gbusy = optarg; break;
         case O_GLED: gled = optarg; break;
         case O_GDRDY: gdrdy = optarg; break;
         case 'h':
-        case O_HELP: printf(run_usage, est_opts_help); return 0;
+        case O_HELP: (void)printf(run_usage, est_opts_help); return 0;
         default:
             if (est_opts_parse(&eo, c, optarg, argv[optind - 1], "run") != 1) return 2;
         }
@@ -353,6 +423,11 @@ int hostsim_run(int argc, char **argv)
     if (check_store_file("--config-file", cfgfile) != 0 ||
         check_store_file("--weights", wfile) != 0)
         return 2;
+    if (have_key && keyfile) return usage_error("%s", "--key and --key-file both give the key");
+    if (keyfile) {
+        if (read_key_file(keyfile, &key) != 0) return 2;
+        have_key = 1;
+    }
 
     plumb_params params;
     est_opts_params(&eo, id, &params);
@@ -369,11 +444,11 @@ int hostsim_run(int argc, char **argv)
     char err[512];
     const int fd = hal_linux_can_open(iface, ids, 3, err, sizeof err);
     if (fd < 0) {
-        fprintf(stderr, "plumb-hostsim run: %s\n", err);
+        (void)fprintf(stderr, "plumb-hostsim run: %s\n", err);
         return 1;
     }
     if (gchip && hal_linux_gpio_open(gchip, gbusy, gled, gdrdy, err, sizeof err) < 0) {
-        fprintf(stderr, "plumb-hostsim run: %s\n", err);
+        (void)fprintf(stderr, "plumb-hostsim run: %s\n", err);
         hal_linux_can_close();
         return 1;
     }
@@ -381,11 +456,17 @@ int hostsim_run(int argc, char **argv)
     if (st != PLUMB_OK) {
         hal_linux_gpio_close();
         hal_linux_can_close();
-        fprintf(stderr, "plumb-hostsim run: configuration refused: %s\n"
-                        "Try 'plumb-hostsim run --help'.\n", plumb_status_str(st));
+        (void)fprintf(stderr, "plumb-hostsim run: configuration refused: %s\n"
+                              "Try 'plumb-hostsim run --help'.\n", plumb_status_str(st));
         return 2;
     }
     if (wfile) print_boot_weights(wfile, &node.weights);
+    if (have_key)
+        plumb_node_set_key(&node, key);
+    else
+        (void)fprintf(stderr, "plumb-hostsim run: unlock key %010llx (the simulator's default, from "
+                              "its fixed device ID; --key to choose one; docs/security.md)\n",
+                      (unsigned long long)node.sec.key);
     if (eo.train) (void)plumb_app_train_start(&app, 0);
     node.design_budget = UINT32_MAX; /* a host designs in microseconds: answer at once */
     hal_sensor_set_handler(plumb_app_sample_handler, &app);
@@ -401,66 +482,83 @@ int hostsim_run(int argc, char **argv)
     pthread_t timer;
     if (!lockstep) {
         if (rt && mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
-            fprintf(stderr, "plumb-hostsim run: warning: mlockall not permitted (%s)\n",
-                    strerror(errno));
+            (void)fprintf(stderr, "plumb-hostsim run: warning: mlockall not permitted (%s)\n",
+                          strerror(errno));
         tc.period_s = dt;
         tc.rt = rt;
         tc.late_hist = gdrdy ? NULL : calloc(LATE_BUCKETS, sizeof *tc.late_hist);
         if ((!gdrdy && tc.late_hist == NULL) ||
             pthread_create(&timer, NULL, gdrdy ? drdy_main : timer_main, &tc) != 0) {
-            fprintf(stderr, "plumb-hostsim run: cannot start the timer thread\n");
+            (void)fprintf(stderr, "plumb-hostsim run: cannot start the timer thread\n");
             hal_linux_can_close();
             return 1;
         }
     }
-    fprintf(stderr, "plumb-hostsim run: node %u on %s, %s, estimator %s, %g Hz\n", nd, iface,
-            lockstep ? "lock-step" : gdrdy ? "data ready" : "real time",
-            plumb_estimator_name(id), rate);
+    (void)fprintf(stderr, "plumb-hostsim run: node %u on %s, %s, estimator %s, %g Hz\n", nd, iface,
+                  lockstep ? "lock-step" : gdrdy ? "data ready" : "real time",
+                  plumb_estimator_name(id), rate);
 
     struct timespec t_start, t_now;
     clock_gettime(CLOCK_MONOTONIC, &t_start);
     int rc = 0, warned = 0;
+    uint32_t last_retry_ms = 0;
     while (!stop_flag) {
         clock_gettime(CLOCK_MONOTONIC, &t_now);
         if (ts_s(&t_now) - ts_s(&t_start) >= duration) break;
         if (!warned && tc.warn[0]) {
-            fprintf(stderr, "plumb-hostsim run: warning: %s\n", tc.warn);
+            (void)fprintf(stderr, "plumb-hostsim run: warning: %s\n", tc.warn);
             warned = 1;
         }
         if (tc.failed) {
-            fprintf(stderr, "plumb-hostsim run: the timer thread failed: %s\n", strerror(errno));
+            (void)fprintf(stderr, "plumb-hostsim run: the timer thread failed: %s\n", strerror(errno));
             rc = 1;
             break;
         }
-        struct pollfd pfd = {.fd = fd, .events = POLLIN};
+        /* the link down: no socket to poll; the node runs on (the timer's
+         * samples are estimated, telemetry is counted dropped) and the
+         * interface is tried again every 100 ms */
+        const int down = hal_linux_can_link_down();
+        if (down != 0 && (uint32_t)(hal_millis() - last_retry_ms) >= 100u) {
+            last_retry_ms = hal_millis();
+            if (hal_linux_can_retry() != 0) {
+                (void)fprintf(stderr, "plumb-hostsim run: CAN interface %s is back: resumed\n", iface);
+            }
+        }
+        struct pollfd pfd = {.fd = down != 0 ? -1 : hal_linux_can_fd(), .events = POLLIN};
         const int pr = poll(&pfd, 1, plumb_node_busy(&node) ? 0 : 10);
         if (pr < 0 && errno != EINTR) {
-            fprintf(stderr, "plumb-hostsim run: poll: %s\n", strerror(errno));
+            (void)fprintf(stderr, "plumb-hostsim run: poll: %s\n", strerror(errno));
             rc = 1;
             break;
         }
-        if (pr > 0 && (pfd.revents & (POLLERR | POLLHUP | POLLNVAL))) {
-            fprintf(stderr, "plumb-hostsim run: CAN interface %s failed (down or removed)\n", iface);
+        if (pr > 0 && (pfd.revents & POLLNVAL) != 0) {
+            (void)fprintf(stderr, "plumb-hostsim run: CAN socket on %s invalid\n", iface);
             rc = 1;
             break;
-        }
+        } /* POLLERR / POLLHUP: the receive below reads the error (the link down) */
         for (;;) { /* drain the socket */
             hal_can_frame f;
             uint32_t ecls;
             const int r = hal_linux_can_recv(&f, &ecls);
-            if (r == 0) break;
+            if (r == 0) { break; }
+            if (r == HAL_LINUX_CAN_DOWN) {
+                (void)fprintf(stderr, "plumb-hostsim run: CAN interface %s went down (%s): running on, "
+                                      "trying it every 100 ms\n", iface, strerror(errno));
+                last_retry_ms = hal_millis();
+                break;
+            }
             if (r < 0) {
-                fprintf(stderr, "plumb-hostsim run: CAN receive on %s: %s\n", iface, strerror(errno));
+                (void)fprintf(stderr, "plumb-hostsim run: CAN receive on %s: %s\n", iface, strerror(errno));
                 rc = 1;
                 stop_flag = 1;
                 break;
             }
-            if (ecls != 0) continue; /* counted by the HAL */
+            if (ecls != 0) { continue; } /* counted by the HAL */
             plumb_node_route(&node, &f);
-            if (lockstep) plumb_node_poll(&node, hal_millis()); /* telemetry of that sample */
+            if (lockstep) { plumb_node_poll(&node, hal_millis()); } /* telemetry of that sample */
         }
         const uint32_t now = hal_millis();
-        hal_linux_gpio_led((now / 1000u) & 1u);
+        hal_linux_gpio_led((int)((now / 1000u) & 1u));
         plumb_node_poll(&node, now);
     }
     if (!lockstep) {

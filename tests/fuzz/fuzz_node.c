@@ -27,11 +27,16 @@
  *    in force, PING echoes its value, SELECT_ESTIMATOR runs that estimator,
  *    SET_PARAM put that value in force; the parameters in force always
  *    validate as a whole;
+ *  - the maintenance mode (issue 11; the starting copies have it open, an
+ *    UNLOCK with an odd index byte carries the node's key): LOCKED only
+ *    while it is closed, RATE_LIMITED and BAD_KEY only for UNLOCK, which
+ *    opens it when OK and changes nothing when refused; LOCK closes it;
  *  - the node sends only its own frames (identifier base + 3, DLC <= 8);
  *  - afterwards, pending work driven to its end, a known-good sequence is
  *    still answered as the protocol says (PING, GET_PARAM of every
  *    parameter, GET_VERSION, BAD_INDEX, UNKNOWN_OPCODE, SET_PARAM of a live
- *    parameter).
+ *    parameter), the node's key opening the mode first (after the backoff
+ *    wrong keys started, if any) and LOCK closing it again.
  */
 #include <float.h>
 
@@ -86,16 +91,16 @@ static snapshot before_cmd, after_cmd;
 
 /* PLUMB_FUZZ_STATS=1: the answers seen, by opcode and result, at exit (to
  * see what a corpus reaches: fuzz_node -runs=0 CORPUS) */
-static unsigned long seen[2][16][8];
+static unsigned long seen[2][17][11];
 static void stats_print(void)
 {
     for (int d = 0; d < 2; d++)
-        for (int o = 0; o < 16; o++) {
+        for (int o = 0; o < 17; o++) {
             unsigned long any = 0;
-            for (int r = 0; r < 8; r++) any += seen[d][o][r];
+            for (int r = 0; r < 11; r++) any += seen[d][o][r];
             if (!any) continue;
             fprintf(stderr, "%s opcode %2d:", d ? "deferred" : "at once ", o);
-            for (int r = 0; r < 8; r++) fprintf(stderr, " %lu", seen[d][o][r]);
+            for (int r = 0; r < 11; r++) fprintf(stderr, " %lu", seen[d][o][r]);
             fputc('\n', stderr);
         }
 }
@@ -106,7 +111,7 @@ static void stat_answer(int deferred, uint8_t op, uint8_t result)
         on = fuzz_gate("PLUMB_FUZZ_STATS", 0) && getenv("PLUMB_FUZZ_STATS") != NULL;
         if (on) atexit(stats_print);
     }
-    seen[deferred][op < 15 ? op : 15][result < 7 ? result : 7]++;
+    seen[deferred][op < 16 ? op : 16][result < 10 ? result : 10]++;
 }
 
 static void check_refusal(const snapshot *a, const snapshot *b, int config_only, uint8_t op,
@@ -175,10 +180,14 @@ static void frame_op(fuzz_in *in)
         /* a command from its fields */
         const uint8_t ob = fuzz_u8(in), ib = fuzz_u8(in);
         const struct plumb_can_command_t c = {.cmd_seq = fuzz_u8(in),
-                                              .opcode = ob < 0xF0u ? (uint8_t)(ob % 14u) : ob,
+                                              .opcode = ob < 0xF0u ? (uint8_t)(ob % 16u) : ob,
                                               .index = ib < 0xF0u ? (uint8_t)(ib % 21u) : ib,
                                               .value = value_of(in)};
         (void)plumb_can_command_pack(f.data, &c, 8);
+        if (c.opcode == PLUMB_OP_UNLOCK && (ib & 1u)) { /* the node's own key (issue 11) */
+            const plumb_can_frame u = plumb_test_unlock_frame(&node, c.cmd_seq, node.sec.key);
+            memcpy(f.data, u.data, 8);
+        }
     } else if (base == PLUMB_ID_TRAINING_TARGET && (sel & 0x80u) == 0u) {
         const struct plumb_can_training_target_t t = {
             .component = fuzz_u8(in) % 4u, .seq = fuzz_u16(in), .value = value_of(in)};
@@ -196,6 +205,7 @@ static void frame_op(fuzz_in *in)
         return;
     }
     const int had_job = plumb_node_busy(&node);
+    const int was_unlocked = plumb_node_unlocked(&node);
     snap_take(&before_cmd);
     const plumb_params p0 = node.params;
     plumb_can_frame out;
@@ -224,7 +234,16 @@ static void frame_op(fuzz_in *in)
     FUZZ_CHECK(plumb_can_response_unpack(&r, out.data, out.dlc) == 0);
     FUZZ_CHECK(r.cmd_seq == seq && r.opcode == op, "answer %u/%u to %u/%u", r.cmd_seq, r.opcode,
                seq, op);
-    FUZZ_CHECK(r.result <= PLUMB_RESULT_STORAGE_ERROR, "result %u", r.result);
+    FUZZ_CHECK(r.result <= PLUMB_RESULT_BAD_KEY, "result %u", r.result);
+    /* LOCKED only while locked; the maintenance results only for UNLOCK */
+    FUZZ_CHECK(r.result != PLUMB_RESULT_LOCKED || !plumb_node_unlocked(&node), "LOCKED while open");
+    FUZZ_CHECK(!(r.result == PLUMB_RESULT_RATE_LIMITED || r.result == PLUMB_RESULT_BAD_KEY) ||
+                   op == PLUMB_OP_UNLOCK,
+               "opcode %u answered %u", op, r.result);
+    if (op == PLUMB_OP_UNLOCK && r.result == PLUMB_RESULT_OK) FUZZ_CHECK(plumb_node_unlocked(&node));
+    if (op == PLUMB_OP_LOCK && f.dlc == 8) FUZZ_CHECK(!plumb_node_unlocked(&node));
+    if (op == PLUMB_OP_UNLOCK && r.result != PLUMB_RESULT_OK)
+        FUZZ_CHECK(plumb_node_unlocked(&node) == was_unlocked, "a refused UNLOCK changed the mode");
     FUZZ_CHECK((f.dlc != 8) == (r.result == PLUMB_RESULT_BAD_DLC));
     if (f.dlc == 8) FUZZ_CHECK(r.index == idx);
     stat_answer(0, op, r.result);

@@ -15,6 +15,7 @@
 
 #include <math.h>
 
+#include "../unit/node_unlock.h"
 #include "fuzz_common.h"
 #include "hal_linux.h"
 #include "plumb/gen/plumb_can.h"
@@ -112,6 +113,9 @@ static void setup_once(void)
         golden *gd = &goldens[g];
         params_of(g, &gd->p);
         FUZZ_CHECK(plumb_node_init(&node, &app, &gd->p, DT_S, NODE_ID) == PLUMB_OK, "golden %d", g);
+        /* the maintenance mode open (issue 11): the inputs reach the privileged
+         * commands, until it times out or an input locks it */
+        FUZZ_CHECK(plumb_test_unlock(&node) == PLUMB_RESULT_OK, "golden %d: UNLOCK", g);
         plumb_app_config cfg;
         memset(&cfg, 0, sizeof cfg);
         plumb_params_to_config(&gd->p, DT_S, 0.0, &cfg);
@@ -303,9 +307,32 @@ static struct plumb_can_response_t command_now(uint8_t seq, uint8_t op, uint8_t 
     return r;
 }
 
+/* The maintainer's way in (issue 11): UNLOCK with the node's key opens the
+ * maintenance mode, at once or once the backoff that wrong keys started is
+ * over (RATE_LIMITED says how long, at most PLUMB_UNLOCK_BACKOFF_MAX_S). */
+static void open_maintenance(uint32_t *now)
+{
+    for (int tries = 0; tries < 2; tries++) {
+        plumb_can_frame in = plumb_test_unlock_frame(&node, 0xA4, node.sec.key), out;
+        FUZZ_CHECK(plumb_node_on_frame(&node, &in, &out) == 1, "UNLOCK deferred");
+        struct plumb_can_response_t r;
+        FUZZ_CHECK(plumb_can_response_unpack(&r, out.data, out.dlc) == 0);
+        if (r.result == PLUMB_RESULT_OK) {
+            FUZZ_CHECK(plumb_node_unlocked(&node));
+            return;
+        }
+        FUZZ_CHECK(tries == 0 && r.result == PLUMB_RESULT_RATE_LIMITED && r.value >= 1.0f &&
+                       r.value <= (float)PLUMB_UNLOCK_BACKOFF_MAX_S,
+                   "UNLOCK with the node's key: result %u, value %g", r.result, (double)r.value);
+        *now += (uint32_t)r.value * 1000u;
+        plumb_node_poll(&node, *now);
+    }
+}
+
 /* The node still answers the plain commands as the protocol says. */
 static void known_good(uint32_t *now)
 {
+    open_maintenance(now);
     struct plumb_can_response_t r = command_now(0xA5, PLUMB_OP_PING, 0, 1234.5f, now);
     FUZZ_CHECK(r.result == PLUMB_RESULT_OK && r.value == 1234.5f, "PING: %u", r.result);
     for (uint8_t i = 0; i < PLUMB_P_COUNT; i++) {
@@ -329,6 +356,14 @@ static void known_good(uint32_t *now)
         FUZZ_CHECK(r.result == PLUMB_RESULT_OK && r.value == scale, "SET_PARAM scale: %u",
                    r.result);
     }
+    /* LOCK closes it: the same command refused, nothing changed */
+    r = command_now(0x36, PLUMB_OP_LOCK, 0, 0.0f, now);
+    FUZZ_CHECK(r.result == PLUMB_RESULT_OK && !plumb_node_unlocked(&node));
+    const plumb_params before = node.params;
+    r = command_now(0x37, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 1.0f, now);
+    FUZZ_CHECK(r.result == PLUMB_RESULT_LOCKED &&
+                   memcmp(&node.params, &before, sizeof before) == 0,
+               "SET_PARAM while locked: %u", r.result);
     cap_n = 0;
 }
 

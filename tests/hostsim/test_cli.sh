@@ -35,10 +35,15 @@ check saturating-lsb 0 "600 samples saturated" -- "$bin" "${run[@]}" --estimator
 # fixed point: codes from --lsb-rad or from a code column, the exact Q.8 columns
 check ok-lsq-q31 0 "" -- "$bin" "${run[@]}" --estimator lsq-q31 --window 100 --lsb-rad 1e-6
 head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 header"; }
-[ "$(tail -1 est.csv | cut -d, -f7,10)" = "1000.00000000,0" ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 value: $(tail -1 est.csv)"; }
+# good.csv's angle is a constant: code 1000 every sample, a stuck ADC from
+# the 256th (docs/faults.md): exact before, no estimate (rejected) after
+[ "$(sed -n 201p est.csv | cut -d, -f2,7,10)" = "1,1000.00000000,0" ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 value: $(sed -n 201p est.csv)"; }
+[ "$(tail -1 est.csv | cut -d, -f2,3,7)" = "0,nan,nan" ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 stuck: $(tail -1 est.csv)"; }
+grep -q "345 samples rejected, no estimate (0 at the rails, 345 stuck, 0 not finite" err.txt && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 stuck warning"; cat err.txt; }
 awk 'BEGIN { print "t_s,code"; for (i = 0; i < 300; i++) printf "%.3f,%d\n", i * 0.001, (i % 2) ? 8388607 : -8388608 }' > codes.csv
 for e in kf-q31 lsq-q31 adaline-q31 ekf-q31; do
-  check "ok-codes-$e" 0 "" -- "$bin" offline --input codes.csv --output est.csv --estimator $e --omega-hz 2 --sigma 1e-5 --window 50 --lsb-rad 1e-9
+  # every code at the rails: all rejected (docs/faults.md), a warning, exit 0
+  check "ok-codes-$e" 0 "300 samples rejected, no estimate \(300 at the rails" -- "$bin" offline --input codes.csv --output est.csv --estimator $e --omega-hz 2 --sigma 1e-5 --window 50 --lsb-rad 1e-9
 done
 # the ekf: its --stats line (the benchmark parses it), its options
 ekf_line='^  ekf: steps [0-9]+ divergences [0-9]+ w_hz [-+0-9.eE]+ sd_w_hz [-+0-9.eEna]+ nis [-+0-9.eEna]+ acquired [01]$'

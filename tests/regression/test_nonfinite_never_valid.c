@@ -13,8 +13,17 @@
  * a clean signal): no record marked valid holds a non-finite value, every
  * non-finite estimate is counted, and the estimator is valid again after
  * the input is clean (the reset restarted it).
+ *
+ * Since issue 11 "Faults" (docs/faults.md) the non-finite samples (inf,
+ * NaN, -inf) never reach an estimator: the sensor checks reject them
+ * (PLUMB_EST_REJECTED, no estimate, rejected_nonfinite) and the estimator
+ * restarts at the next good sample; +-3e38 rad is finite and still goes
+ * through (the ekf meets non-finite values there). So a rejected record
+ * is not an estimate and is not counted here as one; the three non-finite
+ * samples must be exactly the rejected ones.
  */
 #include "test_common.h"
+#include "fault_signal.h"
 
 #include <string.h>
 
@@ -22,7 +31,7 @@
 
 static plumb_app app;
 
-#define DT 1e-3
+#define DT FAULT_DT
 #define N 6000u
 
 static float angle_at(uint32_t i)
@@ -49,21 +58,27 @@ static void nonfinite_is_never_published_valid(void **st)
 {
     (void)st;
     for (int id = 0; id < PLUMB_ESTIMATOR_COUNT; id++) {
-        plumb_params p;
-        plumb_params_default(&p);
-        p.v[PLUMB_P_ESTIMATOR] = id;
-        p.v[PLUMB_P_OMEGA_HZ] = 2.0;
-        plumb_app_config cfg;
-        memset(&cfg, 0, sizeof cfg);
-        plumb_params_to_config(&p, DT, 0.0, &cfg);
+        plumb_app_config cfg = fault_config(id);
         assert_int_equal(plumb_app_init(&app, &cfg), PLUMB_OK);
-        uint32_t nonfinite = 0, valid_end = 0;
+        uint32_t nonfinite = 0, valid_end = 0, rejected = 0;
         for (uint32_t i = 0; i < N; i++) {
             const hal_sample s = {.angle_rad = angle_at(i), .seq = i};
             plumb_app_process(&app, &s);
             plumb_record r;
             assert_int_equal(plumb_app_pop(&app, &r), 0);
-            if (!finite_record(&r)) {
+            const int hostile = !isfinite(s.angle_rad);
+            if ((r.est.flags & PLUMB_EST_REJECTED) != 0u) {
+                rejected++;
+                if (!hostile)
+                    fail_msg("%s: sample %u: a finite sample rejected",
+                             plumb_estimator_name((plumb_estimator_id)id), i);
+                if (r.est.flags & PLUMB_EST_VALID)
+                    fail_msg("%s: sample %u: a rejected sample marked valid",
+                             plumb_estimator_name((plumb_estimator_id)id), i);
+            } else if (hostile) {
+                fail_msg("%s: sample %u: a non-finite sample reached the estimator",
+                         plumb_estimator_name((plumb_estimator_id)id), i);
+            } else if (!finite_record(&r)) {
                 nonfinite++;
                 if (r.est.flags & PLUMB_EST_VALID)
                     fail_msg("%s: sample %u: a non-finite estimate marked valid",
@@ -74,8 +89,11 @@ static void nonfinite_is_never_published_valid(void **st)
         /* every non-finite estimate was counted (the count may include
          * an accel overflow of a finite estimate: none here) */
         assert_int_equal(app.cnt.nonfinite, nonfinite);
-        /* the float32 estimators met non-finite values and came back */
-        if (!plumb_estimator_is_fixed((plumb_estimator_id)id) && nonfinite == 0u)
+        /* the three non-finite samples were rejected, and counted so */
+        assert_int_equal(rejected, 3);
+        assert_int_equal(app.cnt.rejected_nonfinite, 3);
+        /* the float32 ekf met non-finite values from +-3e38 and came back */
+        if (id == PLUMB_ESTIMATOR_EKF && nonfinite == 0u)
             fail_msg("%s: the hostile samples gave no non-finite estimate",
                      plumb_estimator_name((plumb_estimator_id)id));
         if (valid_end != 100u)

@@ -47,6 +47,7 @@
 #include <string.h>
 
 #include "hal_linux.h"
+#include "node_unlock.h"
 #include "plumb/app.h"
 #include "plumb/gen/plumb_can.h"
 #include "plumb/node.h"
@@ -272,6 +273,7 @@ static void node_under_isr(void **st)
     hal_can_frame f;
     while (hal_linux_can_take(&f)) {}
     assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK); /* issue 11: the commands need it */
     node.design_budget = 256u;
     hal_sensor_set_handler(plumb_app_sample_handler, &app);
     const uint32_t processed0 = app.cnt.processed;

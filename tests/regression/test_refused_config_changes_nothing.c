@@ -44,6 +44,7 @@
 #include <unistd.h>
 
 #include "hal_linux.h"
+#include "node_unlock.h"
 #include "plumb/gen/plumb_can.h"
 #include "plumb/node.h"
 
@@ -239,6 +240,7 @@ static void one(int id, int variant, uint32_t cpu_hz, const command *c)
     memset(&node, 0, sizeof node);
     drain();
     if (plumb_node_init(&node, &app, &p, DT, 0) != PLUMB_OK) return; /* not a start */
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK); /* issue 11: the commands need it */
     node.cpu_hz = cpu_hz;
     drain();
     plumb_app_config tc;

@@ -112,7 +112,8 @@ def test_nan_answers_are_printed(virtual, capsys, request, argv, op, shown):
         node.close()
 
 
-@pytest.mark.parametrize("result", [7, 120, 250, 255])
+# 10: the first result the DBC does not name (7..9 came with issue 11: LOCKED ...)
+@pytest.mark.parametrize("result", [10, 120, 250, 255])
 def test_result_the_dbc_does_not_name_exits_within_0_255(virtual, capsys, request, result):
     node = FakeNode(request.node.name, answers={10: (result, 0.0), 5: (result, 0.0)})
     try:

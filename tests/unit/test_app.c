@@ -329,7 +329,9 @@ static void trained_weights_are_kept_apart(void **st)
     assert_true(app.active->est.adaline.w[0] != trained[0] || app.active->est.adaline.w[1] != trained[1]);
 }
 
-/* A non-finite estimate is never published as valid: reset and counted. */
+/* A non-finite estimate is never published as valid: reset and counted. A
+ * non-finite sample never reaches the estimator (docs/faults.md): rejected,
+ * no estimate, counted, the filter restarted at the next good sample. */
 static void nonfinite_is_never_valid(void **st)
 {
     (void)st;
@@ -338,11 +340,101 @@ static void nonfinite_is_never_valid(void **st)
     plumb_record r;
     for (uint32_t i = 0; i < 3000; i++) {
         const hal_sample s = {.angle_rad = i == 2000 ? INFINITY : 1e-3f, .seq = i};
+        if (i == 2600) app.active->est.kf.x2 = INFINITY; /* the state itself */
         feed(&s);
         assert_int_equal(plumb_app_pop(&app, &r), 0);
         if (i >= 2000 && i < 2003) assert_false(r.est.flags & PLUMB_EST_VALID);
+        assert_int_equal((r.est.flags & PLUMB_EST_REJECTED) != 0, i == 2000);
+        if (i == 2000) assert_true(isnan(r.est.alpha_r) && isnan(r.accel_mps2));
+        if (i == 2600) assert_false(r.est.flags & PLUMB_EST_VALID);
+        if (i == 2599 || i == 2999) assert_true(r.est.flags & PLUMB_EST_VALID);
     }
     assert_int_equal(app.cnt.nonfinite, 1);
+    assert_int_equal(app.cnt.rejected_nonfinite, 1);
+    assert_int_equal(app.cnt.processed, 3000);
+    assert_int_equal(app.active->est.kf.x2 == app.active->est.kf.x2, 1); /* reset: finite */
+}
+
+/* The sensor fault state (docs/faults.md): raised at exactly
+ * PLUMB_SENSOR_FAULT_N rejected samples in a row (a sensor that fails
+ * FAULT_N - 1 at a time between good samples never raises it), cleared at
+ * exactly PLUMB_SENSOR_CLEAR_N good ones in a row (a rejected sample starts
+ * that count again); each raise counted once; every record of the state
+ * flagged; the counters by reason. */
+static uint32_t fault_seq;
+static plumb_record fault_feed(int bad)
+{
+    const uint32_t i = fault_seq++;
+    const hal_sample s = {.code = bad ? PLUMB_CODE_MIN : 1000 + (int32_t)(i % 5u), .is_code = 1, .seq = i};
+    feed(&s);
+    plumb_record r;
+    assert_int_equal(plumb_app_pop(&app, &r), 0);
+    assert_int_equal((r.est.flags & PLUMB_EST_REJECTED) != 0, bad);
+    return r;
+}
+
+static void sensor_fault_state_hysteresis(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg(PLUMB_ESTIMATOR_LSQ_Q31);
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+    fault_seq = 0;
+    for (int k = 0; k < 50; k++) { /* FAULT_N - 1 bad, one good: never raised */
+        for (uint32_t j = 0; j + 1u < PLUMB_SENSOR_FAULT_N; j++) (void)fault_feed(1);
+        assert_false(fault_feed(0).est.flags & PLUMB_EST_SENSOR_FAULT);
+    }
+    assert_false(plumb_app_sensor_fault(&app));
+    assert_int_equal(app.cnt.sensor_faults, 0);
+    for (uint32_t j = 0; j + 1u < PLUMB_SENSOR_FAULT_N; j++) {
+        assert_false(fault_feed(1).est.flags & PLUMB_EST_SENSOR_FAULT);
+    }
+    assert_true(fault_feed(1).est.flags & PLUMB_EST_SENSOR_FAULT); /* the FAULT_N-th */
+    assert_true(plumb_app_sensor_fault(&app));
+    for (int k = 0; k < 100; k++) (void)fault_feed(1); /* still one raise */
+    for (uint32_t j = 0; j + 1u < PLUMB_SENSOR_CLEAR_N; j++) { /* CLEAR_N - 1 good, one bad */
+        const plumb_record r = fault_feed(0);
+        assert_true(r.est.flags & PLUMB_EST_SENSOR_FAULT);
+        assert_true(isfinite(r.est.alpha_r)); /* estimated while in fault */
+    }
+    assert_true(fault_feed(1).est.flags & PLUMB_EST_SENSOR_FAULT);
+    for (uint32_t j = 0; j + 1u < PLUMB_SENSOR_CLEAR_N; j++) {
+        assert_true(fault_feed(0).est.flags & PLUMB_EST_SENSOR_FAULT);
+    }
+    assert_true(plumb_app_sensor_fault(&app));
+    assert_false(fault_feed(0).est.flags & PLUMB_EST_SENSOR_FAULT); /* the CLEAR_N-th */
+    assert_false(plumb_app_sensor_fault(&app));
+    assert_int_equal(app.cnt.sensor_faults, 1);
+    assert_int_equal(app.cnt.rejected_rails, 50u * (PLUMB_SENSOR_FAULT_N - 1u) + PLUMB_SENSOR_FAULT_N + 101u);
+    /* carried across a reconfiguration (the sensor's, not the estimator's) */
+    for (uint32_t j = 0; j < PLUMB_SENSOR_FAULT_N; j++) (void)fault_feed(1);
+    assert_int_equal(select_est(PLUMB_ESTIMATOR_KF_Q31), PLUMB_OK);
+    assert_true(plumb_app_sensor_fault(&app));
+    assert_true(fault_feed(0).est.flags & PLUMB_EST_SENSOR_FAULT);
+    assert_int_equal(app.cnt.sensor_faults, 2);
+}
+
+/* The stuck test counts exactly: the PLUMB_SENSOR_STUCK_N-th equal code is
+ * the first rejected, at the rails wins over stuck (counted once), a
+ * different code starts a new run. */
+static void stuck_run_counted_exactly(void **st)
+{
+    (void)st;
+    plumb_app_config c = cfg(PLUMB_ESTIMATOR_KF);
+    assert_int_equal(plumb_app_init(&app, &c), PLUMB_OK);
+    uint32_t seq = 0;
+    for (int run = 0; run < 3; run++) {
+        const int32_t code = run == 2 ? PLUMB_CODE_MAX : 4242 + run;
+        for (uint32_t j = 1; j <= PLUMB_SENSOR_STUCK_N + 10u; j++) {
+            const hal_sample s = {.code = code, .is_code = 1, .seq = seq++};
+            feed(&s);
+            plumb_record r;
+            assert_int_equal(plumb_app_pop(&app, &r), 0);
+            assert_int_equal((r.est.flags & PLUMB_EST_REJECTED) != 0, run == 2 || j >= PLUMB_SENSOR_STUCK_N);
+        }
+    }
+    assert_int_equal(app.cnt.rejected_stuck, 2u * 11u);
+    assert_int_equal(app.cnt.rejected_rails, PLUMB_SENSOR_STUCK_N + 10u);
+    assert_int_equal(app.cnt.processed, 3u * (PLUMB_SENSOR_STUCK_N + 10u));
 }
 
 /* The estimator table: every id has its name (ekf = 6, ekf-q31 = 7, the
@@ -692,7 +784,9 @@ static void train_start_stop_abort_progress(void **st)
         assert_true(plumb_app_training(&app));
         const float tg[3] = {2e-3f, 1e-4f, 0.0f};
         for (uint32_t i = 0; i < 800; i++) {
-            const hal_sample s = {.angle_rad = 1e-3f, .code = 100000, .is_code = id != 2, .seq = i};
+            /* codes with a little noise (a constant one is stuck: docs/faults.md) */
+            const hal_sample s = {.angle_rad = 1e-3f, .code = 100000 + (int32_t)(i & 1u),
+                                  .is_code = id != 2, .seq = i};
             (void)plumb_app_set_target(&app, tg, i);
             feed(&s);
         }
@@ -1011,6 +1105,8 @@ int main(void)
         cmocka_unit_test(refused_design_changes_nothing),
         cmocka_unit_test(trained_weights_are_kept_apart),
         cmocka_unit_test(nonfinite_is_never_valid),
+        cmocka_unit_test(sensor_fault_state_hysteresis),
+        cmocka_unit_test(stuck_run_counted_exactly),
         cmocka_unit_test(fixed_point_estimators_run_from_the_isr),
         cmocka_unit_test(estimator_table),
         cmocka_unit_test(ekf_runs_and_reports_health),

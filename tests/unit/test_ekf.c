@@ -652,6 +652,63 @@ static void q31_saturated_inputs_flagged(void **st)
     assert_false(q.flags & PLUMB_EST_SATURATED);
 }
 
+/* The covariance check the app makes after every step (docs/faults.md):
+ * healthy over runs that go through the warm-up (P_ww = 0), the re-open,
+ * a step restart and a drift of w (f32 and q31, w 0 and 5 % off), broken
+ * by a diagonal element not positive or not finite, an off-diagonal one
+ * beyond its Cauchy-Schwarz bound or NaN; a reset repairs it. */
+static void covariance_check_healthy_runs_and_each_break(void **st)
+{
+    (void)st;
+    const plumb_ekf_config c = cfg_default();
+    for (int k = 0; k < 2; k++) {
+        assert_int_equal(plumb_ekf_f32_init(&ef, &c), PLUMB_OK);
+        assert_int_equal(plumb_ekf_q31_init(&eq, &c, LSB), PLUMB_OK);
+        assert_true(plumb_ekf_f32_cov_ok(&ef) && plumb_ekf_q31_cov_ok(&eq));
+        sig s = sig_make(k == 0 ? 0.0 : 0.05, 90u + (uint64_t)k);
+        plumb_estimate e;
+        plumb_estimate_q31 q;
+        uint32_t steps = 0;
+        for (int i = 0; i < 40000; i++) {
+            if (i == 20000) s.alpha_r += 2e-4; /* a step: the detector restarts alpha_r */
+            const double z = sig_at(&s, i);
+            plumb_ekf_f32_step(&ef, (float)z, &e);
+            plumb_ekf_q31_step(&eq, code_of(z, LSB), &q);
+            steps += (e.flags & PLUMB_EST_STEP) != 0u;
+            if (!plumb_ekf_f32_cov_ok(&ef) || !plumb_ekf_q31_cov_ok(&eq))
+                fail_msg("w off %d %%: sample %d: a healthy covariance refused", 5 * k, i);
+        }
+        assert_true(ef.c.acquired && steps >= 1u);
+    }
+    /* each break, on a converged filter (P_ww > 0) */
+    for (int b = 0; b < 7; b++) {
+        assert_int_equal(plumb_ekf_f32_init(&ef, &c), PLUMB_OK);
+        sig s = sig_make(0.01, 95);
+        plumb_estimate e;
+        for (int i = 0; i < 3000; i++) plumb_ekf_f32_step(&ef, (float)sig_at(&s, i), &e);
+        float *P = ef.c.P; /* 00 01 02 03 11 12 13 22 23 33 */
+        assert_true(P[9] > 0.0f && plumb_ekf_f32_cov_ok(&ef));
+        switch (b) {
+        case 0: P[0] = 0.0f; break;
+        case 1: P[7] = -P[7]; break;
+        case 2: P[9] = -1e-30f; break;
+        case 3: P[4] = INFINITY; break;
+        case 4: P[5] = 1.01f * sqrtf(P[4] * P[7]); break; /* beyond the 2^-10 margin */
+        case 5: P[3] = -1.01f * sqrtf(P[0] * P[9]); break;
+        default: P[8] = NAN; break;
+        }
+        assert_false(plumb_ekf_f32_cov_ok(&ef));
+        eq.c = ef.c; /* the same check for ekf-q31 (its covariance in codes^2) */
+        assert_false(plumb_ekf_q31_cov_ok(&eq));
+        plumb_ekf_f32_reset(&ef);
+        assert_true(plumb_ekf_f32_cov_ok(&ef));
+    }
+    /* within the margin: a correlation of exactly 1 passes */
+    assert_int_equal(plumb_ekf_f32_init(&ef, &c), PLUMB_OK);
+    ef.c.P[1] = -sqrtf(ef.c.P[0] * ef.c.P[4]);
+    assert_true(plumb_ekf_f32_cov_ok(&ef));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -666,6 +723,7 @@ int main(void)
         cmocka_unit_test(range_flag_for_the_unstable_equilibrium),
         cmocka_unit_test(nan_input_never_valid),
         cmocka_unit_test(q31_saturated_inputs_flagged),
+        cmocka_unit_test(covariance_check_healthy_runs_and_each_break),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

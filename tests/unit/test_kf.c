@@ -218,6 +218,50 @@ static void steady_gains_freeze_after_convergence(void **st)
     assert_false(kf.steady >> 31);
 }
 
+/* The covariance check the app makes after every step (docs/faults.md):
+ * healthy over a run (both forms, Q = 0 and Q > 0, steady gains, kf-q31
+ * in codes^2), broken by a factor D that is not positive or not finite or
+ * a U element not finite; a reset repairs it. */
+static void covariance_check_healthy_run_and_each_break(void **st)
+{
+    (void)st;
+    for (int form = 1; form <= 2; form++) {
+        for (uint32_t memory = 0; memory <= 500u; memory += 500u) {
+            plumb_kf_config c = cfg_default((plumb_kf_form)form, memory);
+            assert_int_equal(plumb_kf_f32_init(&kf, &c), PLUMB_OK);
+            assert_int_equal(plumb_kf_q31_init(&kq, &c, 1e-8), PLUMB_OK);
+            assert_true(plumb_kf_f32_cov_ok(&kf) && plumb_kf_q31_cov_ok(&kq)); /* the prior */
+            test_rng rng = {11u + (uint64_t)form};
+            plumb_estimate e;
+            plumb_estimate_q31 eq;
+            for (int i = 0; i < 20000; i++) {
+                const double z = 1e-3 + 1e-4 * sin(TWO_PI * 2.0 * i * 1e-3) + 1e-5 * test_gauss(&rng);
+                plumb_kf_f32_step(&kf, (float)z, &e);
+                plumb_kf_q31_step(&kq, (int32_t)floor(z / 1e-8 + 0.5), &eq);
+                if (!plumb_kf_f32_cov_ok(&kf) || !plumb_kf_q31_cov_ok(&kq))
+                    fail_msg("form %d memory %u: sample %d: a healthy covariance refused", form, memory, i);
+            }
+            if (memory != 0u) assert_true(kf.steady >> 31); /* checked once steady, too */
+        }
+    }
+    static const struct { int at; float v; } breaks[] = {
+        {3, 0.0f}, {4, -1e-12f}, {5, NAN}, {3, INFINITY}, {0, INFINITY}, {1, -INFINITY}, {2, NAN}};
+    for (unsigned k = 0; k < sizeof breaks / sizeof breaks[0]; k++) {
+        plumb_kf_config c = cfg_default(PLUMB_KF_FORM_QUADRATURE, 500);
+        assert_int_equal(plumb_kf_f32_init(&kf, &c), PLUMB_OK);
+        assert_int_equal(plumb_kf_q31_init(&kq, &c, 1e-8), PLUMB_OK);
+        plumb_estimate e;
+        for (int i = 0; i < 100; i++) plumb_kf_f32_step(&kf, 1e-3f, &e);
+        kf.ud[breaks[k].at] = breaks[k].v;
+        kq.ud[breaks[k].at] = breaks[k].v;
+        assert_false(plumb_kf_f32_cov_ok(&kf));
+        assert_false(plumb_kf_q31_cov_ok(&kq));
+        plumb_kf_f32_reset(&kf);
+        plumb_kf_q31_reset(&kq);
+        assert_true(plumb_kf_f32_cov_ok(&kf) && plumb_kf_q31_cov_ok(&kq));
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -228,6 +272,7 @@ int main(void)
         cmocka_unit_test(process_noise_lets_it_follow_a_step),
         cmocka_unit_test(reset_returns_to_x0),
         cmocka_unit_test(steady_gains_freeze_after_convergence),
+        cmocka_unit_test(covariance_check_healthy_run_and_each_break),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include "hal_linux.h"
+#include "node_unlock.h"
 #include "plumb/cost.h"
 #include "plumb/gen/plumb_can.h"
 #include "plumb/node.h"
@@ -20,7 +21,7 @@ static void drain(void)
     while (hal_linux_can_take(&f)) {}
 }
 
-static int setup(void **st)
+static int setup_locked(void **st)
 {
     (void)st;
     plumb_params p;
@@ -32,6 +33,15 @@ static int setup(void **st)
     assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
     hal_sensor_set_handler(plumb_app_sample_handler, &app);
     hal_linux_sensor_lockstep(1);
+    return 0;
+}
+
+/* The node as it starts, its maintenance mode open (the tests of the
+ * commands themselves; the lock has its own tests below). */
+static int setup(void **st)
+{
+    setup_locked(st);
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK);
     return 0;
 }
 
@@ -859,6 +869,7 @@ static void boot_load_match_mismatch_corrupt(void **st)
     /* the same design: loaded */
     drain();
     assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK); /* a start closes it */
     assert_int_equal(node.weights.boot_result, PLUMB_WEIGHTS_OK);
     assert_memory_equal(w_saved, adaline_w(), 3u * k * sizeof(float));
     uint8_t ws;
@@ -877,6 +888,7 @@ static void boot_load_match_mismatch_corrupt(void **st)
     p.v[PLUMB_P_WINDOW] = 400.0;
     drain();
     assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK);
     assert_int_equal(node.weights.boot_result, PLUMB_WEIGHTS_E_DESIGN);
     static plumb_adaline_f32 fresh;
     assert_int_equal(plumb_adaline_f32_init(&fresh, &app.cfg.adaline), PLUMB_OK);
@@ -894,6 +906,7 @@ static void boot_load_match_mismatch_corrupt(void **st)
     /* not an ADALINE: nothing loaded, the stored version still counts */
     p.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_LSQ;
     assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK);
     assert_int_equal(node.weights.boot_result, PLUMB_NODE_BOOT_NOT_ADALINE);
     weights_status(&ws, &wv, &wc);
     assert_int_equal(ws, PLUMB_WSTATE_NONE);
@@ -911,6 +924,7 @@ static void boot_load_match_mismatch_corrupt(void **st)
     fclose(f);
     p.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_ADALINE;
     assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK);
     assert_int_equal(node.weights.boot_result, PLUMB_WEIGHTS_E_CRC);
     assert_memory_equal(w_lsq, adaline_w(), 3u * k * sizeof(float));
     weights_status(&ws, &wv, &wc);
@@ -928,6 +942,383 @@ static void boot_load_match_mismatch_corrupt(void **st)
     weights_status(&ws, &wv, &wc);
     assert_int_equal(ws, PLUMB_WSTATE_NONE);
     drop_weights_file();
+}
+
+
+/* ---- the maintenance mode (issue 11, docs/security.md) ------------------- */
+
+#define SIM_KEY 0x2EB41FB5DFull /* the key of the simulator's fixed ID (hal.h) */
+
+/* A command frame answered at once (a refusal, an open command): its RESPONSE. */
+static struct plumb_can_response_t cmd_now(uint8_t seq, uint8_t op, uint8_t index, float value)
+{
+    const struct plumb_can_command_t c = {.cmd_seq = seq, .opcode = op, .index = index, .value = value};
+    plumb_can_frame in = {.id = plumb_proto_id(PLUMB_ID_COMMAND, 3)}, out;
+    in.dlc = (uint8_t)plumb_can_command_pack(in.data, &c, 8);
+    assert_int_equal(plumb_node_on_frame(&node, &in, &out), 1);
+    struct plumb_can_response_t r;
+    assert_int_equal(plumb_can_response_unpack(&r, out.data, out.dlc), 0);
+    assert_int_equal(r.cmd_seq, seq);
+    assert_int_equal(r.opcode, op);
+    return r;
+}
+
+static struct plumb_can_response_t unlock_with(uint8_t seq, uint64_t key)
+{
+    plumb_can_frame in = plumb_test_unlock_frame(&node, seq, key), out;
+    assert_int_equal(plumb_node_on_frame(&node, &in, &out), 1);
+    struct plumb_can_response_t r;
+    assert_int_equal(plumb_can_response_unpack(&r, out.data, out.dlc), 0);
+    assert_int_equal(r.cmd_seq, seq);
+    assert_int_equal(r.opcode, PLUMB_OP_UNLOCK);
+    return r;
+}
+
+/* A main-loop pass at `now` (no STATUS, no heartbeat due). */
+static void tick(uint32_t now)
+{
+    node.next_status_ms = node.next_heartbeat_ms = now + 0x40000000u;
+    plumb_node_poll(&node, now);
+    drain();
+}
+
+/* STATUS page `want`, decoded (pages sent in turn until it comes). */
+static struct plumb_can_status_t status_of(uint8_t want, uint32_t now)
+{
+    drain();
+    while (node.status_page != want) (void)status_page(now);
+    return status_page(now);
+}
+
+/* The key is the documented function of the device ID: the simulator's
+ * (cross-checked by tools/tests/test_cmd.py against plumb-cmd's), every bit
+ * of the ID and the salt matter, 40 bits; the node derives its own at init. */
+static void key_is_derived_from_the_device_id(void **st)
+{
+    (void)st;
+    uint32_t uid[3];
+    hal_device_uid(uid);
+    assert_true(uid[0] == 0x4D554C50u && uid[1] == 0x49532D42u && uid[2] == 0x0000004Du);
+    assert_true(plumb_node_key_from_uid(uid, "") == SIM_KEY);
+    assert_true(plumb_node_key_from_uid(uid, NULL) == SIM_KEY);
+    assert_true(node.sec.key == SIM_KEY);
+    assert_true(plumb_node_key_from_uid(uid, "site") == 0xD8F414DA67ull);
+    const uint32_t zero[3] = {0, 0, 0};
+    assert_true(plumb_node_key_from_uid(zero, "") == 0x8DDA73A070ull);
+    for (int w = 0; w < 3; w++)
+        for (int b = 0; b < 32; b++) {
+            uint32_t u[3] = {uid[0], uid[1], uid[2]};
+            u[w] ^= 1u << b;
+            const uint64_t k = plumb_node_key_from_uid(u, "");
+            assert_true(k != SIM_KEY && k <= PLUMB_KEY_MASK);
+        }
+    /* the simulator's --key: replaces it, closes the mode */
+    assert_true(plumb_node_unlocked(&node));
+    plumb_node_set_key(&node, 0x123456789Aull);
+    assert_false(plumb_node_unlocked(&node));
+    assert_int_equal(unlock_with(1, SIM_KEY).result, PLUMB_RESULT_BAD_KEY);
+    assert_int_equal(unlock_with(2, 0x123456789Aull).result, PLUMB_RESULT_OK);
+    /* only the 40 key bits count: byte 3 of the frame is not part of it */
+    plumb_can_frame in = plumb_test_unlock_frame(&node, 3, 0x123456789Aull), out;
+    in.data[3] = 0xFF;
+    assert_int_equal(plumb_node_on_frame(&node, &in, &out), 1);
+    assert_int_equal(out.data[2], PLUMB_RESULT_OK);
+}
+
+/* Locked (as every start leaves the node), each privileged command is
+ * refused LOCKED at once and changes nothing: configuration, estimator
+ * state, training, storage; the same commands then succeed unlocked. The
+ * open ones (PING, GET_PARAM, GET_VERSION, LOCK) answer as always. */
+static void locked_refusals_change_nothing(void **st)
+{
+    (void)st;
+    assert_false(plumb_node_unlocked(&node));
+    char cpath[] = "/tmp/plumb-test-lock-cfg-XXXXXX";
+    const int fd = mkstemp(cpath);
+    assert_true(fd >= 0);
+    close(fd);
+    unlink(cpath); /* none yet: a save would create it */
+    hal_linux_config_path(cpath);
+    use_weights_file();
+    for (uint32_t i = 0; i < 700; i++) {
+        const hal_sample s = {.code = 1000 + (int32_t)(i % 7u), .is_code = 1, .seq = i};
+        hal_linux_sensor_deliver(&s);
+    }
+    drain();
+    static plumb_app_slot before;
+    memcpy(&before, app.active, sizeof before);
+    const plumb_app_config cfg0 = app.cfg;
+    const plumb_params p0 = node.params;
+    const plumb_node_weights w0 = node.weights;
+    struct {
+        uint8_t op, index;
+        float value;
+    } const priv[] = {{PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f},
+                      {PLUMB_OP_RESET, 0, 0.0f},
+                      {PLUMB_OP_TRAIN_START, 0, 0.0f},
+                      {PLUMB_OP_TRAIN_STOP, 0, 0.0f},
+                      {PLUMB_OP_TRAIN_ABORT, 0, 0.0f},
+                      {PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 300.0f},
+                      {PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 2.0f},
+                      {PLUMB_OP_SET_PARAM, PLUMB_P_COUNT, 1.0f},
+                      {PLUMB_OP_SAVE_CONFIG, 0, 0.0f},
+                      {PLUMB_OP_LOAD_CONFIG, 0, 0.0f},
+                      {PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f},
+                      {PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f}};
+    const unsigned n_priv = sizeof priv / sizeof priv[0];
+    for (unsigned i = 0; i < n_priv; i++) {
+        const struct plumb_can_response_t r =
+            cmd_now((uint8_t)(150 + i), priv[i].op, priv[i].index, priv[i].value);
+        assert_int_equal(r.result, PLUMB_RESULT_LOCKED);
+        if (priv[i].op == PLUMB_OP_SET_PARAM && priv[i].index < PLUMB_P_COUNT)
+            assert_true(r.value == (float)p0.v[priv[i].index]); /* the value in force */
+        assert_false(plumb_node_busy(&node));                  /* no job started */
+    }
+    assert_memory_equal(app.active, &before, sizeof before);
+    assert_memory_equal(&app.cfg, &cfg0, sizeof cfg0);
+    assert_memory_equal(&node.params, &p0, sizeof p0);
+    assert_memory_equal(&node.weights, &w0, sizeof w0);
+    assert_false(plumb_app_training(&app));
+    assert_int_equal(access(cpath, F_OK), -1); /* nothing written */
+    assert_int_equal(access(wpath, F_OK), -1);
+    /* nothing went out either: no deferred answer, no FW_VERSION */
+    hal_can_frame f;
+    assert_int_equal(hal_linux_can_take(&f), 0);
+    /* the open commands */
+    assert_true(cmd_now(170, PLUMB_OP_PING, 0, 7.5f).value == 7.5f);
+    assert_true(cmd_now(171, PLUMB_OP_GET_PARAM, PLUMB_P_WINDOW, 0.0f).value ==
+                (float)p0.v[PLUMB_P_WINDOW]);
+    assert_int_equal(cmd_now(172, PLUMB_OP_GET_VERSION, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd_now(173, PLUMB_OP_LOCK, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd_now(174, 99, 0, 0.0f).result, PLUMB_RESULT_UNKNOWN_OPCODE);
+    /* counted: STATUS page 20, page 0's flag */
+    struct plumb_can_status_t s = status_of(20, 1000u);
+    assert_int_equal(s.page, 20);
+    assert_int_equal(s.unlock_state, PLUMB_UNLOCK_STATE_LOCKED);
+    assert_int_equal(s.locked_refusals, n_priv);
+    assert_int_equal(s.unlocks, 0);
+    assert_int_equal(s.key_failures, 0);
+    s = status_of(0, 1000u);
+    assert_int_equal(s.unlocked, 0);
+    /* the same commands with the mode open: they were refused for the lock alone */
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK);
+    s = status_of(0, 1000u);
+    assert_int_equal(s.unlocked, 1);
+    assert_int_equal(cmd(180, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 2.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(181, PLUMB_OP_SAVE_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(access(cpath, F_OK), 0);
+    assert_int_equal(cmd(182, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(183, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(184, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(185, PLUMB_OP_SAVE_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(186, PLUMB_OP_LOAD_WEIGHTS, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(187, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(188, PLUMB_OP_RESET, 0, 0.0f).result, PLUMB_RESULT_OK);
+    s = status_of(20, 1000u);
+    assert_int_equal(s.unlock_state, PLUMB_UNLOCK_STATE_OPEN);
+    assert_int_equal(s.unlocks, 1);
+    assert_int_equal(s.locked_refusals, n_priv);
+    /* LOCK closes it at once */
+    assert_int_equal(cmd_now(189, PLUMB_OP_LOCK, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_false(plumb_node_unlocked(&node));
+    assert_int_equal(cmd_now(190, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 3.0f).result,
+                     PLUMB_RESULT_LOCKED);
+    assert_true(node.params.v[PLUMB_P_SCALE] == 2.0);
+    unlink(cpath);
+    hal_linux_config_path(NULL);
+    drop_weights_file();
+}
+
+/* Training started unlocked goes on after LOCK: its TRAINING_TARGET frames
+ * are taken while it runs (docs/security.md); stopping it needs the mode. */
+static void training_runs_on_after_lock(void **st)
+{
+    (void)st;
+    assert_int_equal(cmd(200, PLUMB_OP_SELECT_ESTIMATOR, 0, 2.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(201, PLUMB_OP_TRAIN_START, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd_now(202, PLUMB_OP_LOCK, 0, 0.0f).result, PLUMB_RESULT_OK);
+    const uint32_t used0 = app.cnt.targets_used;
+    for (uint32_t i = 0; i < 20; i++) train_sample(i, 3);
+    assert_int_equal(app.cnt.targets_used - used0, 20);
+    assert_int_equal(cmd_now(203, PLUMB_OP_TRAIN_STOP, 0, 0.0f).result, PLUMB_RESULT_LOCKED);
+    assert_true(plumb_app_training(&app));
+}
+
+/* UNLOCK and LOCK; the mode closes PLUMB_UNLOCK_TIMEOUT_MS of main-loop
+ * time after UNLOCK or the last privileged command (the open commands do
+ * not renew it); a wrong key does not close an open mode. */
+static void unlock_lock_and_timeout(void **st)
+{
+    (void)st;
+    tick(1000u);
+    struct plumb_can_response_t r = unlock_with(1, SIM_KEY ^ 1u);
+    assert_int_equal(r.result, PLUMB_RESULT_BAD_KEY);
+    assert_true(r.value == 0.0f);
+    assert_false(plumb_node_unlocked(&node));
+    r = unlock_with(2, SIM_KEY);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == (float)(PLUMB_UNLOCK_TIMEOUT_MS / 1000u));
+    assert_true(plumb_node_unlocked(&node));
+    assert_int_equal(cmd_now(3, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 2.0f).result, PLUMB_RESULT_OK);
+    /* still open just before the timeout (1000 + 60000) */
+    tick(1000u + PLUMB_UNLOCK_TIMEOUT_MS - 1u);
+    assert_true(plumb_node_unlocked(&node));
+    /* a wrong key meanwhile: refused, counted, the mode stays open */
+    assert_int_equal(unlock_with(4, 0).result, PLUMB_RESULT_BAD_KEY);
+    assert_true(plumb_node_unlocked(&node));
+    tick(1000u + PLUMB_UNLOCK_TIMEOUT_MS);
+    assert_false(plumb_node_unlocked(&node));
+    assert_int_equal(cmd_now(5, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 3.0f).result, PLUMB_RESULT_LOCKED);
+    assert_true(node.params.v[PLUMB_P_SCALE] == 2.0);
+    /* renewed by each privileged command, not by the open ones */
+    const uint32_t t0 = 200000u;
+    tick(t0);
+    assert_int_equal(unlock_with(6, SIM_KEY).result, PLUMB_RESULT_OK);
+    tick(t0 + 50000u);
+    assert_int_equal(cmd_now(7, PLUMB_OP_SET_PARAM, PLUMB_P_NULL, 1e-3f).result, PLUMB_RESULT_OK);
+    tick(t0 + 100000u);
+    assert_int_equal(cmd_now(8, PLUMB_OP_GET_PARAM, PLUMB_P_NULL, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd_now(9, PLUMB_OP_PING, 0, 1.0f).result, PLUMB_RESULT_OK);
+    tick(t0 + 50000u + PLUMB_UNLOCK_TIMEOUT_MS - 1u);
+    assert_true(plumb_node_unlocked(&node));
+    tick(t0 + 50000u + PLUMB_UNLOCK_TIMEOUT_MS);
+    assert_false(plumb_node_unlocked(&node));
+    /* a refused privileged command (out of range) renews it too: the holder is at work */
+    assert_int_equal(unlock_with(10, SIM_KEY).result, PLUMB_RESULT_OK);
+    const uint32_t t1 = t0 + 50000u + PLUMB_UNLOCK_TIMEOUT_MS;
+    tick(t1 + 30000u);
+    assert_int_equal(cmd_now(11, PLUMB_OP_SET_PARAM, PLUMB_P_MU, 5.0f).result, PLUMB_RESULT_OUT_OF_RANGE);
+    tick(t1 + 30000u + PLUMB_UNLOCK_TIMEOUT_MS - 1u);
+    assert_true(plumb_node_unlocked(&node));
+    /* across the 32-bit wrap of the millisecond clock */
+    tick(0xFFFFF000u);
+    assert_int_equal(unlock_with(12, SIM_KEY).result, PLUMB_RESULT_OK);
+    tick(0xFFFFF000u + PLUMB_UNLOCK_TIMEOUT_MS - 1u); /* wrapped */
+    assert_true(plumb_node_unlocked(&node));
+    tick(0xFFFFF000u + PLUMB_UNLOCK_TIMEOUT_MS);
+    assert_false(plumb_node_unlocked(&node));
+    struct plumb_can_status_t s = status_of(20, 0xFFFFF000u + PLUMB_UNLOCK_TIMEOUT_MS);
+    assert_int_equal(s.unlocks, 4);
+    assert_int_equal(s.key_failures, 2);
+    assert_int_equal(s.locked_refusals, 1);
+}
+
+/* After PLUMB_UNLOCK_FREE_TRIES wrong keys in a row UNLOCK is refused
+ * unchecked (RATE_LIMITED, the right key too) for 1 s, then 2, 4, ... up
+ * to PLUMB_UNLOCK_BACKOFF_MAX_S; the right key after a backoff opens the
+ * mode and starts the count again. */
+static void wrong_keys_back_off_doubling_and_bounded(void **st)
+{
+    (void)st;
+    uint32_t now = 5000u;
+    tick(now);
+    for (unsigned i = 1; i < PLUMB_UNLOCK_FREE_TRIES; i++) {
+        const struct plumb_can_response_t r = unlock_with((uint8_t)i, 0x1111111111ull * i);
+        assert_int_equal(r.result, PLUMB_RESULT_BAD_KEY);
+        assert_true(r.value == 0.0f);
+    }
+    uint32_t want = 1; /* seconds */
+    for (unsigned wrong = PLUMB_UNLOCK_FREE_TRIES; wrong < PLUMB_UNLOCK_FREE_TRIES + 14u; wrong++) {
+        struct plumb_can_response_t r = unlock_with(20, 0x0102030405ull + wrong);
+        assert_int_equal(r.result, PLUMB_RESULT_BAD_KEY);
+        assert_true(r.value == (float)want);
+        /* meanwhile every UNLOCK is refused, the right key too, not counted as a guess */
+        r = unlock_with(21, SIM_KEY);
+        assert_int_equal(r.result, PLUMB_RESULT_RATE_LIMITED);
+        assert_true(r.value == (float)want);
+        tick(now + want * 1000u - 1u);
+        r = unlock_with(22, SIM_KEY);
+        assert_int_equal(r.result, PLUMB_RESULT_RATE_LIMITED);
+        assert_true(r.value == 1.0f); /* 1 ms left: rounded up */
+        struct plumb_can_status_t s = status_of(20, now + want * 1000u - 1u);
+        assert_int_equal(s.unlock_state, PLUMB_UNLOCK_STATE_LOCKED_OUT);
+        assert_int_equal(s.key_failures, wrong);
+        now += want * 1000u;
+        tick(now);
+        want = want * 2u > PLUMB_UNLOCK_BACKOFF_MAX_S ? PLUMB_UNLOCK_BACKOFF_MAX_S : want * 2u;
+    }
+    assert_int_equal(want, PLUMB_UNLOCK_BACKOFF_MAX_S); /* bounded */
+    struct plumb_can_status_t s = status_of(20, now);
+    assert_int_equal(s.unlock_state, PLUMB_UNLOCK_STATE_LOCKED);
+    assert_int_equal(s.locked_refusals, 2u * 14u);
+    assert_int_equal(s.unlocks, 0);
+    /* the backoff over, the right key: open, the count starts again */
+    assert_int_equal(unlock_with(30, SIM_KEY).result, PLUMB_RESULT_OK);
+    assert_int_equal(node.sec.fails, 0);
+    assert_int_equal(cmd_now(31, PLUMB_OP_LOCK, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_true(unlock_with(32, 0).value == 0.0f);
+    assert_true(unlock_with(33, 0).value == 0.0f);
+    assert_true(unlock_with(34, 0).value == 1.0f);
+}
+
+/* A reset (a new start) closes the mode and forgets the backoff. */
+static void reset_closes_the_mode(void **st)
+{
+    (void)st;
+    assert_int_equal(plumb_test_unlock(&node), PLUMB_RESULT_OK);
+    for (int i = 0; i < 5; i++) (void)unlock_with(40, 0);
+    assert_true(plumb_node_unlocked(&node) && node.sec.locked_out);
+    plumb_params p = node.params;
+    drain();
+    assert_int_equal(plumb_node_init(&node, &app, &p, 1e-3, 3), PLUMB_OK);
+    assert_false(plumb_node_unlocked(&node));
+    assert_int_equal(cmd_now(41, PLUMB_OP_SET_PARAM, PLUMB_P_SCALE, 4.0f).result, PLUMB_RESULT_LOCKED);
+    assert_int_equal(unlock_with(42, SIM_KEY).result, PLUMB_RESULT_OK); /* no backoff */
+    /* RESET (the estimator's restart) is privileged and does not close it */
+    assert_int_equal(cmd_now(43, PLUMB_OP_RESET, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_true(plumb_node_unlocked(&node));
+}
+
+/* The fault report (docs/faults.md): a stuck code raises the sensor fault
+ * state, STATUS page 0's mode and the HEARTBEAT say FAULT, ESTIMATE_INFO
+ * flags the rejected samples, pages 21 and 22 carry the app's counters
+ * (saturating); live samples clear it. Needs build/hf-node.patch applied
+ * to firmware/src/node.c (issue 11 "Faults"). */
+static void fault_report_pages_and_mode(void **st)
+{
+    (void)st;
+    drain();
+    hal_can_frame f;
+    struct plumb_can_estimate_info_t info = {0};
+    for (uint32_t i = 0; i <= 300u; i++) { /* 45 stuck samples (the fault raised at the
+                                            * 32nd), then one at a rail */
+        const hal_sample smp = {.code = i < 300u ? 5000 : PLUMB_CODE_MIN, .is_code = 1, .seq = i};
+        hal_linux_sensor_deliver(&smp);
+        node.next_status_ms = node.next_heartbeat_ms = 0x7FFFFFFFu;
+        plumb_node_poll(&node, 0); /* the record queue drained into telemetry */
+        while (hal_linux_can_take(&f)) {
+            if (f.id == PLUMB_ID_ESTIMATE_INFO + 3) {
+                assert_int_equal(plumb_can_estimate_info_unpack(&info, f.data, f.dlc), 0);
+            }
+        }
+    }
+    assert_true(info.rejected && info.sensor_fault && !info.valid);
+    node.status_page = 0;
+    struct plumb_can_status_t s = status_page(7000);
+    assert_int_equal(s.page, 0);
+    assert_int_equal(s.mode, PLUMB_MODE_FAULT);
+    node.status_page = 21;
+    s = status_page(7100);
+    assert_int_equal(s.page, 21);
+    assert_int_equal(s.rejected_stuck, 300u - (PLUMB_SENSOR_STUCK_N - 1u));
+    assert_int_equal(s.rejected_rails, 1);
+    assert_int_equal(s.sensor_faults, 1);
+    app.cnt.cov_resets = 70000u; /* saturating 16-bit field */
+    app.cnt.weights_resets = 300u;
+    s = status_page(7200);
+    assert_int_equal(s.page, 22);
+    assert_int_equal(s.cov_resets, 65535);
+    assert_int_equal(s.weights_resets, 255);
+    assert_int_equal(s.rejected_nonfinite, 0);
+    for (uint32_t i = 0; i < PLUMB_SENSOR_CLEAR_N; i++) {
+        const hal_sample g = {.code = 5000 + (int32_t)(i % 3u), .is_code = 1, .seq = 301u + i};
+        hal_linux_sensor_deliver(&g);
+        node.next_status_ms = node.next_heartbeat_ms = 0x7FFFFFFFu;
+        plumb_node_poll(&node, 0);
+        drain();
+    }
+    node.status_page = 0;
+    assert_int_equal(status_page(7300).mode, PLUMB_MODE_RUN);
 }
 
 int main(void)
@@ -949,6 +1340,13 @@ int main(void)
         cmocka_unit_test_setup(train_modes_stop_and_abort, setup),
         cmocka_unit_test_setup(save_and_load_weights, setup),
         cmocka_unit_test_setup(boot_load_match_mismatch_corrupt, setup),
+        cmocka_unit_test_setup(key_is_derived_from_the_device_id, setup),
+        cmocka_unit_test_setup(locked_refusals_change_nothing, setup_locked),
+        cmocka_unit_test_setup(training_runs_on_after_lock, setup),
+        cmocka_unit_test_setup(unlock_lock_and_timeout, setup_locked),
+        cmocka_unit_test_setup(wrong_keys_back_off_doubling_and_bounded, setup_locked),
+        cmocka_unit_test_setup(reset_closes_the_mode, setup_locked),
+        cmocka_unit_test_setup(fault_report_pages_and_mode, setup),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

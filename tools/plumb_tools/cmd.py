@@ -3,12 +3,21 @@
 Every verb first asks the node its protocol version (GET_VERSION), so a
 silent node or a DBC that does not match the firmware is reported before
 anything changes.
+
+The verbs that change the node (set, select, reset, train..., save, load,
+weights load) need its maintenance mode (docs/security.md): `--key KEY`
+(or --key-file FILE, or $PLUMB_KEY) opens it with UNLOCK just before the
+verb and closes it with LOCK right after; `unlock KEY` opens it and leaves
+it open (60 s after the last privileged command), `lock` closes it.
 """
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import random
+import re
+import struct
 import sys
 import time
 
@@ -30,6 +39,88 @@ MODE_TRAINING = 2
 WEIGHTS_WORDS = {"none": "none", "loaded": "loaded from storage", "trained": "trained, not saved",
                  "saved": "saved", "mismatch": "the stored image is for another design",
                  "corrupt": "the stored image is corrupt"}
+
+# ---- the unlock key (docs/security.md) ----------------------------------------
+KEY_BITS = 40
+# The fixed device ID of the targets without one: the Linux simulator and the
+# QEMU image (hal/include/hal/hal.h, "PLUMB-SIM"), so their default key.
+SIM_UID = (0x4D554C50, 0x49532D42, 0x0000004D)
+# The verbs that need the maintenance mode (the node answers LOCKED without it).
+PRIVILEGED = {"select", "set", "reset", "train-start", "train-stop", "save", "load"}
+PRIVILEGED_SUB = {("train", "start"), ("train", "stop"), ("train", "abort"), ("train", "save"),
+                  ("weights", "load")}
+_M64 = (1 << 64) - 1
+
+
+def derive_key(uid, salt: bytes = b"") -> int:
+    """The key the firmware derives from a 96-bit device ID (plumb_node_key_from_uid):
+    the low 40 bits of FNV-1a 64 over b"plumb-unlock-1", the build's salt, one
+    zero byte and the three ID words little-endian (uid[0], at 0x1FFF7A10,
+    first), finished by splitmix64's mixer."""
+    h = 0xCBF29CE484222325
+    data = b"plumb-unlock-1" + salt + b"\0" + b"".join(w.to_bytes(4, "little") for w in uid)
+    for b in data:
+        h = ((h ^ b) * 0x100000001B3) & _M64
+    h ^= h >> 30
+    h = (h * 0xBF58476D1CE4E5B9) & _M64
+    h ^= h >> 27
+    h = (h * 0x94D049BB133111EB) & _M64
+    h ^= h >> 31
+    return h & ((1 << KEY_BITS) - 1)
+
+
+SIM_KEY = derive_key(SIM_UID)  # 2eb41fb5df: plumb-hostsim run without --key, the QEMU image
+
+
+def parse_key(text: str, what: str = "key") -> int:
+    """KEY: 1 to 10 hex digits (40 bits), optional 0x."""
+    t = text.strip()
+    t = t[2:] if t[:2].lower() == "0x" else t
+    if not re.fullmatch(r"[0-9a-fA-F]{1,10}", t):
+        raise ToolError(f"{what}: {text!r} is not a key (1 to 10 hex digits: 40 bits)", EXIT_USAGE)
+    return int(t, 16)
+
+
+def format_key(key: int) -> str:
+    return f"{key:010x}"
+
+
+def parse_uid(text: str) -> tuple[int, int, int]:
+    """A device ID as the board's console prints it (XXXXXXXX-XXXXXXXX-XXXXXXXX,
+    word 0 first) or as `openocd ... mdw 0x1FFF7A10 3` does (three words), or
+    24 hex digits."""
+    parts = [p for p in re.split(r"[\s,:\-]+", text.strip()) if p]
+    parts = [p[2:] if p[:2].lower() == "0x" else p for p in parts]
+    if len(parts) == 1 and re.fullmatch(r"[0-9a-fA-F]{24}", parts[0]):
+        parts = [parts[0][i:i + 8] for i in (0, 8, 16)]
+    if len(parts) == 4 and parts[0].lower().startswith("1fff7a1"):  # mdw's address first
+        parts = parts[1:]
+    if len(parts) != 3 or not all(re.fullmatch(r"[0-9a-fA-F]{1,8}", p) for p in parts):
+        raise ToolError(f"key: {text!r} is not a device ID (three 32-bit words in hex, "
+                        f"XXXXXXXX-XXXXXXXX-XXXXXXXX)", EXIT_USAGE)
+    return tuple(int(p, 16) for p in parts)
+
+
+def key_from_args(a) -> int | None:
+    """--key, --key-file or $PLUMB_KEY (in that order), or None."""
+    if a.key is not None:
+        return parse_key(a.key, "--key")
+    if a.key_file is not None:
+        try:
+            with open(a.key_file) as f:
+                line = f.readline()
+        except OSError as e:
+            raise ToolError(f"--key-file {a.key_file}: {e.strerror}", EXIT_USAGE) from e
+        return parse_key(line, f"--key-file {a.key_file}")
+    env = os.environ.get("PLUMB_KEY")
+    if env:
+        return parse_key(env, "$PLUMB_KEY")
+    return None
+
+
+def needs_unlock(verb: str, rest: list[str]) -> bool:
+    return verb in PRIVILEGED or (bool(rest) and (verb, rest[0]) in PRIVILEGED_SUB)
+
 
 EPILOG = """verbs:
   ping [VALUE]             the node echoes VALUE
@@ -61,6 +152,23 @@ calibration (docs/calibration.md):
                            image FILE (the simulator's --weights file)
   weights load             reload the stored weights (refused for another design)
 
+maintenance mode (docs/security.md): select, set, reset, train-start/stop,
+save, load, train start/stop/abort/save and weights load are refused (LOCKED,
+exit 17) unless the node's maintenance mode is open:
+  --key KEY VERB ...       UNLOCK with KEY, the verb, then LOCK (also
+                           --key-file FILE, or $PLUMB_KEY: not on the command
+                           line, where other users of the machine see it)
+  unlock KEY               open it; it stays open until lock, a reset, or 60 s
+                           after the last command that needed it
+  lock                     close it
+  key UID [--salt S]       the key a board derives from its device ID (printed
+                           on its console at start; openocd: mdw 0x1FFF7A10 3),
+                           computed here, nothing sent; S: the build's
+                           PLUMB_KEY_SALT, if it had one
+  The simulator (plumb-hostsim run without --key) and the QEMU image have the
+  key 2eb41fb5df. Every key sent can be read by anyone on the bus: unlock
+  briefly, on a bus you control.
+
 exit status: 0 done; 1 bus error (interface missing or down, port absent,
 SLCAN link lost); 2 usage (also: a value that is not a number or outside the
 DBC's range of COMMAND value, refused before anything is sent; a calibration
@@ -70,7 +178,9 @@ stderr); 4 protocol mismatch (the firmware's protocol major version differs
 from the DBC's, or its GET_VERSION answer is no version); 5, 6 train status
 --wait (above); 9 a refusal with a result the DBC does not name (the number
 is in the message); 10 + the RESPONSE result on a refusal: 11 UNKNOWN_OPCODE,
-12 BAD_INDEX, 13 OUT_OF_RANGE, 14 BAD_DLC, 15 REJECTED, 16 STORAGE_ERROR.
+12 BAD_INDEX, 13 OUT_OF_RANGE, 14 BAD_DLC, 15 REJECTED, 16 STORAGE_ERROR,
+17 LOCKED (no --key), 18 RATE_LIMITED (UNLOCK refused for a while after wrong
+keys: the seconds left are in the message), 19 BAD_KEY.
 130 interrupted (Ctrl-C). Answers that are not finite (NaN, inf) are printed as
 such.
 
@@ -81,6 +191,8 @@ examples:
   plumb-cmd --slcan socket://127.0.0.1:5555 get --all
   plumb-cmd --can vcan0 train start ekf && plumb-cmd --can vcan0 train status --wait 600
   plumb-cmd --can vcan0 train save && plumb-cmd --can vcan0 weights info
+  plumb-cmd --can vcan0 --key-file ~/.plumb-key set window 500
+  plumb-cmd key 0040002B-3235510B-38383732
 """
 
 
@@ -96,6 +208,20 @@ class Node:
     def command(self, op: str, index: int = 0, value: float = 0.0) -> tuple[int, float]:
         self.seq = (self.seq + 1) & 0xFF
         msg = encode_command(self.p, op, self.seq, self.ops[op], index, value)
+        return self._exchange(op, msg)
+
+    def unlock(self, key: int) -> tuple[int, float]:
+        """UNLOCK with `key`: its 40 bits in the index byte (32..39) and the
+        value's four bytes (0..31) as they are, not a float (docs/protocol.md)."""
+        import can
+        op = self.op("UNLOCK", "unlock")
+        self.seq = (self.seq + 1) & 0xFF
+        data = bytes([self.seq, self.ops[op], (key >> 32) & 0xFF, 0]) + \
+            struct.pack("<I", key & 0xFFFFFFFF)
+        return self._exchange(op, can.Message(arbitration_id=self.p.id("COMMAND"), data=data,
+                                              is_extended_id=False))
+
+    def _exchange(self, op: str, msg) -> tuple[int, float]:
         self.bus.send(msg)
         deadline = time.monotonic() + self.timeout
         rid, vid = self.p.id("RESPONSE"), self.p.id("FW_VERSION")
@@ -125,9 +251,10 @@ class Node:
     def op(self, name: str, verb: str) -> str:
         """`name` if the DBC has that opcode, else a usage error naming the hook."""
         if name not in self.ops:
-            raise ToolError(f"{verb}: this DBC has no opcode {name} (the node's calibration "
-                            f"hooks, docs/calibration.md, are not in this protocol version)",
-                            EXIT_USAGE)
+            where = "maintenance mode, docs/security.md" if name in ("UNLOCK", "LOCK") else \
+                "calibration hooks, docs/calibration.md"
+            raise ToolError(f"{verb}: this DBC has no opcode {name} (the node's {where}, "
+                            f"are not in this protocol version)", EXIT_USAGE)
         return name
 
     def status(self, seconds: float) -> dict:
@@ -186,6 +313,26 @@ def result_words(results: dict, res: int) -> str:
     return results.get(res, f"result {res} (not named in the DBC)")
 
 
+def unlock_words(results: dict, res: int, value: float) -> str:
+    """An UNLOCK's answer in words."""
+    name = results.get(res)
+    secs = _count(value)
+    if name == "OK":
+        return f"maintenance mode open ({secs} s after the last command that needs it)"
+    if name == "RATE_LIMITED":
+        return (f"RATE_LIMITED: wrong keys came before; UNLOCK is refused unchecked for "
+                f"{secs} s more")
+    if name == "BAD_KEY":
+        more = f"; UNLOCK now refused for {secs} s" if math.isfinite(value) and value > 0 else ""
+        return f"BAD_KEY: not this node's key{more}"
+    return result_words(results, res)
+
+
+def locked_hint(results: dict, res: int) -> str:
+    return (" (the node's maintenance mode is closed: give --key KEY, or plumb-cmd unlock KEY "
+            "first; docs/security.md)") if results.get(res) == "LOCKED" else ""
+
+
 def _number(what: str, text: str) -> float:
     try:
         return float(text)
@@ -215,7 +362,8 @@ def run(a) -> int:
     verb, rest = a.verb, a.args
     nargs = {"ping": (0, 1), "version": (0, 0), "select": (1, 1), "get": (1, 1), "set": (2, 2),
              "reset": (0, 0), "train-start": (0, 0), "train-stop": (0, 0), "save": (0, 0),
-             "load": (0, 0), "train": (1, 3), "weights": (1, 2)}
+             "load": (0, 0), "train": (1, 3), "weights": (1, 2), "unlock": (1, 1),
+             "lock": (0, 0), "key": (1, 3)}
     if verb not in nargs:
         raise ToolError(f"unknown verb {verb!r} (plumb-cmd --help lists them)", EXIT_USAGE)
     lo, hi = nargs[verb]
@@ -223,6 +371,12 @@ def run(a) -> int:
         raise ToolError(f"{verb}: wrong number of arguments (plumb-cmd --help)", EXIT_USAGE)
     if verb == "weights" and rest[0] == "info" and len(rest) == 2:
         return _weights_file(rest[1])
+    if verb == "key":
+        return _key_verb(rest)
+    key = key_from_args(a) if needs_unlock(verb, rest) else None
+    if verb == "unlock":
+        key = parse_key(rest[0], "unlock")
+    a.unlock_key = key
     if verb in ("train", "weights"):
         _check_calibration_args(verb, rest)
     value = None
@@ -258,6 +412,36 @@ def _run_on_node(a, bus, db, proto: Protocol, verb: str, rest: list[str], value)
         print(f"node {a.node}: firmware {fws}, protocol {v['proto'][0]}.{v['proto'][1]} "
               f"(DBC: {want})")
         return 0
+    if verb in ("unlock", "lock"):
+        if verb == "unlock":
+            res, got = node.unlock(a.unlock_key)
+            words = unlock_words(node.results, res, got)
+        else:
+            res, got = node.command(node.op("LOCK", "lock"))
+            words = "maintenance mode closed" if res == 0 else result_words(node.results, res)
+        if res == 0:
+            print(f"node {a.node}: ok: {verb}: {words}")
+            return 0
+        print(f"node {a.node}: refused: {verb}: {words}", file=sys.stderr)
+        return refusal_exit(node.results, res)
+    if a.unlock_key is not None:  # --key: open the mode for this verb only
+        res, got = node.unlock(a.unlock_key)
+        if res != 0:
+            print(f"node {a.node}: refused: unlock (--key) before {' '.join([verb, *rest])}: "
+                  f"{unlock_words(node.results, res, got)}; nothing else sent", file=sys.stderr)
+            return refusal_exit(node.results, res)
+        try:
+            return _verb(a, node, proto, verb, rest, value)
+        finally:
+            try:
+                node.command("LOCK")  # close it again at once, whatever the verb did
+            except ToolError as e:
+                print(f"plumb-cmd: warning: LOCK after {verb}: {e} (it closes by itself "
+                      f"60 s after the last command)", file=sys.stderr)
+    return _verb(a, node, proto, verb, rest, value)
+
+
+def _verb(a, node: Node, proto: Protocol, verb: str, rest: list[str], value) -> int:
     if verb in ("train", "weights"):
         return _calibration(a, node, proto, verb, rest)
     if verb == "ping":
@@ -292,8 +476,23 @@ def _run_on_node(a, bus, db, proto: Protocol, verb: str, rest: list[str], value)
         return 0
     why = result_words(node.results, res)
     extra = f" (the value now in force: {_show(proto, rest[0], got)})" if verb == "set" else ""
-    print(f"node {a.node}: refused: {' '.join([verb, *rest])}: {why}{extra}", file=sys.stderr)
+    print(f"node {a.node}: refused: {' '.join([verb, *rest])}: {why}{extra}"
+          f"{locked_hint(node.results, res)}", file=sys.stderr)
     return refusal_exit(node.results, res)
+
+
+def _key_verb(rest: list[str]) -> int:
+    """key UID [--salt S]: the derived key, computed here (nothing sent)."""
+    salt = b""
+    if len(rest) > 1:
+        if rest[1] != "--salt" or len(rest) != 3:
+            raise ToolError("key: the only option is --salt S (plumb-cmd --help)", EXIT_USAGE)
+        salt = rest[2].encode()
+    uid = parse_uid(rest[0])
+    text = "-".join(f"{w:08X}" for w in uid)
+    print(f"device {text}: key {format_key(derive_key(uid, salt))}"
+          + (" (salted)" if salt else ""))
+    return 0
 
 
 # ---- calibration verbs -------------------------------------------------------
@@ -459,7 +658,8 @@ def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> 
         print(f"node {a.node}: ok: {desc}")
         return 0
     why = result_words(node.results, res)
-    print(f"node {a.node}: refused: {desc}: {why}", file=sys.stderr)
+    print(f"node {a.node}: refused: {desc}: {why}{locked_hint(node.results, res)}",
+          file=sys.stderr)
     return refusal_exit(node.results, res)
 
 
@@ -480,8 +680,14 @@ def _show(proto: Protocol, name: str, v: float) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="plumb-cmd", description=__doc__.split("\n\n")[0],
                                  epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_bus_args(ap, log=False)
+    add_bus_args(ap, log=False, required=False)  # `key` and `weights info FILE` need no bus
     ap.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for a RESPONSE")
+    kg = ap.add_mutually_exclusive_group()
+    kg.add_argument("--key", metavar="KEY", default=None,
+                    help="the node's unlock key (10 hex digits): a verb that changes the node "
+                         "is sent between UNLOCK and LOCK (docs/security.md)")
+    kg.add_argument("--key-file", metavar="FILE", default=None,
+                    help="as --key, the key from the first line of FILE ($PLUMB_KEY too)")
     ap.add_argument("--status-time", type=float, default=None, metavar="S",
                     help="train status, weights info: seconds to listen to STATUS (default: "
                          "one and a half cycles of its pages)")

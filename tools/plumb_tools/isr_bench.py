@@ -107,6 +107,7 @@ def run(elf: str = DEFAULT_ELF, timeout: float = 600.0) -> Bench:
                                 "cmake --build build/board-qemu")
     with tempfile.TemporaryDirectory() as d:
         out = os.path.join(d, "console.txt")
+        open(out, "w").close()  # there before QEMU opens it: read from the first poll
         p = subprocess.Popen([QEMU, "-M", "netduinoplus2", "-nographic", "-monitor", "none",
                               "-icount", "shift=0,sleep=off", "-kernel", elf,
                               "-serial", "null", "-serial", f"file:{out}"],

@@ -21,6 +21,7 @@ import pytest
 
 from plumb_tools.hostsim import ROOT, find_hostsim, run_offline
 from plumb_tools import isr_bench
+from plumb_tools.cmd import SIM_KEY, format_key
 from plumb_tools.qemu import DEFAULT_ELF, ESTIMATORS, ID, PARAMS, QEMU, BoardQemu, command
 from plumb_tools.recording import read_estimates
 
@@ -60,7 +61,18 @@ def recording(path, rate_hz):
     return code, truth
 
 
+def unlock(bus):
+    """The maintenance mode (issue 11) with the QEMU image's key (its fixed
+    device ID's, docs/security.md): open 60 s after each privileged command."""
+    from plumb_tools.busio import Protocol
+    from plumb_tools.cmd import Node
+    from plumb_tools.qemu import _DB
+    res, _ = Node(bus, Protocol(_DB, 0), 10.0).unlock(SIM_KEY)
+    assert res == 0, res
+
+
 def configure(bus, estimator, window, **more):
+    unlock(bus)
     for name, value in (("lsb_rad", LSB), ("sigma", SIGMA), ("omega_hz", OMEGA_HZ),
                         ("window", window), *more.items()):
         res, now = command(bus, "SET_PARAM", PARAMS.index(name), value)
@@ -202,12 +214,13 @@ def test_tools_over_slcan(tmp_path):
     with BoardQemu(console=str(tmp_path / "console.log"), connect=False) as q:
         url = f"socket://127.0.0.1:{q.port}"
 
-        def cmd(*a):
-            r = subprocess.run([os.path.join(bindir, "plumb-cmd"), "--slcan", url, "--timeout", "30", *a],
+        def cmd(*a):  # --key: the QEMU image's (issue 11)
+            r = subprocess.run([os.path.join(bindir, "plumb-cmd"), "--slcan", url, "--timeout", "30",
+                                "--key", format_key(SIM_KEY), *a],
                                capture_output=True, text=True, timeout=60)
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("version")
-        assert rc == 0 and "firmware 0.1.0, protocol 1.3 (DBC: 1.3)" in out, out
+        assert rc == 0 and "firmware 0.1.0, protocol 1.4 (DBC: 1.4)" in out, out
         assert cmd("set", "window", "321")[0] == 0
         rc, out = cmd("get", "window")
         assert rc == 0 and "window = 321" in out
@@ -218,4 +231,4 @@ def test_tools_over_slcan(tmp_path):
         r = subprocess.run([os.path.join(bindir, "plumb-monitor"), "--slcan", url, "--headless",
                             "--duration-s", "2.5"], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
-        assert "protocol  1.3 (DBC 1.3)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout
+        assert "protocol  1.4 (DBC 1.4)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout

@@ -40,6 +40,7 @@ import time
 
 import pytest
 
+from plumb_tools.cmd import SIM_KEY
 from plumb_tools.hostsim import ROOT
 from plumb_tools.qemu import DEFAULT_ELF, ESTIMATORS, ID, OP, PARAMS, QEMU, BoardQemu
 
@@ -199,6 +200,16 @@ class Script:
         os.replace(tmp, self.sync)
         self.pump(lambda: not os.path.exists(self.sync), timeout, f"phase report {tag}")
 
+    def unlock(self, key: int) -> int:
+        """UNLOCK (issue 11): the key's 40 bits as bytes (docs/protocol.md); the result."""
+        self.seq = (self.seq + 1) & 0xFF
+        seq = self.seq
+        self.responses.pop(seq, None)
+        self._send(ID["COMMAND"], bytes([seq, OP["UNLOCK"], key >> 32 & 0xFF, 0]) +
+                   struct.pack("<I", key & 0xFFFFFFFF))
+        self.pump(lambda: seq in self.responses, CMD_TIMEOUT_S, "UNLOCK")
+        return self.responses.pop(seq)[1]
+
     def command(self, op: str, index: int = 0, value: float = 0.0) -> tuple[int, float]:
         self.seq = (self.seq + 1) & 0xFF
         seq = self.seq
@@ -222,6 +233,9 @@ def run_script(s: Script) -> dict:
         s.mark(tag)
         return res
 
+    # the maintenance mode, with the QEMU image's key (issue 11, docs/security.md): each
+    # privileged command below keeps it open (60 s of the board's clock after the last)
+    assert s.unlock(SIM_KEY) == 0
     step("GET_VERSION", "GET_VERSION", n=300)
     step("telemetry_divider:1", "SET_PARAM", PARAMS.index("telemetry_divider"), 1.0)
     # every redesigning parameter, then every estimator with the heaviest designs under it

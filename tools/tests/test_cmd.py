@@ -20,13 +20,18 @@ class FakeNode(threading.Thread):
     """Answers COMMAND frames like the firmware's node (a subset);
     `answers` {opcode: (result, value)} overrides it (a misbehaving node)."""
 
-    def __init__(self, channel, node=0, proto=VERSION, answers=None):
+    PRIVILEGED = {1, 2, 3, 4, 6, 7, 8, 11, 12, 13}  # docs/protocol.md
+
+    def __init__(self, channel, node=0, proto=VERSION, answers=None, key=None):
         super().__init__(daemon=True)
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.node, self.proto, self.stop = node, proto, threading.Event()
         self.params = {0: 1.0, 1: 1.0, 2: 1e-5, 3: 0.0, 12: 1e-8}
         self.answers = answers or {}
         self.commands = 0  # COMMAND frames received
+        self.ops = []      # their opcodes, in order
+        self.key, self.unlocked = key, False  # key: the maintenance mode as the node's
+        self.keys_seen = []                   # the keys UNLOCK frames carried
         self.start()
 
     def run(self):
@@ -36,10 +41,20 @@ class FakeNode(threading.Thread):
                 continue
             self.commands += 1
             seq, op, idx = m.data[0], m.data[1], m.data[2]
+            self.ops.append(op)
             value = struct.unpack("<f", bytes(m.data[4:8]))[0]
             res, out = 0, 0.0
             if op in self.answers:
                 res, out = self.answers[op]
+            elif self.key is not None and op == 14:  # UNLOCK: the key as bytes
+                k = idx << 32 | struct.unpack("<I", bytes(m.data[4:8]))[0]
+                self.keys_seen.append(k)
+                res, out = (0, 60.0) if k == self.key else (9, 0.0)
+                self.unlocked |= res == 0
+            elif self.key is not None and op == 15:
+                self.unlocked = False
+            elif self.key is not None and op in self.PRIVILEGED and not self.unlocked:
+                res, out = 7, self.params.get(idx, 0.0) if op == 6 else 0.0
             elif op == 9:
                 out = self.proto[0] * 256 + self.proto[1]
                 self.bus.send(can.Message(arbitration_id=0x710 + self.node,
@@ -131,3 +146,106 @@ def test_missing_interface_is_one_line(capsys):
     assert rc == 1 and "nocan42 not found" in out and "Traceback" not in out
     rc, out = run(capsys, "--slcan", "/dev/nonexistent-tty", "ping")
     assert rc == 1 and "cannot open SLCAN port" in out
+
+
+# ---- the maintenance mode (issue 11, docs/security.md) ----------------------------
+
+SIM_KEY = 0x2EB41FB5DF  # tests/unit/test_node.c's: the C and the Python derivation agree
+
+
+@pytest.fixture
+def locked(monkeypatch, request):
+    monkeypatch.setenv("PLUMB_TEST_VIRTUAL_BUS", "1")
+    monkeypatch.delenv("PLUMB_KEY", raising=False)
+    n = FakeNode(request.node.name, key=SIM_KEY)
+    yield request.node.name, n
+    n.close()
+
+
+def test_key_is_derived_from_the_device_id(capsys):
+    assert cmd.SIM_UID == (0x4D554C50, 0x49532D42, 0x0000004D)
+    assert cmd.SIM_KEY == SIM_KEY == cmd.derive_key(cmd.SIM_UID)
+    assert cmd.derive_key(cmd.SIM_UID, b"site") == 0xD8F414DA67
+    assert cmd.derive_key((0, 0, 0)) == 0x8DDA73A070
+    for text in ("4D554C50-49532D42-0000004D", "4d554c50 49532d42 4d",
+                 "0x1fff7a10: 4d554c50 49532d42 0000004d", "4D554C5049532D420000004D"):
+        rc, out = run(capsys, "key", text)
+        assert rc == 0 and "device 4D554C50-49532D42-0000004D: key 2eb41fb5df" in out, text
+    rc, out = run(capsys, "key", "4D554C50-49532D42-0000004D", "--salt", "site")
+    assert rc == 0 and "key d8f414da67 (salted)" in out
+    rc, out = run(capsys, "key", "12-34")
+    assert rc == 2 and "not a device ID" in out
+    rc, out = run(capsys, "key", "4D554C50-49532D42-0000004D", "--pepper", "x")
+    assert rc == 2 and "--salt" in out
+
+
+def test_a_locked_node_refuses_without_the_key(locked, capsys):
+    ch, n = locked
+    rc, out = run(capsys, "--can", ch, "set", "window", "500")
+    assert rc == 17 and "LOCKED" in out and "--key KEY" in out and "docs/security.md" in out
+    assert n.params[3] == 0.0
+    rc, out = run(capsys, "--can", ch, "get", "window")  # reading is open
+    assert rc == 0 and "window = 0" in out
+    rc, out = run(capsys, "--can", ch, "save")
+    assert rc == 17
+
+
+def test_key_unlocks_for_one_verb_and_locks_after(locked, capsys):
+    ch, n = locked
+    rc, out = run(capsys, "--can", ch, "--key", "2eb41fb5df", "set", "window", "500")
+    assert rc == 0 and "window = 500" in out
+    assert n.ops == [9, 14, 6, 15] and n.keys_seen == [SIM_KEY] and not n.unlocked
+    # 0x prefix, capitals, fewer digits; a refusal of the verb still locks after it
+    n.ops.clear()
+    rc, out = run(capsys, "--can", ch, "--key", "0x2EB41FB5DF", "set", "window", "2")
+    assert rc == 15 and n.ops == [9, 14, 6, 15] and not n.unlocked
+    # a verb that changes nothing needs no key: none sent
+    n.ops.clear()
+    rc, out = run(capsys, "--can", ch, "--key", "2eb41fb5df", "get", "window")
+    assert rc == 0 and n.ops == [9, 5]
+
+
+def test_wrong_key_and_rate_limit_send_nothing_else(locked, capsys):
+    ch, n = locked
+    rc, out = run(capsys, "--can", ch, "--key", "1", "set", "window", "500")
+    assert rc == 19 and "BAD_KEY" in out and "nothing else sent" in out
+    assert n.ops == [9, 14] and n.keys_seen == [1] and n.params[3] == 0.0
+    n.answers[14] = (8, 37.0)
+    n.ops.clear()
+    rc, out = run(capsys, "--can", ch, "--key", "2eb41fb5df", "save")
+    assert rc == 18 and "RATE_LIMITED" in out and "37 s" in out and n.ops == [9, 14]
+    n.answers[14] = (9, 4.0)
+    rc, out = run(capsys, "--can", ch, "unlock", "2eb41fb5df")
+    assert rc == 19 and "refused for 4 s" in out
+
+
+def test_unlock_and_lock_verbs(locked, capsys):
+    ch, n = locked
+    rc, out = run(capsys, "--can", ch, "unlock", "2eb41fb5df")
+    assert rc == 0 and "maintenance mode open (60 s" in out and n.unlocked
+    rc, out = run(capsys, "--can", ch, "set", "window", "400")  # open: no key needed
+    assert rc == 0 and n.params[3] == 400.0
+    rc, out = run(capsys, "--can", ch, "lock")
+    assert rc == 0 and "maintenance mode closed" in out and not n.unlocked
+    rc, out = run(capsys, "--can", ch, "set", "window", "300")
+    assert rc == 17 and n.params[3] == 400.0
+
+
+def test_key_file_and_environment(locked, capsys, tmp_path, monkeypatch):
+    ch, n = locked
+    kf = tmp_path / "key"
+    kf.write_text("  2eb41fb5df\n")
+    rc, out = run(capsys, "--can", ch, "--key-file", str(kf), "select", "kf")
+    assert rc == 0 and n.ops[-3:] == [14, 1, 15]
+    monkeypatch.setenv("PLUMB_KEY", "2eb41fb5df")
+    rc, out = run(capsys, "--can", ch, "reset")
+    assert rc == 0 and n.ops[-3:] == [14, 2, 15]
+    # refused before anything is sent: a key that is not one, a missing file, both options
+    n.commands = 0
+    for argv in (["--key", "xyz", "reset"], ["--key", "12345678901", "reset"],
+                 ["--key-file", str(tmp_path / "none"), "reset"], ["unlock", "0xZZ"]):
+        rc, out = run(capsys, "--can", ch, *argv)
+        assert rc == 2 and "Traceback" not in out, argv
+    with pytest.raises(SystemExit):
+        cmd.main(["--can", ch, "--key", "1", "--key-file", str(kf), "reset"])
+    assert n.commands == 0

@@ -18,6 +18,7 @@ import time
 
 import pytest
 
+from plumb_tools.cmd import SIM_KEY, format_key
 from plumb_tools.qemu import DEFAULT_ELF, QEMU, BoardQemu
 
 HAVE = shutil.which(QEMU) is not None and os.path.exists(os.environ.get("PLUMB_BOARD_ELF", DEFAULT_ELF))
@@ -60,8 +61,9 @@ def test_config_survives_change_and_reset(tmp_path):
         url = f"socket://127.0.0.1:{q.port}"
         bindir = os.path.dirname(sys.executable)
 
-        def cmd(*a):
-            r = subprocess.run([os.path.join(bindir, "plumb-cmd"), "--slcan", url, *a],
+        def cmd(*a):  # --key: the QEMU image's (issue 11, docs/security.md)
+            r = subprocess.run([os.path.join(bindir, "plumb-cmd"), "--slcan", url,
+                                "--key", format_key(SIM_KEY), *a],
                                capture_output=True, text=True, timeout=60)
             return r.returncode, r.stdout + r.stderr
 

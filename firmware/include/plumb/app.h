@@ -52,6 +52,33 @@
  * (float(q) * float(lsb/256)), the raw values kept in plumb_record.fx.
  * A non-finite estimate is never published as valid: the estimator is reset
  * and the event counted (nonfinite).
+ *
+ * Faults (docs/faults.md), all detected in plumb_app_process, bounded, no
+ * waiting. The sensor checks, before anything else: an ADC code at the
+ * rails (PLUMB_CODE_MAX or PLUMB_CODE_MIN and beyond: the converter
+ * clipped), the PLUMB_SENSOR_STUCK_N-th and every further sample of a run
+ * of one ADC code (stuck), an angle that is not finite after scaling. Such
+ * a sample is rejected: not fed to the estimator (nor the companion), its
+ * record has no estimate (NaN, fx 0), flag PLUMB_EST_REJECTED, valid
+ * cleared, counted by reason (rejected_rails, rejected_stuck,
+ * rejected_nonfinite); its training target is dropped. The first good
+ * sample after rejected ones restarts the estimator and the companion (their
+ * fixed-dt models lost samples; time origin: that sample). After
+ * PLUMB_SENSOR_FAULT_N rejected samples in a row the sensor fault state is
+ * raised (sensor_faults counts it; plumb_app_sensor_fault; every record flag
+ * PLUMB_EST_SENSOR_FAULT), cleared after PLUMB_SENSOR_CLEAR_N good samples
+ * in a row. The stuck test is on ADC codes only (the board's ADC,
+ * SENSOR_SAMPLE, the offline runner's codes): a sample given in rad has no
+ * code, and ends a run. After the step, the Kalman filters' covariance
+ * (kf, kf-q31: the U-D factors, D positive and finite, U finite; ekf,
+ * ekf-q31 and the companion: P's diagonal positive (P_ww >= 0) and finite,
+ * P_ij^2 <= (1 + 2^-10) P_ii P_jj): a broken one resets the filter, valid
+ * cleared, counted (cov_resets). A non-finite estimate of the float ADALINE
+ * whose weights are themselves not finite (or overflow) marks the slot lost
+ * (weights_resets): frozen, no estimate until plumb_app_poll has rebuilt
+ * the same design into the shadow slot (the least-squares weights,
+ * untrained; kept-apart weights that are not finite are dropped, never
+ * kept nor given back).
  */
 #ifndef PLUMB_APP_H
 #define PLUMB_APP_H
@@ -88,6 +115,17 @@ int plumb_estimator_is_adaline(plumb_estimator_id id);
 /** 1 for ekf and ekf-q31 (the estimators with a plumb_ekf_health). */
 int plumb_estimator_is_ekf(plumb_estimator_id id);
 
+/** Sensor checks (docs/faults.md): the same ADC code this many times in a
+ *  row is stuck, from this sample on (256: with Gaussian noise of sd 1 LSB
+ *  the chance of such a run is below 1e-106 per sample, 0.5 LSB 1e-42). */
+#define PLUMB_SENSOR_STUCK_N 256u
+/** Rejected samples in a row that raise the sensor fault state (32 ms at
+ *  1 kHz: longer than a shock that clips a few samples). */
+#define PLUMB_SENSOR_FAULT_N 32u
+/** Good samples in a row that clear it (hysteresis: a sensor that fails
+ *  now and then stays in fault). */
+#define PLUMB_SENSOR_CLEAR_N 256u
+
 typedef struct {
     plumb_estimator_id estimator;
     plumb_kf_config kf;
@@ -109,7 +147,8 @@ typedef struct {
  *  without masking; fields read one after the other may be from different
  *  samples. */
 typedef struct {
-    _Atomic uint32_t processed;       /**< samples run through the estimator */
+    _Atomic uint32_t processed;       /**< samples handled, one record each (rejected ones
+                                           included: they have no estimate) */
     _Atomic uint32_t queue_full;      /**< records dropped because the queue was full */
     _Atomic uint32_t targets_used;    /**< training targets given to the estimator */
     _Atomic uint32_t targets_dropped; /**< targets for a sample already past, or far ahead
@@ -119,7 +158,26 @@ typedef struct {
     _Atomic uint32_t step_restarts;   /**< window restarts on a companion step alarm */
     _Atomic uint32_t teacher_missing; /**< teacher training: samples with a target not trained
                                            because the companion was not valid */
+    _Atomic uint32_t rejected_rails;  /**< ADC codes at the rails (or beyond), rejected */
+    _Atomic uint32_t rejected_stuck;  /**< ADC codes of a stuck run, rejected */
+    _Atomic uint32_t rejected_nonfinite; /**< angles not finite after scaling, rejected */
+    _Atomic uint32_t sensor_faults;   /**< the sensor fault state raised */
+    _Atomic uint32_t cov_resets;      /**< Kalman filters reset for a broken covariance
+                                           (the companion's included) */
+    _Atomic uint32_t weights_resets;  /**< float ADALINE weights found not finite after a
+                                           non-finite estimate: the design rebuilt */
 } plumb_app_counters;
+
+/** The sensor checks' state (sample path; `fault` read by the main loop). */
+typedef struct {
+    int32_t last;            /**< the last ADC code */
+    uint32_t same;           /**< samples in a row with that code (0: the last was no code) */
+    uint32_t bad;            /**< rejected samples in a row */
+    uint32_t good;           /**< good samples in a row while the fault is raised */
+    uint32_t slow;           /**< non-zero while a sample must take the rare path:
+                                  rejected ones just before, the fault raised, the slot lost */
+    _Atomic uint32_t fault;  /**< the sensor fault state, 0 or 1 */
+} plumb_app_sensor;
 
 /** One estimator of any kind: a slot holds whichever is selected. */
 typedef union {
@@ -145,6 +203,8 @@ typedef struct {
     float inv_lsb;     /**< 1 / lsb_rad */
     float lsb_q8;      /**< lsb_rad / 256: one unit of the Q.8 outputs, rad */
     uint8_t comp;      /**< PLUMB_APP_COMP_* bits */
+    _Atomic uint8_t lost; /**< 1: the ADALINE's weights are not finite: no estimate until
+                               plumb_app_poll has rebuilt the design (sample path sets it) */
     plumb_est_any est;
 } plumb_app_slot;
 
@@ -201,6 +261,7 @@ typedef struct {
     /* the reconfiguration job (main loop only) */
     uint8_t job;                     /**< 0 idle, 1 begin, 2 designing, 3 finish and swap */
     uint8_t job_retune;              /**< the job is plumb_app_poll's redesign to the companion's w */
+    uint8_t job_recover;             /**< the job is plumb_app_poll's rebuild of a lost slot */
     plumb_app_config job_cfg;
     plumb_lsq_designer designer;
     union {
@@ -225,6 +286,7 @@ typedef struct {
     plumb_app_target target[PLUMB_TARGET_RING];
     _Atomic uint32_t target_head, target_tail;
     plumb_spsc queue;
+    plumb_app_sensor sensor;         /**< the sensor checks (sample path) */
     plumb_app_counters cnt;
 } plumb_app;
 
@@ -281,10 +343,17 @@ plumb_status plumb_app_configure(plumb_app *app, const plumb_app_config *cfg);
  * restarted, valid does not drop; only the coefficients change), and the
  * companion runs on; `retunes` counts it. An ADALINE starts from the new
  * design's least-squares weights: trained weights belong to their design
- * (the old ones stay kept apart, for it). Returns PLUMB_PENDING while a
- * retune job runs, PLUMB_OK otherwise (also while a configure_begin job
- * runs: that one is the caller's to step), or a failed redesign's error
- * (nothing changed; no new try for PLUMB_APP_RETUNE_PERIODS periods).
+ * (the old ones stay kept apart, for it). A lost slot (a float ADALINE
+ * whose weights are not finite, found by the sample path: weights_resets)
+ * is rebuilt the same way from the running configuration, before any
+ * retune: the design's least-squares weights, untrained (training state
+ * idle, kept-apart weights not given back), a new window, companion and
+ * time origin; a command's configure_begin replaces that job as it does a
+ * retune. Returns PLUMB_PENDING while a retune or rebuild job runs,
+ * PLUMB_OK otherwise (also while a configure_begin job runs: that one is
+ * the caller's to step), or a failed redesign's error (nothing changed; a
+ * retune is not tried again for PLUMB_APP_RETUNE_PERIODS periods, a rebuild
+ * at the next call).
  */
 int plumb_app_poll(plumb_app *app, uint32_t budget);
 
@@ -335,8 +404,10 @@ plumb_status plumb_app_train(plumb_app *app, int start);
  * trained and is counted (teacher_missing). The current weights are backed
  * up first (into the kept-apart copy, which then holds this design's
  * weights: a set kept from another design is replaced) for
- * plumb_app_train_abort. PLUMB_ERR_ESTIMATOR when the active estimator is
- * not ADALINE, PLUMB_ERR_VALUE for another mode (nothing changed).
+ * plumb_app_train_abort (a backup that is not finite is dropped).
+ * PLUMB_ERR_ESTIMATOR when the active estimator is not ADALINE,
+ * PLUMB_ERR_VALUE for another mode, PLUMB_ERR_BUSY while a reconfiguration
+ * runs or the slot is lost and rebuilt (nothing changed).
  */
 plumb_status plumb_app_train_start(plumb_app *app, int mode);
 /** Freeze, keeping the trained weights (state STOPPED, or RULE when the
@@ -344,15 +415,16 @@ plumb_status plumb_app_train_start(plumb_app *app, int mode);
 plumb_status plumb_app_train_stop(plumb_app *app);
 /** Back to the weights backed up by plumb_app_train_start, frozen (state
  *  ABORTED, the TRAINED flag cleared). PLUMB_ERR_ESTIMATOR when not
- *  ADALINE, PLUMB_ERR_VALUE when this ADALINE was never started (nothing
- *  changed). */
+ *  ADALINE, PLUMB_ERR_VALUE when this ADALINE was never started,
+ *  PLUMB_ERR_BUSY while the slot is lost and rebuilt (nothing changed). */
 plumb_status plumb_app_train_abort(plumb_app *app);
 /** Progress of the active ADALINE's training (a consistent copy): 0, or -1
  *  (nothing written) when it is not an ADALINE. */
 int plumb_app_train_progress_get(const plumb_app *app, plumb_app_train_progress *p);
 /** Main loop: a consistent copy of the active ADALINE's current weights
  *  with their design (id, cfg = the active adaline config, lsb_rad, shift;
- *  valid = 1): 0, or -1 (nothing written) when it is not an ADALINE. */
+ *  valid = 1): 0, or -1 (nothing written) when it is not an ADALINE, or
+ *  while its weights are lost (not finite) and rebuilt (plumb_app_poll). */
 int plumb_app_weights_get(const plumb_app *app, plumb_app_weights *w);
 /**
  * Load weights into the active ADALINE and the kept-apart copy. They must
@@ -360,8 +432,9 @@ int plumb_app_weights_get(const plumb_app *app, plumb_app_weights *w);
  * PLUMB_ERR_VALUE for another variant, model (dt, omega, xi, equilibrium;
  * t0 is not compared), for adaline-q31 another lsb_rad or shifts, or a
  * weight not finite (float) or outside the training clamp (q31);
- * PLUMB_ERR_ESTIMATOR when the active estimator is not ADALINE. A refusal
- * changes nothing. The copy into the active ADALINE is made with the
+ * PLUMB_ERR_ESTIMATOR when the active estimator is not ADALINE,
+ * PLUMB_ERR_BUSY while the slot is lost and rebuilt. A refusal changes
+ * nothing. The copy into the active ADALINE is made with the
  * sample level masked (3 K words: 6 KB at K = 512, about 2000 cycles), as
  * are plumb_app_train_abort's and, while training, plumb_app_weights_get's.
  */
@@ -375,6 +448,10 @@ int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained
  *  with the sample level masked): 0, or -1 (nothing written) when the
  *  selected estimator is not an ekf. Main loop only (STATUS, --stats). */
 int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h);
+/** 1 while the sensor fault state is raised (PLUMB_SENSOR_FAULT_N rejected
+ *  samples in a row, until PLUMB_SENSOR_CLEAR_N good ones), else 0. Any
+ *  context (one atomic load). */
+int plumb_app_sensor_fault(const plumb_app *app);
 /** The per-sample function (a hal_sample_handler when cast; see
  *  plumb_app_sample_handler). */
 void plumb_app_process(plumb_app *app, const hal_sample *s);

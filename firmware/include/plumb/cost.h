@@ -49,13 +49,27 @@
  * does not see: bus contention between instruction fetch and data on the
  * same SRAM, data-cache misses on the flash tables (sincos), code alignment
  * changes between builds. The overhead constant, 1050 cycles, covers
- * plumb_app_process around the estimator (target ring, conversions,
- * acceleration, non-finite check, record push), the port's glue and
+ * plumb_app_process around the estimator (target ring, conversions, the
+ * sensor checks, the Kalman filters' covariance check, acceleration,
+ * non-finite check, record push: docs/faults.md), the port's glue and
  * exception entry and exit. The first is measured by the bench's whole-ISR
  * rows (tests/board/isr_bench_app.c, ISR minus step, instructions, mean /
- * max): float32 137-159 / 137-196, fixed point 169-182 / 173-214,
- * adaline-q31+train 284 / 286 (it quantises the three targets); at the
- * row's CPI at most 657 cycles (286 x 2.3; float32 161 x 3.6 = 579). The glue
+ * max): when this line was fitted float32 137-159 / 137-196, fixed point
+ * 169-182 / 173-214, adaline-q31+train 284 / 286 (it quantises the three
+ * targets); at the row's CPI at most 657 cycles (286 x 2.3; float32 161 x
+ * 3.6 = 579). Measured again with the fault checks (issue 11; before them
+ * the same build gave adaline-q31+train 323 / 328, float32 with training
+ * 198 / 203): window estimators 178-233 (float32) and 220-227 (q31) at
+ * most, kf and kf-q31 214-256 (their covariance check about 30), ekf and
+ * ekf-q31 250-298 (about 65), adaline-q31+train 354 / 357; at the row's
+ * CPI at most 839 cycles (adaline+train 233 x 3.6; adaline-q31+train
+ * 357 x 2.3 = 821), so the sum below is now about 200 cycles short for the
+ * training rows. The whole-ISR rows are checked against the step bound
+ * plus this constant (plumb_cost_isr_cycles_with) and pass with at least
+ * 14 % to spare (lsq+companion at K = 64): the step lines' own 1.2 absorbs
+ * it; a refit of the
+ * constant (and of the K limits below) is left to the next model update.
+ * The glue
  * (EXTI0_IRQHandler, board_sample_deliver, deliver: the ISR-busy pin, the
  * cycle counter, the ISR statistics) is about 90 instructions on a static
  * count, about 180 cycles at 2.0; not measured (the bench has no port).

@@ -169,7 +169,7 @@ typedef struct {
     uint32_t nis_over, nis_window;
     uint32_t block_len, in_block, nblocks;
     float blk_e[PLUMB_EKF_STEP_BLOCKS], blk_y[PLUMB_EKF_STEP_BLOCKS];
-    float cum_e[2 * PLUMB_EKF_STEP_BLOCKS]; /**< running sums of blk_e at block ends */
+    float cum_e[2u * PLUMB_EKF_STEP_BLOCKS]; /**< running sums of blk_e at block ends */
     float best_s2, loc_sa, loc_sy, loc_y, loc_v; /**< the detector's pending work */
     uint32_t test_n, best_n, loc_k, loc_best, stored;
     float done_e, done_y;    /**< the block just ended, stored by the next sample */
@@ -195,6 +195,10 @@ plumb_status plumb_ekf_f32_init(plumb_ekf_f32 *s, const plumb_ekf_config *cfg);
 void plumb_ekf_f32_reset(plumb_ekf_f32 *s);
 void plumb_ekf_f32_step(plumb_ekf_f32 *s, float angle, plumb_estimate *out);
 void plumb_ekf_f32_health(const plumb_ekf_f32 *s, plumb_ekf_health *h);
+/** 1 when the covariance is healthy: P_rr, P_uu, P_vv positive, P_ww >= 0,
+ *  all finite, every P_ij^2 <= (1 + 2^-10) P_ii P_jj; 0 when the filter
+ *  must be reset. The app checks it after every step (docs/faults.md). */
+int plumb_ekf_f32_cov_ok(const plumb_ekf_f32 *s);
 
 /*
  * ekf-q31: the state alpha_r, u, v in int64 ADC codes with 32 fractional
@@ -223,6 +227,8 @@ plumb_status plumb_ekf_q31_init(plumb_ekf_q31 *s, const plumb_ekf_config *cfg, d
 void plumb_ekf_q31_reset(plumb_ekf_q31 *s);
 void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out);
 void plumb_ekf_q31_health(const plumb_ekf_q31 *s, plumb_ekf_health *h);
+/** As plumb_ekf_f32_cov_ok (the same float32 covariance, in codes^2). */
+int plumb_ekf_q31_cov_ok(const plumb_ekf_q31 *s);
 
 #ifdef __cplusplus
 }

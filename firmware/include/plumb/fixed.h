@@ -27,10 +27,10 @@ extern "C" {
 #endif
 
 #define PLUMB_CODE_BITS 24
-#define PLUMB_CODE_MAX ((int32_t)((1L << (PLUMB_CODE_BITS - 1)) - 1))
-#define PLUMB_CODE_MIN ((int32_t)(-(1L << (PLUMB_CODE_BITS - 1))))
+#define PLUMB_CODE_MAX ((int32_t)8388607)  /* 2^(PLUMB_CODE_BITS - 1) - 1 */
+#define PLUMB_CODE_MIN ((int32_t)-8388608) /* -2^(PLUMB_CODE_BITS - 1) */
 /** Fractional bits of the outputs (Q31 of full scale = codes * 2^8). */
-#define PLUMB_Q_FRAC 8
+#define PLUMB_Q_FRAC 8u
 
 /** A fixed-point estimate: what every *_q31 `_step` produces. */
 typedef struct {
@@ -74,7 +74,7 @@ static inline int32_t plumb_round_sat32(int64_t x, unsigned s, uint32_t *sat)
 {
     const int64_t q = plumb_round_shift64(x, s);
     const int32_t r = plumb_sat32(q);
-    if (r != q) *sat = 1u;
+    if (r != q) { *sat = 1u; }
     return r;
 }
 
@@ -92,8 +92,8 @@ static inline int64_t plumb_mul_shift(int64_t x, int32_t p, unsigned sh)
     const int64_t lp = (int64_t)lo * p;     /* |.| < 2^63 */
     if (sh <= 32u) {
         const int64_t lim = (int64_t)1 << (30u + sh);
-        if (hp >= lim) return lim62;
-        if (hp <= -lim) return -lim62;
+        if (hp >= lim) { return lim62; }
+        if (hp <= -lim) { return -lim62; }
         return hp * ((int64_t)1 << (32u - sh)) + plumb_round_shift64(lp, sh);
     }
     return plumb_round_shift64(hp + (lp >> 32), sh - 32u);

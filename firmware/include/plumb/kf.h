@@ -74,7 +74,7 @@ typedef struct {
     double sigma0;     /**< angle-sensor noise RMS, rad (> 0) */
     double x0[3];      /**< initial state (state units) */
     double p0[3];      /**< P0 diagonal, state units^2 (> 0, see above) */
-    double q[3];       /**< Q diagonal per sample, state units^2 (>= 0) */
+    double q[3];       /**< Q diagonal per sample, state units^2 (0 .. sigma0^2 in alpha_v units) */
     double valid_std;  /**< valid once sqrt(P_rr) <= this, rad (> 0) */
 } plumb_kf_config;
 
@@ -113,6 +113,10 @@ plumb_status plumb_kf_f32_init(plumb_kf_f32 *s, const plumb_kf_config *cfg);
 /** Back to x0, P0 and sample 0. */
 void plumb_kf_f32_reset(plumb_kf_f32 *s);
 void plumb_kf_f32_step(plumb_kf_f32 *s, float angle, plumb_estimate *out);
+/** 1 when the U-D factors are healthy (D positive and finite, U finite: P
+ *  symmetric positive definite), 0 when the filter must be reset; the app
+ *  checks it after every step (docs/faults.md). */
+int plumb_kf_f32_cov_ok(const plumb_kf_f32 *s);
 /** The covariance P = U D U^T (P00 P01 P02 P11 P12 P22) from a filter's
  *  factors (`ud` of plumb_kf_f32 or plumb_kf_q31: rad^2 or codes^2). */
 void plumb_kf_covariance(const float ud[6], double P[6]);
@@ -171,6 +175,8 @@ typedef struct {
 plumb_status plumb_kf_q31_init(plumb_kf_q31 *s, const plumb_kf_config *cfg, double lsb_rad);
 void plumb_kf_q31_reset(plumb_kf_q31 *s);
 void plumb_kf_q31_step(plumb_kf_q31 *s, int32_t code, plumb_estimate_q31 *out);
+/** As plumb_kf_f32_cov_ok, for kf-q31's float32 factors (codes^2). */
+int plumb_kf_q31_cov_ok(const plumb_kf_q31 *s);
 
 #ifdef __cplusplus
 }

@@ -19,6 +19,20 @@
  * stored image when the configured estimator is an ADALINE of the image's
  * design. What the node knows of the weights is in plumb_node_weights
  * (STATUS pages 18, 19).
+ *
+ * Maintenance mode (docs/security.md): the commands that change the
+ * configuration, the estimator state, training or storage (SELECT_ESTIMATOR,
+ * RESET, TRAIN_*, SET_PARAM, SAVE_CONFIG, LOAD_CONFIG, SAVE_WEIGHTS,
+ * LOAD_WEIGHTS) are refused with LOCKED, nothing changed, unless UNLOCK with
+ * the node's 40-bit key opened the mode; it closes on LOCK, after
+ * PLUMB_UNLOCK_TIMEOUT_MS of the main loop's clock without a privileged
+ * command, and at every start. After PLUMB_UNLOCK_FREE_TRIES wrong keys in a
+ * row, UNLOCK is refused unchecked (RATE_LIMITED) for 1 s, doubling with
+ * every further wrong key up to PLUMB_UNLOCK_BACKOFF_MAX_S. The key is
+ * derived from the device's unique ID (hal_device_uid,
+ * plumb_node_key_from_uid) unless the target sets one (plumb_node_set_key:
+ * the simulator's --key). PING, GET_PARAM, GET_VERSION, UNLOCK, LOCK and
+ * telemetry are open; STATUS page 20 and page 0's `unlocked` report it.
  */
 #ifndef PLUMB_NODE_H
 #define PLUMB_NODE_H
@@ -39,7 +53,10 @@ enum {
     PLUMB_RESULT_OUT_OF_RANGE = 3,
     PLUMB_RESULT_BAD_DLC = 4,
     PLUMB_RESULT_REJECTED = 5,
-    PLUMB_RESULT_STORAGE_ERROR = 6
+    PLUMB_RESULT_STORAGE_ERROR = 6,
+    PLUMB_RESULT_LOCKED = 7,       /**< privileged: needs the maintenance mode */
+    PLUMB_RESULT_RATE_LIMITED = 8, /**< UNLOCK refused unchecked (backoff after wrong keys) */
+    PLUMB_RESULT_BAD_KEY = 9       /**< UNLOCK with a wrong key */
 };
 
 enum {
@@ -55,8 +72,35 @@ enum {
     PLUMB_OP_PING = 10,
     PLUMB_OP_TRAIN_ABORT = 11,
     PLUMB_OP_SAVE_WEIGHTS = 12,
-    PLUMB_OP_LOAD_WEIGHTS = 13
+    PLUMB_OP_LOAD_WEIGHTS = 13,
+    PLUMB_OP_UNLOCK = 14, /**< index: key bits 32..39, value's four bytes: bits 0..31 */
+    PLUMB_OP_LOCK = 15
 };
+
+/* ---- maintenance mode (docs/security.md) ---- */
+#define PLUMB_KEY_BITS 40u
+#define PLUMB_KEY_MASK ((UINT64_C(1) << PLUMB_KEY_BITS) - 1u)
+/** Open this long after UNLOCK or the last privileged command (main-loop ms). */
+#define PLUMB_UNLOCK_TIMEOUT_MS 60000u
+/** Wrong keys in a row before UNLOCK is refused for a while. */
+#define PLUMB_UNLOCK_FREE_TRIES 3u
+/** The backoff: 1 s at the PLUMB_UNLOCK_FREE_TRIES-th wrong key, doubling
+ *  with each further one, at most this (the 13th wrong key on). */
+#define PLUMB_UNLOCK_BACKOFF_MAX_S 1024u
+
+/** STATUS unlock_state. */
+enum { PLUMB_UNLOCK_STATE_LOCKED = 0, PLUMB_UNLOCK_STATE_OPEN = 1, PLUMB_UNLOCK_STATE_LOCKED_OUT = 2 };
+
+/** The maintenance mode: the key, whether it is open, the backoff, counters. */
+typedef struct {
+    uint64_t key;            /**< the node's key (PLUMB_KEY_BITS bits) */
+    uint32_t now_ms;         /**< the main loop's clock at the last plumb_node_poll */
+    uint8_t unlocked;        /**< open, until until_ms */
+    uint8_t locked_out;      /**< UNLOCK refused unchecked until lockout_until_ms */
+    uint32_t until_ms, lockout_until_ms;
+    uint32_t fails;          /**< wrong keys in a row (since the last good one) */
+    uint32_t unlocks, key_failures, refusals; /**< since start (STATUS page 20) */
+} plumb_node_security;
 
 /** TRAIN_START's value: where the training targets come from. */
 enum { PLUMB_TRAIN_MODE_BUS = 0, PLUMB_TRAIN_MODE_EKF = 1 };
@@ -111,8 +155,10 @@ typedef struct {
 /** STATUS pages, sent in turn (0 .. PLUMB_NODE_STATUS_PAGES - 1), one every
  *  100 ms: 0 state and flags, 1..11 counters, 12 the ekf's NIS and step
  *  alarms, 13 its w estimate and divergence resets, 14..17 training
- *  progress, 18, 19 the weights' version, state and CRC (docs/protocol.md). */
-#define PLUMB_NODE_STATUS_PAGES 20u
+ *  progress, 18, 19 the weights' version, state and CRC, 20 the
+ *  maintenance mode, 21, 22 the fault counters (docs/protocol.md,
+ *  docs/faults.md). */
+#define PLUMB_NODE_STATUS_PAGES 23u
 
 /** Default design work per plumb_node_poll (plumb_app_configure_step units:
  *  one basis evaluation, a few thousand Cortex-M4 instructions each). */
@@ -147,7 +193,10 @@ typedef struct {
     uint32_t next_status_ms, next_heartbeat_ms;
     uint32_t last_late, last_received, last_processed; /* for the STATUS flags */
     uint32_t last_divergences;  /**< the ekf's count at the previous page 0 */
+    uint32_t last_weights_resets; /**< the app's weights_resets last seen: a change means
+                                       the running weights were rebuilt (state none) */
     plumb_node_counters cnt;
+    plumb_node_security sec;    /**< the maintenance mode (closed at init) */
 } plumb_node;
 
 /**
@@ -192,5 +241,21 @@ int plumb_node_busy(const plumb_node *n);
 
 /** Send a frame, counting a refusal in tx_dropped. */
 void plumb_node_send(plumb_node *n, const plumb_can_frame *f);
+
+/**
+ * The key derived from a device's 96-bit unique ID (docs/security.md): the
+ * low PLUMB_KEY_BITS bits of FNV-1a 64 over "plumb-unlock-1", `salt`, one
+ * zero byte and the ID's 12 bytes (uid[0] first, each word little-endian),
+ * finished by the splitmix64 mixer. `salt` is PLUMB_KEY_SALT for the
+ * node's own key ("" unless the build defines it).
+ */
+uint64_t plumb_node_key_from_uid(const uint32_t uid[3], const char *salt);
+
+/** Replace the node's key (plumb_node_init derives it from hal_device_uid);
+ *  closes the maintenance mode. */
+void plumb_node_set_key(plumb_node *n, uint64_t key);
+
+/** 1 while the maintenance mode is open. */
+int plumb_node_unlocked(const plumb_node *n);
 
 #endif /* PLUMB_NODE_H */

@@ -12,7 +12,7 @@
 #include "plumb/spsc.h"
 
 #define PLUMB_PROTO_MAJOR 1u
-#define PLUMB_PROTO_MINOR 3u
+#define PLUMB_PROTO_MINOR 4u
 #define PLUMB_NODE_MAX 15u
 
 typedef hal_can_frame plumb_can_frame;

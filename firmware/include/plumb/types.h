@@ -102,7 +102,11 @@ enum {
     PLUMB_EST_SATURATED = 1u << 4, /**< fixed point: an input or output clipped */
     PLUMB_EST_DIVERGED = 1u << 5,  /**< ekf: sustained NIS far above 1, filter reset */
     PLUMB_EST_RANGE = 1u << 6,     /**< ekf: |alpha_v| beyond the linear model's range */
-    PLUMB_EST_STEP = 1u << 7       /**< ekf: a step of alpha_r detected at this sample */
+    PLUMB_EST_STEP = 1u << 7,      /**< ekf: a step of alpha_r detected at this sample */
+    PLUMB_EST_REJECTED = 0x100u,   /**< (bit 8) app: the sample failed the sensor checks (stuck, at
+                                        the rails, not finite: app.h); not fed to the
+                                        estimator, no estimate (NaN) */
+    PLUMB_EST_SENSOR_FAULT = 0x200u /**< (bit 9) app: the sensor fault state is raised (app.h) */
 };
 
 /** One estimate: what every estimator's `_step` produces per sample. */

@@ -877,6 +877,8 @@ int plumb_can_estimate_info_pack(
     dst_p[2] |= pack_left_shift_u8(src_p->training, 5u, 0x20u);
     dst_p[2] |= pack_left_shift_u8(src_p->trained, 6u, 0x40u);
     dst_p[2] |= pack_left_shift_u8(src_p->no_target, 7u, 0x80u);
+    dst_p[3] |= pack_left_shift_u8(src_p->rejected, 0u, 0x01u);
+    dst_p[3] |= pack_left_shift_u8(src_p->sensor_fault, 1u, 0x02u);
     memcpy(&innovation, &src_p->innovation, sizeof(innovation));
     dst_p[4] |= pack_left_shift_u32(innovation, 0u, 0xffu);
     dst_p[5] |= pack_right_shift_u32(innovation, 8u, 0xffu);
@@ -904,6 +906,8 @@ int plumb_can_estimate_info_unpack(
     dst_p->training = unpack_right_shift_u8(src_p[2], 5u, 0x20u);
     dst_p->trained = unpack_right_shift_u8(src_p[2], 6u, 0x40u);
     dst_p->no_target = unpack_right_shift_u8(src_p[2], 7u, 0x80u);
+    dst_p->rejected = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
+    dst_p->sensor_fault = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
     innovation = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
     innovation |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
     innovation |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
@@ -1044,6 +1048,46 @@ bool plumb_can_estimate_info_no_target_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint8_t plumb_can_estimate_info_rejected_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_estimate_info_rejected_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_estimate_info_rejected_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_estimate_info_rejected_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t plumb_can_estimate_info_sensor_fault_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_estimate_info_sensor_fault_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_estimate_info_sensor_fault_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_estimate_info_sensor_fault_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
 float plumb_can_estimate_info_innovation_encode(double value)
 {
     return (float)(value);
@@ -1091,6 +1135,7 @@ int plumb_can_status_pack(
         dst_p[2] |= pack_left_shift_u8(src_p->clock_fault, 4u, 0x10u);
         dst_p[2] |= pack_left_shift_u8(src_p->can_down, 5u, 0x20u);
         dst_p[2] |= pack_left_shift_u8(src_p->diverged, 6u, 0x40u);
+        dst_p[2] |= pack_left_shift_u8(src_p->unlocked, 7u, 0x80u);
         dst_p[3] |= pack_left_shift_u8(src_p->stale_sample, 0u, 0x01u);
         dst_p[3] |= pack_left_shift_u8(src_p->sensor_missing, 1u, 0x02u);
         dst_p[3] |= pack_left_shift_u8(src_p->queue_overflow, 2u, 0x04u);
@@ -1257,6 +1302,36 @@ int plumb_can_status_pack(
         dst_p[4] |= pack_right_shift_u32(src_p->weights_crc, 24u, 0xffu);
         break;
 
+    case 20:
+        dst_p[1] |= pack_left_shift_u8(src_p->unlock_state, 0u, 0xffu);
+        dst_p[2] |= pack_left_shift_u16(src_p->unlocks, 0u, 0xffu);
+        dst_p[3] |= pack_right_shift_u16(src_p->unlocks, 8u, 0xffu);
+        dst_p[4] |= pack_left_shift_u16(src_p->key_failures, 0u, 0xffu);
+        dst_p[5] |= pack_right_shift_u16(src_p->key_failures, 8u, 0xffu);
+        dst_p[6] |= pack_left_shift_u16(src_p->locked_refusals, 0u, 0xffu);
+        dst_p[7] |= pack_right_shift_u16(src_p->locked_refusals, 8u, 0xffu);
+        break;
+
+    case 21:
+        dst_p[1] |= pack_left_shift_u32(src_p->rejected_rails, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(src_p->rejected_rails, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(src_p->rejected_rails, 16u, 0xffu);
+        dst_p[4] |= pack_left_shift_u32(src_p->rejected_stuck, 0u, 0xffu);
+        dst_p[5] |= pack_right_shift_u32(src_p->rejected_stuck, 8u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->rejected_stuck, 16u, 0xffu);
+        dst_p[7] |= pack_left_shift_u8(src_p->sensor_faults, 0u, 0xffu);
+        break;
+
+    case 22:
+        dst_p[1] |= pack_left_shift_u16(src_p->rejected_nonfinite, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u16(src_p->rejected_nonfinite, 8u, 0xffu);
+        dst_p[3] |= pack_left_shift_u16(src_p->nonfinite_estimates, 0u, 0xffu);
+        dst_p[4] |= pack_right_shift_u16(src_p->nonfinite_estimates, 8u, 0xffu);
+        dst_p[5] |= pack_left_shift_u16(src_p->cov_resets, 0u, 0xffu);
+        dst_p[6] |= pack_right_shift_u16(src_p->cov_resets, 8u, 0xffu);
+        dst_p[7] |= pack_left_shift_u8(src_p->weights_resets, 0u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -1289,6 +1364,7 @@ int plumb_can_status_unpack(
         dst_p->clock_fault = unpack_right_shift_u8(src_p[2], 4u, 0x10u);
         dst_p->can_down = unpack_right_shift_u8(src_p[2], 5u, 0x20u);
         dst_p->diverged = unpack_right_shift_u8(src_p[2], 6u, 0x40u);
+        dst_p->unlocked = unpack_right_shift_u8(src_p[2], 7u, 0x80u);
         dst_p->stale_sample = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         dst_p->sensor_missing = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
         dst_p->queue_overflow = unpack_right_shift_u8(src_p[3], 2u, 0x04u);
@@ -1455,6 +1531,36 @@ int plumb_can_status_unpack(
         dst_p->weights_crc |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
         break;
 
+    case 20:
+        dst_p->unlock_state = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
+        dst_p->unlocks = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
+        dst_p->unlocks |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
+        dst_p->key_failures = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
+        dst_p->key_failures |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+        dst_p->locked_refusals = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+        dst_p->locked_refusals |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
+        break;
+
+    case 21:
+        dst_p->rejected_rails = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        dst_p->rejected_rails |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        dst_p->rejected_rails |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        dst_p->rejected_stuck = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
+        dst_p->rejected_stuck |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
+        dst_p->rejected_stuck |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
+        dst_p->sensor_faults = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
+        break;
+
+    case 22:
+        dst_p->rejected_nonfinite = unpack_right_shift_u16(src_p[1], 0u, 0xffu);
+        dst_p->rejected_nonfinite |= unpack_left_shift_u16(src_p[2], 8u, 0xffu);
+        dst_p->nonfinite_estimates = unpack_right_shift_u16(src_p[3], 0u, 0xffu);
+        dst_p->nonfinite_estimates |= unpack_left_shift_u16(src_p[4], 8u, 0xffu);
+        dst_p->cov_resets = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+        dst_p->cov_resets |= unpack_left_shift_u16(src_p[6], 8u, 0xffu);
+        dst_p->weights_resets = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -1483,12 +1589,12 @@ double plumb_can_status_page_decode(uint8_t value)
 
 bool plumb_can_status_page_is_in_range(uint8_t value)
 {
-    return (value <= 19u);
+    return (value <= 22u);
 }
 
 bool plumb_can_status_page_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 19.0));
+    return ((value >= 0.0) && (value <= 22.0));
 }
 
 uint8_t plumb_can_status_mode_encode(double value)
@@ -1919,6 +2025,68 @@ bool plumb_can_status_weights_crc_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
+uint8_t plumb_can_status_unlock_state_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_unlock_state_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_unlock_state_is_in_range(uint8_t value)
+{
+    return (value <= 2u);
+}
+
+bool plumb_can_status_unlock_state_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 2.0));
+}
+
+uint32_t plumb_can_status_rejected_rails_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_rejected_rails_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_rejected_rails_is_in_range(uint32_t value)
+{
+    return (value <= 16777215u);
+}
+
+bool plumb_can_status_rejected_rails_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 16777215.0));
+}
+
+uint16_t plumb_can_status_rejected_nonfinite_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_rejected_nonfinite_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_rejected_nonfinite_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_rejected_nonfinite_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
 uint8_t plumb_can_status_estimator_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(value));
@@ -1937,6 +2105,28 @@ bool plumb_can_status_estimator_is_in_range(uint8_t value)
 bool plumb_can_status_estimator_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 7.0));
+}
+
+uint16_t plumb_can_status_unlocks_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_unlocks_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_unlocks_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_unlocks_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 uint8_t plumb_can_status_clock_fault_encode(double value)
@@ -1999,6 +2189,26 @@ bool plumb_can_status_diverged_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 1.0));
 }
 
+uint8_t plumb_can_status_unlocked_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_unlocked_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_unlocked_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_status_unlocked_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
 uint8_t plumb_can_status_stale_sample_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(value));
@@ -2017,6 +2227,28 @@ bool plumb_can_status_stale_sample_is_in_range(uint8_t value)
 bool plumb_can_status_stale_sample_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint16_t plumb_can_status_nonfinite_estimates_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_nonfinite_estimates_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_nonfinite_estimates_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_nonfinite_estimates_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 uint8_t plumb_can_status_sensor_missing_encode(double value)
@@ -2179,6 +2411,48 @@ bool plumb_can_status_telemetry_divider_is_in_phys_range(double value)
     return ((value >= 1.0) && (value <= 65535.0));
 }
 
+uint16_t plumb_can_status_key_failures_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_key_failures_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_key_failures_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_key_failures_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint32_t plumb_can_status_rejected_stuck_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_rejected_stuck_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_rejected_stuck_is_in_range(uint32_t value)
+{
+    return (value <= 16777215u);
+}
+
+bool plumb_can_status_rejected_stuck_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 16777215.0));
+}
+
 uint32_t plumb_can_status_ekf_steps_encode(double value)
 {
     return (uint32_t)(cantools_unsigned_from_double(value));
@@ -2299,6 +2573,28 @@ bool plumb_can_status_weights_state_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 5.0));
 }
 
+uint16_t plumb_can_status_cov_resets_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_cov_resets_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_cov_resets_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_cov_resets_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
 uint16_t plumb_can_status_isr_load_encode(double value)
 {
     return (uint16_t)(cantools_unsigned_from_double(value / 0.01));
@@ -2319,6 +2615,72 @@ bool plumb_can_status_isr_load_is_in_range(uint16_t value)
 bool plumb_can_status_isr_load_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 655.35));
+}
+
+uint16_t plumb_can_status_locked_refusals_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_locked_refusals_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_locked_refusals_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_locked_refusals_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint8_t plumb_can_status_sensor_faults_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_sensor_faults_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_sensor_faults_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_sensor_faults_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t plumb_can_status_weights_resets_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_weights_resets_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_weights_resets_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_weights_resets_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
 }
 
 int plumb_can_heartbeat_pack(

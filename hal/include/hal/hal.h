@@ -69,6 +69,12 @@ typedef struct {
 } hal_reset_info;
 void hal_reset_info_get(hal_reset_info *out);
 
+/** The device's 96-bit unique ID (the STM32's three words at 0x1FFF7A10,
+ *  uid[0] the lowest address), from which the node derives its unlock key
+ *  (docs/security.md). Targets without one give a fixed ID: the Linux
+ *  simulator and the QEMU image 4D554C50-49532D42-0000004D ("PLUMB-SIM"). */
+void hal_device_uid(uint32_t uid[3]);
+
 /** ISR-busy indicator (a GPIO line on targets that have one). */
 void hal_isr_busy(int on);
 

@@ -13,7 +13,7 @@ typedef struct {
     const char *name; unsigned frame_id; unsigned length; size_t size;
     int (*pack)(uint8_t *dst, const void *src, size_t size);
     int (*unpack)(void *dst, const uint8_t *src, size_t size);
-    pt_field fields[42];  /* NULL-terminated */
+    pt_field fields[54];  /* NULL-terminated */
 } pt_message;
 
 static int pt_pack_sensor_sample(uint8_t *d, const void *s, size_t z)
@@ -99,6 +99,8 @@ static const pt_message PT_MESSAGES[] = {
         {"training", offsetof(struct plumb_can_estimate_info_t, training), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->training)},
         {"trained", offsetof(struct plumb_can_estimate_info_t, trained), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->trained)},
         {"no_target", offsetof(struct plumb_can_estimate_info_t, no_target), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->no_target)},
+        {"rejected", offsetof(struct plumb_can_estimate_info_t, rejected), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->rejected)},
+        {"sensor_fault", offsetof(struct plumb_can_estimate_info_t, sensor_fault), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->sensor_fault)},
         {"innovation", offsetof(struct plumb_can_estimate_info_t, innovation), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->innovation)},
     }},
     {"STATUS", 0x300u, 8u, sizeof(struct plumb_can_status_t), pt_pack_status, pt_unpack_status, {
@@ -123,11 +125,17 @@ static const pt_message PT_MESSAGES[] = {
         {"train_err_s", offsetof(struct plumb_can_status_t, train_err_s), PT_TYPE(((struct plumb_can_status_t *)0)->train_err_s)},
         {"weights_version", offsetof(struct plumb_can_status_t, weights_version), PT_TYPE(((struct plumb_can_status_t *)0)->weights_version)},
         {"weights_crc", offsetof(struct plumb_can_status_t, weights_crc), PT_TYPE(((struct plumb_can_status_t *)0)->weights_crc)},
+        {"unlock_state", offsetof(struct plumb_can_status_t, unlock_state), PT_TYPE(((struct plumb_can_status_t *)0)->unlock_state)},
+        {"rejected_rails", offsetof(struct plumb_can_status_t, rejected_rails), PT_TYPE(((struct plumb_can_status_t *)0)->rejected_rails)},
+        {"rejected_nonfinite", offsetof(struct plumb_can_status_t, rejected_nonfinite), PT_TYPE(((struct plumb_can_status_t *)0)->rejected_nonfinite)},
         {"estimator", offsetof(struct plumb_can_status_t, estimator), PT_TYPE(((struct plumb_can_status_t *)0)->estimator)},
+        {"unlocks", offsetof(struct plumb_can_status_t, unlocks), PT_TYPE(((struct plumb_can_status_t *)0)->unlocks)},
         {"clock_fault", offsetof(struct plumb_can_status_t, clock_fault), PT_TYPE(((struct plumb_can_status_t *)0)->clock_fault)},
         {"can_down", offsetof(struct plumb_can_status_t, can_down), PT_TYPE(((struct plumb_can_status_t *)0)->can_down)},
         {"diverged", offsetof(struct plumb_can_status_t, diverged), PT_TYPE(((struct plumb_can_status_t *)0)->diverged)},
+        {"unlocked", offsetof(struct plumb_can_status_t, unlocked), PT_TYPE(((struct plumb_can_status_t *)0)->unlocked)},
         {"stale_sample", offsetof(struct plumb_can_status_t, stale_sample), PT_TYPE(((struct plumb_can_status_t *)0)->stale_sample)},
+        {"nonfinite_estimates", offsetof(struct plumb_can_status_t, nonfinite_estimates), PT_TYPE(((struct plumb_can_status_t *)0)->nonfinite_estimates)},
         {"sensor_missing", offsetof(struct plumb_can_status_t, sensor_missing), PT_TYPE(((struct plumb_can_status_t *)0)->sensor_missing)},
         {"queue_overflow", offsetof(struct plumb_can_status_t, queue_overflow), PT_TYPE(((struct plumb_can_status_t *)0)->queue_overflow)},
         {"tx_overflow", offsetof(struct plumb_can_status_t, tx_overflow), PT_TYPE(((struct plumb_can_status_t *)0)->tx_overflow)},
@@ -136,13 +144,19 @@ static const pt_message PT_MESSAGES[] = {
         {"bus_off", offsetof(struct plumb_can_status_t, bus_off), PT_TYPE(((struct plumb_can_status_t *)0)->bus_off)},
         {"config_error", offsetof(struct plumb_can_status_t, config_error), PT_TYPE(((struct plumb_can_status_t *)0)->config_error)},
         {"telemetry_divider", offsetof(struct plumb_can_status_t, telemetry_divider), PT_TYPE(((struct plumb_can_status_t *)0)->telemetry_divider)},
+        {"key_failures", offsetof(struct plumb_can_status_t, key_failures), PT_TYPE(((struct plumb_can_status_t *)0)->key_failures)},
+        {"rejected_stuck", offsetof(struct plumb_can_status_t, rejected_stuck), PT_TYPE(((struct plumb_can_status_t *)0)->rejected_stuck)},
         {"ekf_steps", offsetof(struct plumb_can_status_t, ekf_steps), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_steps)},
         {"ekf_divergences", offsetof(struct plumb_can_status_t, ekf_divergences), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_divergences)},
         {"train_within", offsetof(struct plumb_can_status_t, train_within), PT_TYPE(((struct plumb_can_status_t *)0)->train_within)},
         {"train_no_teacher", offsetof(struct plumb_can_status_t, train_no_teacher), PT_TYPE(((struct plumb_can_status_t *)0)->train_no_teacher)},
         {"train_state", offsetof(struct plumb_can_status_t, train_state), PT_TYPE(((struct plumb_can_status_t *)0)->train_state)},
         {"weights_state", offsetof(struct plumb_can_status_t, weights_state), PT_TYPE(((struct plumb_can_status_t *)0)->weights_state)},
+        {"cov_resets", offsetof(struct plumb_can_status_t, cov_resets), PT_TYPE(((struct plumb_can_status_t *)0)->cov_resets)},
         {"isr_load", offsetof(struct plumb_can_status_t, isr_load), PT_TYPE(((struct plumb_can_status_t *)0)->isr_load)},
+        {"locked_refusals", offsetof(struct plumb_can_status_t, locked_refusals), PT_TYPE(((struct plumb_can_status_t *)0)->locked_refusals)},
+        {"sensor_faults", offsetof(struct plumb_can_status_t, sensor_faults), PT_TYPE(((struct plumb_can_status_t *)0)->sensor_faults)},
+        {"weights_resets", offsetof(struct plumb_can_status_t, weights_resets), PT_TYPE(((struct plumb_can_status_t *)0)->weights_resets)},
     }},
     {"HEARTBEAT", 0x700u, 8u, sizeof(struct plumb_can_heartbeat_t), pt_pack_heartbeat, pt_unpack_heartbeat, {
         {"uptime_ms", offsetof(struct plumb_can_heartbeat_t, uptime_ms), PT_TYPE(((struct plumb_can_heartbeat_t *)0)->uptime_ms)},

@@ -336,10 +336,29 @@ def command(bus, seq, opcode, index=0, value=0.0, dlc=8, timeout=60.0):
     return None
 
 
+def unlock(bus, seq, key):
+    """UNLOCK (opcode 14): the 40-bit key in the index byte and the value's
+    four bytes, as bytes (docs/protocol.md); the RESPONSE (result, index, value)."""
+    import can
+    data = bytes([seq, 14, key >> 32 & 0xFF, 0]) + struct.pack("<I", key & 0xFFFFFFFF)
+    bus.send(can.Message(arbitration_id=0x080, data=data, is_extended_id=False))
+    end = time.monotonic() + 60.0
+    while time.monotonic() < end:
+        m = bus.recv(timeout=0.1)
+        if m is not None and m.arbitration_id == 0x090 and m.data[0] == seq:
+            return m.data[2], m.data[3], f32(m.data[4:8])
+    return None
+
+
 def test_commands_and_refusals():
+    from plumb_tools.cmd import SIM_KEY  # the simulator's default key (no --key)
     sim = start_sim("--lockstep", "--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5")
     bus = can_bus([{"can_id": 0x090, "can_mask": 0x7FF}])
     try:
+        assert command(bus, 30, 6, index=3, value=300.0)[0] == 7     # LOCKED (issue 11)
+        assert command(bus, 31, 5, index=3)[2] == 0.0                # nothing changed
+        assert unlock(bus, 32, SIM_KEY ^ 1)[0] == 9                  # BAD_KEY
+        assert unlock(bus, 33, SIM_KEY)[0::2] == (0, 60.0)           # open for 60 s
         assert command(bus, 1, 1, value=0.0)[0] == 0                 # select kf
         assert command(bus, 2, 5, index=0)[2] == 0.0                 # it is kf
         assert command(bus, 3, 6, index=3, value=200.0)[0:3:2] == (0, 200.0)  # window
@@ -355,6 +374,8 @@ def test_commands_and_refusals():
         bus.send(can.Message(arbitration_id=0x085, data=bytes(8), is_extended_id=False))
         assert command(bus, 11, 10, value=3.0)[2] == 3.0             # still answers
         assert command(bus, 12, 7)[0] == 6                           # no config file
+        assert command(bus, 13, 15)[0] == 0                          # LOCK
+        assert command(bus, 14, 2)[0] == 7                           # reset: LOCKED again
     finally:
         bus.shutdown()
         stop_sim(sim)
@@ -375,3 +396,62 @@ def test_missing_and_down_interface():
     r = subprocess.run([os.path.join(BIN, "plumb-replay"), os.devnull, "--can", "nosuch0"],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode in (1, 2)
+
+
+def test_interface_down_and_up(tmp_path):
+    """Issue 11 (faults): the interface goes down mid-run and comes back, or
+    is removed and created again: plumb-hostsim says so on stderr, keeps
+    running and resumes (a lock-step replay acknowledged before, and after
+    each return); the run summary counts the times the link went down."""
+    iface = "plumbflap0"
+    rec = tmp_path / "rec.csv"
+    assert gen.main(["ideal", "-o", str(rec), "--duration-s", "0.3", "--seed", "2"]) == 0
+
+    def replay():
+        r = subprocess.run([os.path.join(BIN, "plumb-replay"), str(rec), "--can", iface,
+                            "--lsb-rad", str(LSB), "--wait-ack", "--ack-timeout", "60",
+                            "--no-progress"], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+
+    def ip(*args):
+        subprocess.run(["ip", "link", *args], check=True)
+
+    ip("add", "dev", iface, "type", "vcan")
+    ip("set", "up", iface)
+    log = tmp_path / "sim.err"
+    try:
+        with open(log, "w") as err:
+            sim = track(subprocess.Popen([HOSTSIM, "run", "--can", iface, "--lockstep",
+                                          "--estimator", "lsq", "--omega-hz", "2", "--sigma",
+                                          "1e-5", "--lsb-rad", str(LSB)],
+                                         stderr=err, text=True))
+        import can
+        bus = can.Bus(interface="socketcan", channel=iface,
+                      can_filters=[{"can_id": 0x300, "can_mask": 0x7F0}])
+        try:
+            wait_for(lambda: bus.recv(timeout=0.2) is not None, "plumb-hostsim sending STATUS",
+                     proc=sim)
+        finally:
+            bus.shutdown()
+        replay()
+        said = lambda text, k: log.read_text().count(text) >= k  # noqa: E731
+        for k, (down, up) in enumerate([(("set", "down", iface), ("set", "up", iface)),
+                                        (("del", "dev", iface), None)], start=1):
+            ip(*down)
+            wait_for(lambda: said("went down", k), f"the simulator reporting the link down ({k})",
+                     proc=sim)
+            if up is None:  # removed: created again (another ifindex)
+                ip("add", "dev", iface, "type", "vcan")
+                ip("set", "up", iface)
+            else:
+                ip(*up)
+            wait_for(lambda: said("is back", k), f"the simulator reporting the link back ({k})",
+                     proc=sim)
+            replay()  # acknowledged: it resumed
+        sim.send_signal(signal.SIGTERM)
+        sim.wait(timeout=120)
+        text = log.read_text()
+        assert sim.returncode == 0, text
+        assert "link down          2" in text, text
+    finally:
+        subprocess.run(["ip", "link", "del", "dev", iface], check=False)

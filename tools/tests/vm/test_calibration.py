@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from plumb_tools import gen, weights
+from plumb_tools.cmd import SIM_KEY, format_key
 from plumb_tools.hostsim import run_offline
 from plumb_tools.recording import read_estimates, read_recording
 
@@ -49,7 +50,8 @@ def tool(name, *args, timeout=1200):
 
 
 def cmd(*args):
-    r = tool("plumb-cmd", "--can", IFACE, "--timeout", "60", *args)
+    # --key: the simulator's default key (issue 11: train start / save need it)
+    r = tool("plumb-cmd", "--can", IFACE, "--timeout", "60", "--key", format_key(SIM_KEY), *args)
     print(f"$ plumb-cmd {' '.join(args)}\n{r.stdout}{r.stderr}", end="")
     return r.returncode, r.stdout + r.stderr
 

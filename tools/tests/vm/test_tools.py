@@ -22,6 +22,7 @@ import pytest
 
 from plumb_tools import gen
 from plumb_tools.busio import fmt32
+from plumb_tools.cmd import SIM_KEY, format_key
 
 sys.path.insert(0, os.path.dirname(__file__))
 from test_bus import (BIN, IFACE, LSB, PROBE_ID, Capture, can_bus, can_receivers,  # noqa: E402
@@ -163,11 +164,14 @@ def test_cmd_verbs_and_refusals(tmp_path):
     sim = start_sim("--lockstep", "--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5",
                     "--config-file", str(tmp_path / "plumb.cfg"))
     try:
-        def cmd(*a):  # a generous RESPONSE timeout: the VM is slow (the last --timeout wins)
-            r = tool("plumb-cmd", "--can", IFACE, "--timeout", "30", *a)
+        def cmd(*a, key=True):  # a generous RESPONSE timeout: the VM is slow (the last --timeout wins)
+            # --key: the simulator's default key (issue 11: privileged verbs need it)
+            r = tool("plumb-cmd", "--can", IFACE, "--timeout", "30",
+                     *(["--key", format_key(SIM_KEY)] if key else []), *a)
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("version")
-        assert rc == 0 and "protocol 1.3 (DBC: 1.3)" in out and "firmware 0.1.0" in out
+        assert rc == 0 and "protocol 1.4 (DBC: 1.4)" in out and "firmware 0.1.0" in out
+        assert cmd("set", "window", "300", key=False)[0] == 17  # LOCKED without the key
         assert cmd("ping", "7") == (0, "node 0: ok: ping 7 -> 7\n")
         assert cmd("select", "adaline-q31")[0] == 0
         rc, out = cmd("get", "estimator")

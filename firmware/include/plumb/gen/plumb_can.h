@@ -100,6 +100,8 @@ extern "C" {
 #define PLUMB_CAN_COMMAND_OPCODE_TRAIN_ABORT_CHOICE (11u)
 #define PLUMB_CAN_COMMAND_OPCODE_SAVE_WEIGHTS_CHOICE (12u)
 #define PLUMB_CAN_COMMAND_OPCODE_LOAD_WEIGHTS_CHOICE (13u)
+#define PLUMB_CAN_COMMAND_OPCODE_UNLOCK_CHOICE (14u)
+#define PLUMB_CAN_COMMAND_OPCODE_LOCK_CHOICE (15u)
 
 #define PLUMB_CAN_COMMAND_INDEX_ESTIMATOR_CHOICE (0u)
 #define PLUMB_CAN_COMMAND_INDEX_OMEGA_HZ_CHOICE (1u)
@@ -135,6 +137,8 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_OPCODE_TRAIN_ABORT_CHOICE (11u)
 #define PLUMB_CAN_RESPONSE_OPCODE_SAVE_WEIGHTS_CHOICE (12u)
 #define PLUMB_CAN_RESPONSE_OPCODE_LOAD_WEIGHTS_CHOICE (13u)
+#define PLUMB_CAN_RESPONSE_OPCODE_UNLOCK_CHOICE (14u)
+#define PLUMB_CAN_RESPONSE_OPCODE_LOCK_CHOICE (15u)
 
 #define PLUMB_CAN_RESPONSE_RESULT_OK_CHOICE (0u)
 #define PLUMB_CAN_RESPONSE_RESULT_UNKNOWN_OPCODE_CHOICE (1u)
@@ -143,6 +147,9 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_RESULT_BAD_DLC_CHOICE (4u)
 #define PLUMB_CAN_RESPONSE_RESULT_REJECTED_CHOICE (5u)
 #define PLUMB_CAN_RESPONSE_RESULT_STORAGE_ERROR_CHOICE (6u)
+#define PLUMB_CAN_RESPONSE_RESULT_LOCKED_CHOICE (7u)
+#define PLUMB_CAN_RESPONSE_RESULT_RATE_LIMITED_CHOICE (8u)
+#define PLUMB_CAN_RESPONSE_RESULT_BAD_KEY_CHOICE (9u)
 
 #define PLUMB_CAN_RESPONSE_INDEX_ESTIMATOR_CHOICE (0u)
 #define PLUMB_CAN_RESPONSE_INDEX_OMEGA_HZ_CHOICE (1u)
@@ -198,11 +205,18 @@ extern "C" {
 #define PLUMB_CAN_STATUS_PAGE_TRAIN_ERR_S_CHOICE (17u)
 #define PLUMB_CAN_STATUS_PAGE_WEIGHTS_VERSION_CHOICE (18u)
 #define PLUMB_CAN_STATUS_PAGE_WEIGHTS_CRC_CHOICE (19u)
+#define PLUMB_CAN_STATUS_PAGE_SECURITY_CHOICE (20u)
+#define PLUMB_CAN_STATUS_PAGE_SENSOR_FAULTS_CHOICE (21u)
+#define PLUMB_CAN_STATUS_PAGE_ESTIMATOR_FAULTS_CHOICE (22u)
 
 #define PLUMB_CAN_STATUS_MODE_IDLE_CHOICE (0u)
 #define PLUMB_CAN_STATUS_MODE_RUN_CHOICE (1u)
 #define PLUMB_CAN_STATUS_MODE_TRAINING_CHOICE (2u)
 #define PLUMB_CAN_STATUS_MODE_FAULT_CHOICE (3u)
+
+#define PLUMB_CAN_STATUS_UNLOCK_STATE_LOCKED_CHOICE (0u)
+#define PLUMB_CAN_STATUS_UNLOCK_STATE_UNLOCKED_CHOICE (1u)
+#define PLUMB_CAN_STATUS_UNLOCK_STATE_LOCKED_OUT_CHOICE (2u)
 
 #define PLUMB_CAN_STATUS_ESTIMATOR_KF_CHOICE (0u)
 #define PLUMB_CAN_STATUS_ESTIMATOR_LSQ_CHOICE (1u)
@@ -280,6 +294,8 @@ extern "C" {
 #define PLUMB_CAN_ESTIMATE_INFO_TRAINING_NAME "training"
 #define PLUMB_CAN_ESTIMATE_INFO_TRAINED_NAME "trained"
 #define PLUMB_CAN_ESTIMATE_INFO_NO_TARGET_NAME "no_target"
+#define PLUMB_CAN_ESTIMATE_INFO_REJECTED_NAME "rejected"
+#define PLUMB_CAN_ESTIMATE_INFO_SENSOR_FAULT_NAME "sensor_fault"
 #define PLUMB_CAN_ESTIMATE_INFO_INNOVATION_NAME "innovation"
 #define PLUMB_CAN_STATUS_PAGE_NAME "page"
 #define PLUMB_CAN_STATUS_MODE_NAME "mode"
@@ -302,11 +318,17 @@ extern "C" {
 #define PLUMB_CAN_STATUS_TRAIN_ERR_S_NAME "train_err_s"
 #define PLUMB_CAN_STATUS_WEIGHTS_VERSION_NAME "weights_version"
 #define PLUMB_CAN_STATUS_WEIGHTS_CRC_NAME "weights_crc"
+#define PLUMB_CAN_STATUS_UNLOCK_STATE_NAME "unlock_state"
+#define PLUMB_CAN_STATUS_REJECTED_RAILS_NAME "rejected_rails"
+#define PLUMB_CAN_STATUS_REJECTED_NONFINITE_NAME "rejected_nonfinite"
 #define PLUMB_CAN_STATUS_ESTIMATOR_NAME "estimator"
+#define PLUMB_CAN_STATUS_UNLOCKS_NAME "unlocks"
 #define PLUMB_CAN_STATUS_CLOCK_FAULT_NAME "clock_fault"
 #define PLUMB_CAN_STATUS_CAN_DOWN_NAME "can_down"
 #define PLUMB_CAN_STATUS_DIVERGED_NAME "diverged"
+#define PLUMB_CAN_STATUS_UNLOCKED_NAME "unlocked"
 #define PLUMB_CAN_STATUS_STALE_SAMPLE_NAME "stale_sample"
+#define PLUMB_CAN_STATUS_NONFINITE_ESTIMATES_NAME "nonfinite_estimates"
 #define PLUMB_CAN_STATUS_SENSOR_MISSING_NAME "sensor_missing"
 #define PLUMB_CAN_STATUS_QUEUE_OVERFLOW_NAME "queue_overflow"
 #define PLUMB_CAN_STATUS_TX_OVERFLOW_NAME "tx_overflow"
@@ -315,13 +337,19 @@ extern "C" {
 #define PLUMB_CAN_STATUS_BUS_OFF_NAME "bus_off"
 #define PLUMB_CAN_STATUS_CONFIG_ERROR_NAME "config_error"
 #define PLUMB_CAN_STATUS_TELEMETRY_DIVIDER_NAME "telemetry_divider"
+#define PLUMB_CAN_STATUS_KEY_FAILURES_NAME "key_failures"
+#define PLUMB_CAN_STATUS_REJECTED_STUCK_NAME "rejected_stuck"
 #define PLUMB_CAN_STATUS_EKF_STEPS_NAME "ekf_steps"
 #define PLUMB_CAN_STATUS_EKF_DIVERGENCES_NAME "ekf_divergences"
 #define PLUMB_CAN_STATUS_TRAIN_WITHIN_NAME "train_within"
 #define PLUMB_CAN_STATUS_TRAIN_NO_TEACHER_NAME "train_no_teacher"
 #define PLUMB_CAN_STATUS_TRAIN_STATE_NAME "train_state"
 #define PLUMB_CAN_STATUS_WEIGHTS_STATE_NAME "weights_state"
+#define PLUMB_CAN_STATUS_COV_RESETS_NAME "cov_resets"
 #define PLUMB_CAN_STATUS_ISR_LOAD_NAME "isr_load"
+#define PLUMB_CAN_STATUS_LOCKED_REFUSALS_NAME "locked_refusals"
+#define PLUMB_CAN_STATUS_SENSOR_FAULTS_NAME "sensor_faults"
+#define PLUMB_CAN_STATUS_WEIGHTS_RESETS_NAME "weights_resets"
 #define PLUMB_CAN_HEARTBEAT_UPTIME_MS_NAME "uptime_ms"
 #define PLUMB_CAN_HEARTBEAT_STATE_NAME "state"
 #define PLUMB_CAN_HEARTBEAT_COUNTER_NAME "counter"
@@ -384,7 +412,7 @@ struct plumb_can_command_t {
     uint8_t cmd_seq;
 
     /**
-     * What to do (docs/protocol.md). 11 TRAIN_ABORT: stop training and go back to the weights from before TRAIN_START. 12 SAVE_WEIGHTS: store the frozen ADALINE weights (answered when written). 13 LOAD_WEIGHTS: reload the stored weights into the running ADALINE (refused for another design).
+     * What to do (docs/protocol.md). 11 TRAIN_ABORT: stop training and go back to the weights from before TRAIN_START. 12 SAVE_WEIGHTS: store the frozen ADALINE weights (answered when written). 13 LOAD_WEIGHTS: reload the stored weights into the running ADALINE (refused for another design). 14 UNLOCK: open the maintenance mode with the node's key (docs/security.md); the commands that change the configuration, the estimator, training or storage are refused with LOCKED while it is closed. 15 LOCK: close it.
      *
      * Range: 0..255 (0..255 -)
      * Scale: 1
@@ -393,7 +421,7 @@ struct plumb_can_command_t {
     uint8_t opcode;
 
     /**
-     * Parameter index for GET_PARAM and SET_PARAM, else 0. 16 train_tol: the ADALINE stopping rule's tolerance, rad (> 0, or -1: sigma/sqrt(3)). 17 train_hold: samples in a row within train_tol that stop training (>= 1, or 0: the window K). 18 retune: 1 a window estimator (lsq, adaline) follows the companion ekf's w by redesigns, 0 off. 19 step_restart: 1 a window estimator empties its window on a step alarm of the companion ekf, 0 off.
+     * Parameter index for GET_PARAM and SET_PARAM; UNLOCK: bits 32..39 of the 40-bit key; else 0. 16 train_tol: the ADALINE stopping rule's tolerance, rad (> 0, or -1: sigma/sqrt(3)). 17 train_hold: samples in a row within train_tol that stop training (>= 1, or 0: the window K). 18 retune: 1 a window estimator (lsq, adaline) follows the companion ekf's w by redesigns, 0 off. 19 step_restart: 1 a window estimator empties its window on a step alarm of the companion ekf, 0 off.
      *
      * Range: 0..255 (0..255 -)
      * Scale: 1
@@ -402,7 +430,7 @@ struct plumb_can_command_t {
     uint8_t index;
 
     /**
-     * Argument: estimator id, parameter value, TRAIN_START mode (0 all three targets from TRAINING_TARGET frames, 1 alpha_r from the bus and alpha_c, alpha_s from the ekf teacher), ...
+     * Argument: estimator id, parameter value, TRAIN_START mode (0 all three targets from TRAINING_TARGET frames, 1 alpha_r from the bus and alpha_c, alpha_s from the ekf teacher), ...; UNLOCK: bits 0..31 of the key, the four bytes as they are (read as an integer, not as a float).
      *
      * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 -)
      * Scale: 1
@@ -434,7 +462,7 @@ struct plumb_can_response_t {
     uint8_t opcode;
 
     /**
-     * 0 OK, else why the command was refused; a refused command changes nothing.
+     * 0 OK, else why the command was refused; a refused command changes nothing. 7 LOCKED: the command needs the maintenance mode (UNLOCK). 8 RATE_LIMITED: UNLOCK refused unchecked, wrong keys came before (value: seconds until it is taken again). 9 BAD_KEY: UNLOCK with another key than the node's (value: the seconds UNLOCK is now refused for, 0 none).
      *
      * Range: 0..255 (0..255 -)
      * Scale: 1
@@ -450,7 +478,7 @@ struct plumb_can_response_t {
     uint8_t index;
 
     /**
-     * Result value: the parameter read, the value now in force after SET_PARAM, the weights version stored by SAVE_WEIGHTS or loaded by LOAD_WEIGHTS.
+     * Result value: the parameter read, the value now in force after SET_PARAM, the weights version stored by SAVE_WEIGHTS or loaded by LOAD_WEIGHTS; UNLOCK: the seconds the maintenance mode stays open without a privileged command (OK), or as the result says.
      *
      * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 -)
      * Scale: 1
@@ -592,6 +620,24 @@ struct plumb_can_estimate_info_t {
     uint8_t no_target;
 
     /**
+     * The sample failed the sensor checks (an ADC code at the rails or stuck, an angle not finite: docs/faults.md): not fed to the estimator, no estimate (NaN), valid 0.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t rejected;
+
+    /**
+     * The sensor fault state is raised: 32 rejected samples in a row, until 256 good ones in a row (docs/faults.md); the node's mode is FAULT meanwhile.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t sensor_fault;
+
+    /**
      * Kalman filter innovation z - C x(k|k-1); 0 for the others.
      *
      * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 rad)
@@ -604,19 +650,21 @@ struct plumb_can_estimate_info_t {
 /**
  * Signals in message STATUS.
  *
- * Status (board to host), multiplexed: one page per frame, page 0 to 19 in turn, one frame every 100 ms.
+ * Status (board to host), multiplexed: one page per frame, page 0 to 22 in turn, one frame every 100 ms.
  *
  * All signal values are as on the CAN bus.
  */
 struct plumb_can_status_t {
     /**
-     * Range: 0..19 (0..19 -)
+     * Range: 0..22 (0..22 -)
      * Scale: 1
      * Offset: 0
      */
     uint8_t page;
 
     /**
+     * FAULT: a configuration error (config_error) or the sensor fault state (docs/faults.md: 32 rejected samples in a row, until 256 good ones in a row); TRAINING: an ADALINE trains; else RUN.
+     *
      * Range: 0..3 (0..3 -)
      * Scale: 1
      * Offset: 0
@@ -633,7 +681,7 @@ struct plumb_can_status_t {
     uint32_t samples_received;
 
     /**
-     * Samples run through the estimator.
+     * Samples handled by the sample path, one record each; the rejected ones (pages 21, 22) included, which have no estimate.
      *
      * Range: 0..4294967295 (0..4294967295 -)
      * Scale: 1
@@ -795,11 +843,47 @@ struct plumb_can_status_t {
     uint32_t weights_crc;
 
     /**
+     * The maintenance mode: locked, unlocked (open), locked_out (closed, and UNLOCK refused unchecked for a while after wrong keys: RATE_LIMITED).
+     *
+     * Range: 0..2 (0..2 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t unlock_state;
+
+    /**
+     * ADC codes at the rails (+8388607, -8388608: the converter clipped), rejected, since start (saturates at 16777215; docs/faults.md).
+     *
+     * Range: 0..16777215 (0..16777215 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t rejected_rails;
+
+    /**
+     * Samples rejected because their angle is not finite after scaling, since start (saturates at 65535).
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t rejected_nonfinite;
+
+    /**
      * Range: 0..7 (0..7 -)
      * Scale: 1
      * Offset: 0
      */
     uint8_t estimator;
+
+    /**
+     * UNLOCKs accepted since start (saturates at 65535).
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t unlocks;
 
     /**
      * The board runs on its internal 16 MHz oscillator (HSE or PLL failed at start): every ISR about 10x slower, CAN kept off (HSI outside the CAN oscillator tolerance); the reason is on the console.
@@ -829,6 +913,15 @@ struct plumb_can_status_t {
     uint8_t diverged;
 
     /**
+     * The maintenance mode is open (UNLOCK accepted, neither LOCK, its timeout nor a reset since).
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t unlocked;
+
+    /**
      * An ISR found no new sample since the previous page 0 (about 2 s).
      *
      * Range: 0..1 (0..1 -)
@@ -836,6 +929,15 @@ struct plumb_can_status_t {
      * Offset: 0
      */
     uint8_t stale_sample;
+
+    /**
+     * Non-finite estimates (never published valid, the estimator reset) since start (saturates at 65535).
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t nonfinite_estimates;
 
     /**
      * The ISR ran but processed no sample at all since the previous page 0.
@@ -896,6 +998,24 @@ struct plumb_can_status_t {
     uint16_t telemetry_divider;
 
     /**
+     * UNLOCKs with a wrong key since start (saturates at 65535).
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t key_failures;
+
+    /**
+     * ADC codes rejected as stuck: the 256th and every further sample of a run of one code, since start (saturates at 16777215).
+     *
+     * Range: 0..16777215 (0..16777215 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t rejected_stuck;
+
+    /**
      * Step alarms of the running ekf since it was configured (saturates at 16777215); 0 for the other estimators.
      *
      * Range: 0..16777215 (0..16777215 -)
@@ -950,6 +1070,15 @@ struct plumb_can_status_t {
     uint8_t weights_state;
 
     /**
+     * Kalman filter resets (kf, kf-q31, ekf, ekf-q31, the companion ekf) for a broken covariance since start (saturates at 65535).
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t cov_resets;
+
+    /**
      * Share of the sample period spent in the ISR, mean since start.
      *
      * Range: 0..65535 (0..655.35 %)
@@ -957,6 +1086,33 @@ struct plumb_can_status_t {
      * Offset: 0
      */
     uint16_t isr_load;
+
+    /**
+     * Commands refused LOCKED (privileged, the mode closed) and UNLOCKs refused RATE_LIMITED since start (saturates at 65535): someone on the bus tried.
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t locked_refusals;
+
+    /**
+     * Times the sensor fault state was raised (32 rejected samples in a row) since start (saturates at 255); the mode is FAULT while it is.
+     *
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t sensor_faults;
+
+    /**
+     * Float ADALINE weights found not finite after a non-finite estimate since start, each time rebuilt to the design's least-squares weights, untrained (saturates at 255).
+     *
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t weights_resets;
 };
 
 /**
@@ -975,6 +1131,8 @@ struct plumb_can_heartbeat_t {
     uint32_t uptime_ms;
 
     /**
+     * As STATUS page 0's mode.
+     *
      * Range: 0..3 (0..3 -)
      * Scale: 1
      * Offset: 0
@@ -2334,6 +2492,86 @@ bool plumb_can_estimate_info_no_target_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint8_t plumb_can_estimate_info_rejected_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_estimate_info_rejected_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_rejected_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_rejected_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_estimate_info_sensor_fault_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_estimate_info_sensor_fault_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_sensor_fault_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_sensor_fault_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 float plumb_can_estimate_info_innovation_encode(double value);
 
 /**
@@ -3251,6 +3489,126 @@ bool plumb_can_status_weights_crc_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint8_t plumb_can_status_unlock_state_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_unlock_state_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_unlock_state_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_unlock_state_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_rejected_rails_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_rejected_rails_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_rejected_rails_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_rejected_rails_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t plumb_can_status_rejected_nonfinite_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_rejected_nonfinite_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_rejected_nonfinite_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_rejected_nonfinite_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint8_t plumb_can_status_estimator_encode(double value);
 
 /**
@@ -3283,6 +3641,46 @@ bool plumb_can_status_estimator_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_estimator_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t plumb_can_status_unlocks_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_unlocks_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_unlocks_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_unlocks_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -3411,6 +3809,46 @@ bool plumb_can_status_diverged_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint8_t plumb_can_status_unlocked_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_unlocked_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_unlocked_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_unlocked_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint8_t plumb_can_status_stale_sample_encode(double value);
 
 /**
@@ -3443,6 +3881,46 @@ bool plumb_can_status_stale_sample_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_stale_sample_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t plumb_can_status_nonfinite_estimates_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_nonfinite_estimates_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_nonfinite_estimates_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_nonfinite_estimates_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -3771,6 +4249,86 @@ bool plumb_can_status_telemetry_divider_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint16_t plumb_can_status_key_failures_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_key_failures_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_key_failures_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_key_failures_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_rejected_stuck_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_rejected_stuck_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_rejected_stuck_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_rejected_stuck_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint32_t plumb_can_status_ekf_steps_encode(double value);
 
 /**
@@ -4011,6 +4569,46 @@ bool plumb_can_status_weights_state_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint16_t plumb_can_status_cov_resets_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_cov_resets_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_cov_resets_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_cov_resets_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 uint16_t plumb_can_status_isr_load_encode(double value);
 
 /**
@@ -4043,6 +4641,126 @@ bool plumb_can_status_isr_load_is_in_range(uint16_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_isr_load_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t plumb_can_status_locked_refusals_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_locked_refusals_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_locked_refusals_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_locked_refusals_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_status_sensor_faults_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_sensor_faults_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_sensor_faults_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_sensor_faults_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_status_weights_resets_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_weights_resets_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_resets_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_weights_resets_is_in_phys_range(double value);
 
 /**
  * Pack message HEARTBEAT.
