@@ -1401,7 +1401,7 @@ static void estimate(plumb_app *app, plumb_app_slot *s, const plumb_estimator_de
         s->comp &= (uint8_t)~PLUMB_APP_COMP_TEACHER;
     } /* the rule stopped it: no more teacher */
     r->accel_mps2 = s->scale * (r->est.alpha_r - s->null_rad);
-    if (!est_finite(&r->est) || !isfinite(r->accel_mps2)) {
+    if (!est_finite(&r->est)) {
         /* never published as valid: restart the estimator, count it */
         r->est.flags &= ~(uint32_t)PLUMB_EST_VALID;
         e->reset(&s->est);
@@ -1415,6 +1415,14 @@ static void estimate(plumb_app *app, plumb_app_slot *s, const plumb_estimator_de
             app->sensor.slow = 1u; /* the next samples look at `lost` */
             cnt_inc(&app->cnt.weights_resets);
         }
+    } else if (!isfinite(r->accel_mps2)) {
+        /* the estimate is sound, only S (alpha_r - alpha_0) overflows float32
+         * (a huge scale or null): not valid, counted; nothing to restart
+         * (a reset on every sample would never let it become valid) */
+        r->est.flags &= ~(uint32_t)PLUMB_EST_VALID;
+        cnt_inc(&app->cnt.nonfinite);
+    } else {
+        /* finite: published as the estimator flagged it */
     }
 }
 

@@ -23,16 +23,29 @@
 static int can_fd = -1;
 static unsigned long tx_errors;
 
-/* The link (main loop only): down from the receive error that says so
- * (ENETDOWN: `ip link set down`; ENODEV: the interface removed) until
- * hal_linux_can_retry finds the interface up and opens a new socket. */
-static int link_down;
-static uint32_t link_downs;
-/* frames the receive queue dropped: in all, and the socket's count so far */
-static uint32_t rx_dropped, drops_seen;
 static char link_name[IFNAMSIZ];
 static uint32_t link_ids[8];
 static unsigned link_nids;
+
+/* The link (main loop only): down from the receive or send error that says so
+ * (ENETDOWN: `ip link set down`; ENODEV: the interface removed) until
+ * hal_linux_can_retry finds the interface up and opens a new socket. */
+static int link_down, down_pending, down_errno;
+static uint32_t link_downs;
+/* frames the receive queue dropped: in all, and the socket's count so far */
+static uint32_t rx_dropped, drops_seen;
+
+static int is_link_error(int e) { return e == ENETDOWN || e == ENODEV || e == ENXIO; }
+
+/* The link is down: noted once, reported by the next hal_linux_can_recv. */
+static void link_went_down(int e)
+{
+    if (link_down) return;
+    link_down = 1;
+    link_downs++;
+    down_pending = 1;
+    down_errno = e;
+}
 
 static int can_write(const hal_can_frame *f)
 {
@@ -41,8 +54,15 @@ static int can_write(const hal_can_frame *f)
     cf.can_id = f->id & CAN_SFF_MASK;
     cf.can_dlc = f->dlc;
     memcpy(cf.data, f->data, f->dlc);
+    if (link_down) return -1; /* counted dropped by the node; retried by the main loop */
     const ssize_t n = write(can_fd, &cf, sizeof cf);
     if (n == (ssize_t)sizeof cf) return 0;
+    if (n < 0 && is_link_error(errno)) {
+        /* the socket's error goes to whichever call comes first, a send
+         * too: the link is down all the same (reported by the next receive) */
+        link_went_down(errno);
+        return -1;
+    }
     if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != ENOBUFS) tx_errors++;
     return -1;
 }
@@ -117,6 +137,7 @@ int hal_linux_can_open(const char *ifname, const uint32_t *ids, unsigned nids, c
     can_fd = fd;
     drops_seen = 0; /* a new socket counts from 0 */
     link_down = 0;
+    down_pending = 0;
     (void)snprintf(link_name, sizeof link_name, "%s", ifname); /* fits: checked above */
     memcpy(link_ids, ids, nids * sizeof ids[0]);
     link_nids = nids;
@@ -157,11 +178,18 @@ int hal_linux_can_recv(hal_can_frame *f, uint32_t *error_class)
     msg.msg_iovlen = 1;
     msg.msg_control = ctrl.buf;
     msg.msg_controllen = sizeof ctrl.buf;
+    if (down_pending) { /* seen by a send */
+        down_pending = 0;
+        errno = down_errno;
+        return HAL_LINUX_CAN_DOWN;
+    }
     if (can_fd < 0 || link_down) return 0;
     const ssize_t n = recvmsg(can_fd, &msg, 0);
-    if (n < 0 && (errno == ENETDOWN || errno == ENODEV || errno == ENXIO)) {
-        link_down = 1;
-        link_downs++;
+    if (n < 0 && is_link_error(errno)) {
+        const int e = errno;
+        link_went_down(e);
+        down_pending = 0;
+        errno = e;
         return HAL_LINUX_CAN_DOWN;
     }
     if (n < 0) return (errno == EAGAIN || errno == EWOULDBLOCK) ? 0 : -1;

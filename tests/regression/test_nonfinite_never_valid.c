@@ -102,8 +102,41 @@ static void nonfinite_is_never_published_valid(void **st)
     }
 }
 
+/* Review of issue 11: an acceleration S (alpha_r - alpha_0) that overflows
+ * float32 (a huge null, each value valid on its own) reset the estimator on
+ * every sample, so that it never became valid and cost a reset (a delay
+ * line cleared) per sample in the ISR. Now: not valid and counted, the
+ * estimator left running: its alpha_r converges as without the overflow. */
+static void accel_overflow_does_not_restart_the_estimator(void **st)
+{
+    (void)st;
+    for (int id = 0; id < PLUMB_ESTIMATOR_COUNT; id++) {
+        plumb_app_config cfg = fault_config(id);
+        cfg.scale_mps2_per_rad = 10.0;
+        cfg.null_rad = -3e38;
+        assert_int_equal(plumb_app_init(&app, &cfg), PLUMB_OK);
+        plumb_record r;
+        for (uint32_t i = 0; i < 2000u; i++) {
+            const double t = (double)i * DT;
+            const hal_sample s = {.angle_rad = (float)(1e-3 + 1e-4 * cos(TWO_PI * 2.0 * t + 0.3)),
+                                  .seq = i};
+            plumb_app_process(&app, &s);
+            assert_int_equal(plumb_app_pop(&app, &r), 0);
+            if ((r.est.flags & PLUMB_EST_VALID) != 0u || isfinite(r.accel_mps2))
+                fail_msg("%s: sample %u: an overflowing acceleration published (valid %u)",
+                         plumb_estimator_name((plumb_estimator_id)id), i,
+                         (unsigned)(r.est.flags & PLUMB_EST_VALID));
+        }
+        assert_int_equal(app.cnt.nonfinite, 2000u);
+        if (!(fabs((double)r.est.alpha_r - 1e-3) < 2e-5))
+            fail_msg("%s: alpha_r %g at the end: the estimator was restarted",
+                     plumb_estimator_name((plumb_estimator_id)id), (double)r.est.alpha_r);
+    }
+}
+
 int main(void)
 {
-    const struct CMUnitTest tests[] = {cmocka_unit_test(nonfinite_is_never_published_valid)};
+    const struct CMUnitTest tests[] = {cmocka_unit_test(nonfinite_is_never_published_valid),
+                                       cmocka_unit_test(accel_overflow_does_not_restart_the_estimator)};
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
