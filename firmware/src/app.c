@@ -1294,15 +1294,13 @@ static _Atomic uint32_t *sensor_check(plumb_app *app, const hal_sample *in, floa
         return isfinite(angle) ? NULL : &app->cnt.rejected_nonfinite;
     }
     const int32_t c = in->code;
-    uint32_t stuck = 0u;
     if (c != z->last || z->same == 0u) {
         z->last = c;
         z->same = 1u;
     } else if (z->same < PLUMB_SENSOR_STUCK_N) {
         z->same++;
-        if (z->same >= PLUMB_SENSOR_STUCK_N) { stuck = 1u; }
     } else {
-        stuck = 1u;
+        /* saturated: the run goes on, stuck */
     }
     /* c <= PLUMB_CODE_MIN or c >= PLUMB_CODE_MAX, as one unsigned range
      * test: u = c + 2^23 is 0 .. 2^24 - 1 for a 24-bit code */
@@ -1310,7 +1308,7 @@ static _Atomic uint32_t *sensor_check(plumb_app *app, const hal_sample *in, floa
     if (u - 1u >= (uint32_t)PLUMB_CODE_MAX - (uint32_t)PLUMB_CODE_MIN - 1u) {
         return &app->cnt.rejected_rails;
     }
-    return stuck != 0u ? &app->cnt.rejected_stuck : NULL;
+    return z->same >= PLUMB_SENSOR_STUCK_N ? &app->cnt.rejected_stuck : NULL;
 }
 
 /* sensor_state's result besides the record's flags: this sample gets no

@@ -37,14 +37,11 @@ static uint32_t rx_dropped, drops_seen;
 
 static int is_link_error(int e) { return e == ENETDOWN || e == ENODEV || e == ENXIO; }
 
-/* The link is down: noted once, reported by the next hal_linux_can_recv. */
-static void link_went_down(int e)
+/* The link is down: noted once (a send or a receive may see it first). */
+static void link_went_down(void)
 {
-    if (link_down) return;
     link_down = 1;
     link_downs++;
-    down_pending = 1;
-    down_errno = e;
 }
 
 static int can_write(const hal_can_frame *f)
@@ -60,7 +57,9 @@ static int can_write(const hal_can_frame *f)
     if (n < 0 && is_link_error(errno)) {
         /* the socket's error goes to whichever call comes first, a send
          * too: the link is down all the same (reported by the next receive) */
-        link_went_down(errno);
+        link_went_down();
+        down_pending = 1;
+        down_errno = errno;
         return -1;
     }
     if (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != ENOBUFS) tx_errors++;
@@ -186,10 +185,7 @@ int hal_linux_can_recv(hal_can_frame *f, uint32_t *error_class)
     if (can_fd < 0 || link_down) return 0;
     const ssize_t n = recvmsg(can_fd, &msg, 0);
     if (n < 0 && is_link_error(errno)) {
-        const int e = errno;
-        link_went_down(e);
-        down_pending = 0;
-        errno = e;
+        link_went_down();
         return HAL_LINUX_CAN_DOWN;
     }
     if (n < 0) return (errno == EAGAIN || errno == EWOULDBLOCK) ? 0 : -1;
@@ -234,19 +230,13 @@ int hal_linux_can_retry(void)
     if (!link_down) return 1;
     char err[256];
     const int old = can_fd;
-    const uint32_t keep_rx = rx_dropped; /* counted across sockets */
-    can_fd = -1;
     char name[IFNAMSIZ]; /* copies: the open stores its arguments in link_* */
     uint32_t ids[8];
     (void)memcpy(name, link_name, sizeof name);
     (void)memcpy(ids, link_ids, sizeof ids);
     const int fd = hal_linux_can_open(name, ids, link_nids, err, sizeof err);
-    if (fd < 0) { /* still down (or missing): keep the old socket for the sender */
-        can_fd = old;
-        return 0;
-    }
+    if (fd < 0) { return 0; } /* still down (or missing): the old socket stays */
     if (old >= 0) close(old);
-    rx_dropped = keep_rx;
     return 1;
 }
 
