@@ -854,7 +854,10 @@ static void send_status(plumb_node *n)
     case 4: s.samples_late = h->samples_late; break;
     case 5: s.tx_dropped = n->cnt.tx_dropped; break;
     case 6: s.rx_ignored = n->cnt.rx_ignored; break;
-    case 7: s.bus_errors = h->bus_errors; break;
+    case 7:
+        s.bus_errors = h->bus_errors;
+        s.bus_off_events = h->bus_off_events > 0xFFFFFFu ? 0xFFFFFFu : h->bus_off_events; /* saturates */
+        break;
     case 8: s.isr_cycles_max = h->isr_max; break;
     case 9: s.samples_bad = h->samples_bad; break;
     case 10: s.link_dropped = h->link_dropped; break;

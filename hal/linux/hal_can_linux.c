@@ -145,7 +145,7 @@ int hal_linux_can_open(const char *ifname, const uint32_t *ids, unsigned nids, c
 }
 
 /* error frames seen (main loop only) */
-static uint32_t bus_errors;
+static uint32_t bus_errors, bus_off_events;
 static uint8_t bus_error, error_passive, bus_off;
 
 /* SO_RXQ_OVFL: the socket's drop count so far (a wrapping uint32), on
@@ -200,7 +200,10 @@ int hal_linux_can_recv(hal_can_frame *f, uint32_t *error_class)
             *error_class |= HAL_CAN_ERR_PASSIVE;
         bus_errors++;
         bus_error = 1;
-        if (*error_class & CAN_ERR_BUSOFF) bus_off = 1;
+        if (*error_class & CAN_ERR_BUSOFF) { /* the kernel reports each entry once */
+            bus_off = 1;
+            bus_off_events++;
+        }
         if (*error_class & HAL_CAN_ERR_PASSIVE) error_passive = 1;
     }
     f->id = cf.can_id & (CAN_EFF_FLAG | CAN_RTR_FLAG) ? 0xFFFFFFFFu : (cf.can_id & CAN_SFF_MASK);
@@ -214,6 +217,7 @@ unsigned long hal_linux_can_tx_errors(void) { return tx_errors; }
 void hal_linux_can_counters(hal_counters *c)
 {
     c->bus_errors = bus_errors;
+    c->bus_off_events = bus_off_events;
     c->bus_error = bus_error;
     c->error_passive = error_passive;
     c->bus_off = bus_off;

@@ -31,7 +31,7 @@
 #include "plumb/proto.h"
 #include "regs.h"
 
-#define CAN_MCR_RESET (1u << 15)
+#define CAN_MCR_RESET ((uint32_t)1u << 15)
 #define CAN_MSR_ERRI (1u << 2)
 #define CAN_WAIT_READS 50000u
 #define CAN_RETRY_MS 1000u
@@ -65,7 +65,7 @@ const char *can_down_str(uint8_t reason)
 static int wait_msr(uint32_t mask, uint32_t want)
 {
     for (uint32_t i = 0; i < CAN_WAIT_READS; i++) {
-        if ((CAN1->MSR & mask) == want) { return 0; }
+        if ((can1_rd(CAN_O_MSR) & mask) == want) { return 0; }
     }
     return -1;
 }
@@ -108,26 +108,26 @@ static void bring_up(void)
 static uint8_t attempt(void)
 {
     can_init_attempts = can_init_attempts + 1u;
-    CAN1->MCR = CAN_MCR_RESET; /* master reset: sleep mode, registers at reset values */
-    CAN1->MCR = CAN_MCR_INRQ;  /* leave sleep, request init */
+    can1_wr(CAN_O_MCR, CAN_MCR_RESET); /* master reset: sleep mode, registers at reset values */
+    can1_wr(CAN_O_MCR, CAN_MCR_INRQ);  /* leave sleep, request init */
     if (wait_msr(CAN_MSR_INAK, CAN_MSR_INAK) != 0) { return CAN_DOWN_NO_CONTROLLER; }
-    CAN1->MCR = CAN_MCR_INRQ | CAN_MCR_ABOM | CAN_MCR_TXFP;
-    CAN1->BTR = cfg_btr;
+    can1_wr(CAN_O_MCR, CAN_MCR_INRQ | CAN_MCR_ABOM | CAN_MCR_TXFP);
+    can1_wr(CAN_O_BTR, cfg_btr);
     /* filter bank 0: 16-bit list mode, four identifiers, FIFO 0 */
-    CAN1->FMR |= 1u;
-    CAN1->FA1R &= ~1u;
-    CAN1->FS1R &= ~1u;
-    CAN1->FM1R |= 1u;
-    CAN1->FFA1R &= ~1u;
+    can1_wr(CAN_O_FMR, can1_rd(CAN_O_FMR) | 1u);
+    can1_wr(CAN_O_FA1R, can1_rd(CAN_O_FA1R) & ~1u);
+    can1_wr(CAN_O_FS1R, can1_rd(CAN_O_FS1R) & ~1u);
+    can1_wr(CAN_O_FM1R, can1_rd(CAN_O_FM1R) | 1u);
+    can1_wr(CAN_O_FFA1R, can1_rd(CAN_O_FFA1R) & ~1u);
     const uint32_t a = plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, cfg_node) << 5,
                    b = plumb_proto_id(PLUMB_ID_COMMAND, cfg_node) << 5,
                    c = plumb_proto_id(PLUMB_ID_TRAINING_TARGET, cfg_node) << 5;
-    CAN1->FB[0].FR1 = (b << 16) | a;
-    CAN1->FB[0].FR2 = (c << 16) | c;
-    CAN1->FA1R |= 1u;
-    CAN1->FMR &= ~1u;
-    CAN1->IER = CAN_IER_TMEIE | CAN_IER_FMPIE0 | CAN_IER_FOVIE0 | CAN_IER_BOFIE | CAN_IER_ERRIE;
-    CAN1->MCR &= ~CAN_MCR_INRQ;
+    can1_wr(CAN_O_F0R1, (b << 16) | a);
+    can1_wr(CAN_O_F0R2, (c << 16) | c);
+    can1_wr(CAN_O_FA1R, can1_rd(CAN_O_FA1R) | 1u);
+    can1_wr(CAN_O_FMR, can1_rd(CAN_O_FMR) & ~1u);
+    can1_wr(CAN_O_IER, CAN_IER_TMEIE | CAN_IER_FMPIE0 | CAN_IER_FOVIE0 | CAN_IER_BOFIE | CAN_IER_ERRIE);
+    can1_wr(CAN_O_MCR, can1_rd(CAN_O_MCR) & ~CAN_MCR_INRQ);
     /* INAK clears once the controller has seen 11 recessive bits */
     if (wait_msr(CAN_MSR_INAK, 0u) != 0) { return CAN_DOWN_NO_BUS; }
     return CAN_UP;
@@ -163,7 +163,7 @@ int can_init(uint32_t bitrate, uint32_t node)
 void can_service(uint32_t now_ms)
 {
     if (down != CAN_DOWN_NO_CONTROLLER && down != CAN_DOWN_NO_BUS) { return; }
-    if (down == CAN_DOWN_NO_BUS && (CAN1->MSR & CAN_MSR_INAK) == 0u) {
+    if (down == CAN_DOWN_NO_BUS && (can1_rd(CAN_O_MSR) & CAN_MSR_INAK) == 0u) {
         bring_up(); /* the bus went idle: the controller joined by itself */
         return;
     }
@@ -185,25 +185,25 @@ void can_service(uint32_t now_ms)
  * 128 x 11 recessive bits by itself). */
 void CAN1_SCE_IRQHandler(void)
 {
-    if (CAN1->MSR & CAN_MSR_ERRI) {
-        if (CAN1->ESR & CAN_ESR_BOFF) { can_bus_off_events = can_bus_off_events + 1u; }
-        CAN1->MSR = CAN_MSR_ERRI; /* rc_w1: clears ERRI only */
+    if ((can1_rd(CAN_O_MSR) & CAN_MSR_ERRI) != 0u) {
+        if ((can1_rd(CAN_O_ESR) & CAN_ESR_BOFF) != 0u) { can_bus_off_events = can_bus_off_events + 1u; }
+        can1_wr(CAN_O_MSR, CAN_MSR_ERRI); /* rc_w1: clears ERRI only */
     }
 }
 
 /* Move queued frames into free mailboxes (the ring's only consumer). */
 void CAN1_TX_IRQHandler(void)
 {
-    CAN1->TSR = (1u << 0) | (1u << 8) | (1u << 16); /* clear RQCP0..2 */
-    while (tx_tail != tx_head && (CAN1->TSR & CAN_TSR_TME_ALL)) {
-        const uint32_t mb = (CAN1->TSR >> 24) & 3u; /* CODE: next free mailbox */
+    can1_wr(CAN_O_TSR, 0x00010101u); /* clear RQCP0..2 (bits 0, 8, 16) */
+    while (tx_tail != tx_head && (can1_rd(CAN_O_TSR) & CAN_TSR_TME_ALL) != 0u) {
+        const uint32_t mb = (can1_rd(CAN_O_TSR) >> 24) & 3u; /* CODE: next free mailbox */
         const hal_can_frame *f = &txr[tx_tail % TXR];
-        CAN1->TX[mb].TDTR = f->dlc;
-        CAN1->TX[mb].TDLR = (uint32_t)f->data[0] | ((uint32_t)f->data[1] << 8) |
-                            ((uint32_t)f->data[2] << 16) | ((uint32_t)f->data[3] << 24);
-        CAN1->TX[mb].TDHR = (uint32_t)f->data[4] | ((uint32_t)f->data[5] << 8) |
-                            ((uint32_t)f->data[6] << 16) | ((uint32_t)f->data[7] << 24);
-        CAN1->TX[mb].TIR = (f->id << 21) | CAN_TIR_TXRQ;
+        can1_wr(CAN_O_TX(mb) + CAN_O_TDTR, f->dlc);
+        can1_wr(CAN_O_TX(mb) + CAN_O_TDLR, (uint32_t)f->data[0] | ((uint32_t)f->data[1] << 8) |
+                                               ((uint32_t)f->data[2] << 16) | ((uint32_t)f->data[3] << 24));
+        can1_wr(CAN_O_TX(mb) + CAN_O_TDHR, (uint32_t)f->data[4] | ((uint32_t)f->data[5] << 8) |
+                                               ((uint32_t)f->data[6] << 16) | ((uint32_t)f->data[7] << 24));
+        can1_wr(CAN_O_TX(mb) + CAN_O_TIR, (f->id << 21) | CAN_TIR_TXRQ);
         tx_tail = tx_tail + 1u;
     }
 }
@@ -224,22 +224,22 @@ int can_send(const hal_can_frame *f)
 
 void CAN1_RX0_IRQHandler(void)
 {
-    if ((CAN1->RF0R & CAN_RF0R_FOVR0) != 0u) {
+    if ((can1_rd(CAN_O_RF0R) & CAN_RF0R_FOVR0) != 0u) {
         can_rx_overruns++;
-        CAN1->RF0R = CAN_RF0R_FOVR0;
+        can1_wr(CAN_O_RF0R, CAN_RF0R_FOVR0);
     }
-    while ((CAN1->RF0R & CAN_RF0R_FMP0) != 0u) {
-        const can_rx_t *m = &CAN1->RX[0];
+    while ((can1_rd(CAN_O_RF0R) & CAN_RF0R_FMP0) != 0u) {
         hal_can_frame f;
-        f.id = m->RIR >> 21;
-        f.dlc = (uint8_t)(m->RDTR & 15u);
-        const uint32_t lo = m->RDLR, hi = m->RDHR;
+        const uint32_t rir = can1_rd(CAN_O_RI0R);
+        f.id = rir >> 21;
+        f.dlc = (uint8_t)(can1_rd(CAN_O_RDT0R) & 15u);
+        const uint32_t lo = can1_rd(CAN_O_RDL0R), hi = can1_rd(CAN_O_RDH0R);
         for (unsigned i = 0; i < 4u; i++) {
             f.data[i] = (uint8_t)(lo >> (8u * i));
             f.data[4u + i] = (uint8_t)(hi >> (8u * i));
         }
-        CAN1->RF0R = CAN_RF0R_RFOM0;
-        if ((m->RIR & (1u << 2)) == 0u && rx_head - rx_tail < RXR) { /* standard ids only */
+        can1_wr(CAN_O_RF0R, CAN_RF0R_RFOM0);
+        if ((rir & (1u << 2)) == 0u && rx_head - rx_tail < RXR) { /* standard ids only */
             rxr[rx_head % RXR] = f;
             rx_head = rx_head + 1u;
         } else {
@@ -260,12 +260,12 @@ void can_poll_errors(uint8_t *bus_error, uint8_t *error_passive, uint8_t *bus_of
                      uint32_t *bus_errors)
 {
     if (!present) { return; }
-    const uint32_t esr = CAN1->ESR;
+    const uint32_t esr = can1_rd(CAN_O_ESR);
     const uint32_t lec = (esr >> 4) & 7u;
     if (lec != 0u && lec != 7u) { /* a new error since the last poll */
         (*bus_errors)++;
         *bus_error = 1;
-        CAN1->ESR = 7u << 4; /* mark "no new error" */
+        can1_wr(CAN_O_ESR, 7u << 4); /* mark "no new error" */
     }
     if ((esr & CAN_ESR_EPVF) != 0u) { *error_passive = 1; }
     if ((esr & CAN_ESR_BOFF) != 0u) { *bus_off = 1; } /* ABOM recovers by itself */

@@ -246,6 +246,7 @@ void hal_counters_get(hal_counters *out)
     out->link_dropped = slcan_link_dropped();
     out->rx_overruns = can_rx_overruns + slcan_rx_overruns();
     can_poll_errors(&out->bus_error, &out->error_passive, &out->bus_off, &out->bus_errors);
+    out->bus_off_events = can_bus_off_events;
     out->clock_fault = board_clock_fault != 0u ? 1u : 0u;
     out->can_down = can_down_reason() != CAN_UP;
 }

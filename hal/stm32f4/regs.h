@@ -5,9 +5,20 @@
 #ifndef PLUMB_STM32F4_REGS_H
 #define PLUMB_STM32F4_REGS_H
 
+#include <stddef.h>
 #include <stdint.h>
 
+#ifdef PLUMB_REGS_MODEL
+/* Host test of a driver against a behavioural device model (tests/devices/,
+ * e.g. bxcan_model.h): the core and RCC words go to the model's table, the
+ * NVIC priority bytes and the GPIO blocks to the model's arrays, CAN1 to
+ * can1_rd / can1_wr below. Never in a board build. */
+volatile uint32_t *plumb_model_reg32(uint32_t addr);
+extern volatile uint8_t plumb_model_nvic_ipr[96];
+#define REG32(addr) (*plumb_model_reg32((uint32_t)(addr)))
+#else
 #define REG32(addr) (*(volatile uint32_t *)(addr))
+#endif
 
 /* ---- Cortex-M4 core --------------------------------------------------- */
 typedef struct {
@@ -31,7 +42,11 @@ typedef struct {
 #define NVIC_ISER(n) REG32(0xE000E100u + 4u * (n))
 #define NVIC_ICER(n) REG32(0xE000E180u + 4u * (n))
 #define NVIC_ISPR(n) REG32(0xE000E200u + 4u * (n))
+#ifdef PLUMB_REGS_MODEL
+#define NVIC_IPR plumb_model_nvic_ipr
+#else
 #define NVIC_IPR ((volatile uint8_t *)0xE000E400u)
+#endif
 /* An interrupt's register (n of the above) and its bit there. */
 #define NVIC_WORD(irq) ((uint32_t)(irq) / 32u)
 #define NVIC_BIT(irq) ((uint32_t)1u << ((uint32_t)(irq) % 32u))
@@ -86,10 +101,18 @@ enum {
 typedef struct {
     volatile uint32_t MODER, OTYPER, OSPEEDR, PUPDR, IDR, ODR, BSRR, LCKR, AFR[2];
 } gpio_t;
+#ifdef PLUMB_REGS_MODEL
+extern gpio_t plumb_model_gpio[4]; /* the test defines them */
+#define GPIOA (&plumb_model_gpio[0])
+#define GPIOB (&plumb_model_gpio[1])
+#define GPIOC (&plumb_model_gpio[2])
+#define GPIOD (&plumb_model_gpio[3])
+#else
 #define GPIOA ((gpio_t *)0x40020000u)
 #define GPIOB ((gpio_t *)0x40020400u)
 #define GPIOC ((gpio_t *)0x40020800u)
 #define GPIOD ((gpio_t *)0x40020C00u)
+#endif
 
 /* ---- USART ------------------------------------------------------------ */
 typedef struct {
@@ -148,7 +171,46 @@ typedef struct {
     uint32_t reserved5[8];
     struct { volatile uint32_t FR1, FR2; } FB[28];
 } can_t;
-#define CAN1 ((can_t *)0x40006400u)
+#define CAN1_BASE 0x40006400u
+/* Register offsets (RM0090 32.9.5; the driver reads and writes CAN1 by
+ * offset, so a host test can put tests/devices/bxcan_model.c behind it),
+ * checked against the struct above. */
+#define CAN_O_MCR 0x000u
+#define CAN_O_MSR 0x004u
+#define CAN_O_TSR 0x008u
+#define CAN_O_RF0R 0x00Cu
+#define CAN_O_IER 0x014u
+#define CAN_O_ESR 0x018u
+#define CAN_O_BTR 0x01Cu
+#define CAN_O_TX(mb) (0x180u + ((mb) * 0x10u)) /* mailbox 0..2: TIR, TDTR, TDLR, TDHR */
+#define CAN_O_TIR 0x0u
+#define CAN_O_TDTR 0x4u
+#define CAN_O_TDLR 0x8u
+#define CAN_O_TDHR 0xCu
+#define CAN_O_RI0R 0x1B0u
+#define CAN_O_RDT0R 0x1B4u
+#define CAN_O_RDL0R 0x1B8u
+#define CAN_O_RDH0R 0x1BCu
+#define CAN_O_FMR 0x200u
+#define CAN_O_FM1R 0x204u
+#define CAN_O_FS1R 0x20Cu
+#define CAN_O_FFA1R 0x214u
+#define CAN_O_FA1R 0x21Cu
+#define CAN_O_F0R1 0x240u
+#define CAN_O_F0R2 0x244u
+_Static_assert((uint32_t)offsetof(can_t, ESR) == CAN_O_ESR && (uint32_t)offsetof(can_t, TX) == CAN_O_TX(0u) &&
+                   (uint32_t)offsetof(can_t, RX) == CAN_O_RI0R && (uint32_t)offsetof(can_t, FMR) == CAN_O_FMR &&
+                   (uint32_t)offsetof(can_t, FA1R) == CAN_O_FA1R && (uint32_t)offsetof(can_t, FB) == CAN_O_F0R1,
+               "can_t matches RM0090's register map");
+#ifdef PLUMB_REGS_MODEL
+uint32_t bxcan_model_rd(uint32_t off);
+void bxcan_model_wr(uint32_t off, uint32_t v);
+static inline uint32_t can1_rd(uint32_t off) { return bxcan_model_rd(off); }
+static inline void can1_wr(uint32_t off, uint32_t v) { bxcan_model_wr(off, v); }
+#else
+static inline uint32_t can1_rd(uint32_t off) { return REG32(CAN1_BASE + off); }
+static inline void can1_wr(uint32_t off, uint32_t v) { REG32(CAN1_BASE + off) = v; }
+#endif
 #define CAN_MCR_INRQ (1u << 0)
 #define CAN_MCR_SLEEP (1u << 1)
 #define CAN_MCR_TXFP (1u << 2)
@@ -162,8 +224,8 @@ typedef struct {
 #define CAN_IER_TMEIE (1u << 0)
 #define CAN_IER_FMPIE0 (1u << 1)
 #define CAN_IER_FOVIE0 (1u << 3)
-#define CAN_IER_BOFIE (1u << 10)
-#define CAN_IER_ERRIE (1u << 15)
+#define CAN_IER_BOFIE ((uint32_t)1u << 10)
+#define CAN_IER_ERRIE ((uint32_t)1u << 15)
 #define CAN_ESR_EPVF (1u << 1)
 #define CAN_ESR_BOFF (1u << 2)
 #define CAN_TIR_TXRQ (1u << 0)

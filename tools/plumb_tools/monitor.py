@@ -39,7 +39,7 @@ not a candump log); 2 usage (--node out of range, the DBC does not load);
 
 COUNTERS = ["samples_received", "samples_processed", "samples_missed", "samples_late",
             "tx_dropped", "rx_ignored", "bus_errors", "isr_cycles_max", "samples_bad",
-            "link_dropped", "rx_overruns"]
+            "link_dropped", "rx_overruns", "bus_off_events"]
 
 
 @dataclass

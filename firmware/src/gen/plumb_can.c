@@ -1197,6 +1197,9 @@ int plumb_can_status_pack(
         dst_p[2] |= pack_right_shift_u32(src_p->bus_errors, 8u, 0xffu);
         dst_p[3] |= pack_right_shift_u32(src_p->bus_errors, 16u, 0xffu);
         dst_p[4] |= pack_right_shift_u32(src_p->bus_errors, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u32(src_p->bus_off_events, 0u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->bus_off_events, 8u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->bus_off_events, 16u, 0xffu);
         break;
 
     case 8:
@@ -1426,6 +1429,9 @@ int plumb_can_status_unpack(
         dst_p->bus_errors |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
         dst_p->bus_errors |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
         dst_p->bus_errors |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        dst_p->bus_off_events = unpack_right_shift_u32(src_p[5], 0u, 0xffu);
+        dst_p->bus_off_events |= unpack_left_shift_u32(src_p[6], 8u, 0xffu);
+        dst_p->bus_off_events |= unpack_left_shift_u32(src_p[7], 16u, 0xffu);
         break;
 
     case 8:
@@ -2449,6 +2455,26 @@ bool plumb_can_status_rejected_stuck_is_in_range(uint32_t value)
 }
 
 bool plumb_can_status_rejected_stuck_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 16777215.0));
+}
+
+uint32_t plumb_can_status_bus_off_events_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_bus_off_events_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_bus_off_events_is_in_range(uint32_t value)
+{
+    return (value <= 16777215u);
+}
+
+bool plumb_can_status_bus_off_events_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 16777215.0));
 }

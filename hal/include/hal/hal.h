@@ -43,6 +43,7 @@ typedef struct {
     uint32_t link_dropped;     /**< SLCAN frames dropped: beyond the link's bandwidth or ring full */
     uint32_t rx_overruns;      /**< received frames/bytes lost (CAN FIFO, SLCAN input) */
     uint32_t bus_errors;       /**< CAN error events */
+    uint32_t bus_off_events;   /**< entries into CAN bus-off (each recovered automatically) */
     uint32_t isr_max;          /**< longest sample ISR, cycles (board) or ns (host) */
     uint32_t isr_load_x100;    /**< mean ISR share of the sample period, 0.01 % */
     uint8_t bus_error, error_passive, bus_off; /**< current CAN state flags */

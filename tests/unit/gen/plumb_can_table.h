@@ -13,7 +13,7 @@ typedef struct {
     const char *name; unsigned frame_id; unsigned length; size_t size;
     int (*pack)(uint8_t *dst, const void *src, size_t size);
     int (*unpack)(void *dst, const uint8_t *src, size_t size);
-    pt_field fields[54];  /* NULL-terminated */
+    pt_field fields[55];  /* NULL-terminated */
 } pt_message;
 
 static int pt_pack_sensor_sample(uint8_t *d, const void *s, size_t z)
@@ -146,6 +146,7 @@ static const pt_message PT_MESSAGES[] = {
         {"telemetry_divider", offsetof(struct plumb_can_status_t, telemetry_divider), PT_TYPE(((struct plumb_can_status_t *)0)->telemetry_divider)},
         {"key_failures", offsetof(struct plumb_can_status_t, key_failures), PT_TYPE(((struct plumb_can_status_t *)0)->key_failures)},
         {"rejected_stuck", offsetof(struct plumb_can_status_t, rejected_stuck), PT_TYPE(((struct plumb_can_status_t *)0)->rejected_stuck)},
+        {"bus_off_events", offsetof(struct plumb_can_status_t, bus_off_events), PT_TYPE(((struct plumb_can_status_t *)0)->bus_off_events)},
         {"ekf_steps", offsetof(struct plumb_can_status_t, ekf_steps), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_steps)},
         {"ekf_divergences", offsetof(struct plumb_can_status_t, ekf_divergences), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_divergences)},
         {"train_within", offsetof(struct plumb_can_status_t, train_within), PT_TYPE(((struct plumb_can_status_t *)0)->train_within)},

@@ -381,6 +381,48 @@ def test_commands_and_refusals():
         stop_sim(sim)
 
 
+def test_bus_off_reported_and_counted_in_status():
+    """Issue 11 (faults, bus): each bus-off the controller reports (a
+    SocketCAN error frame of class CAN_ERR_BUSOFF; on vcan another socket
+    can send it) sets STATUS page 0 bus_off and counts one entry in page 7
+    bus_off_events; other error frames count bus_errors only."""
+    import can
+    sim = start_sim("--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5")
+    bus = can_bus([{"can_id": 0x300, "can_mask": 0x7FF}])
+    CAN_ERR_BUSOFF, CAN_ERR_PROT = 0x40, 0x08
+
+    def error_frame(cls):
+        bus.send(can.Message(arbitration_id=cls, is_error_frame=True, is_extended_id=False,
+                             dlc=8, data=bytes(8)))
+
+    def page(n, cond, what):
+        seen = {}
+
+        def ok():
+            m = bus.recv(timeout=0.2)
+            if m is not None and m.data[0] == n:
+                seen["d"] = bytes(m.data)
+                return cond(seen["d"])
+            return False
+        wait_for(ok, what, proc=sim, detail=lambda: seen.get("d", b"").hex())
+        return seen["d"]
+
+    try:
+        d = page(7, lambda d: True, "STATUS page 7")
+        assert int.from_bytes(d[5:8], "little") == 0 and u32(d) == 0
+        error_frame(CAN_ERR_PROT)
+        d = page(7, lambda d: u32(d) >= 1, "bus_errors counting a protocol error")
+        assert int.from_bytes(d[5:8], "little") == 0
+        page(0, lambda d: not d[3] & 0x40, "bus_off clear after a protocol error")
+        for k in (1, 2):
+            error_frame(CAN_ERR_BUSOFF)
+            page(7, lambda d: int.from_bytes(d[5:8], "little") == k, f"bus_off_events = {k}")
+        page(0, lambda d: d[3] & 0x40, "STATUS page 0 bus_off set")
+    finally:
+        bus.shutdown()
+        stop_sim(sim)
+
+
 def test_missing_and_down_interface():
     r = subprocess.run([HOSTSIM, "run", "--can", "nosuch0", "--estimator", "lsq", "--omega-hz", "2",
                         "--sigma", "1e-5"], capture_output=True, text=True, timeout=300)

@@ -339,6 +339,7 @@ extern "C" {
 #define PLUMB_CAN_STATUS_TELEMETRY_DIVIDER_NAME "telemetry_divider"
 #define PLUMB_CAN_STATUS_KEY_FAILURES_NAME "key_failures"
 #define PLUMB_CAN_STATUS_REJECTED_STUCK_NAME "rejected_stuck"
+#define PLUMB_CAN_STATUS_BUS_OFF_EVENTS_NAME "bus_off_events"
 #define PLUMB_CAN_STATUS_EKF_STEPS_NAME "ekf_steps"
 #define PLUMB_CAN_STATUS_EKF_DIVERGENCES_NAME "ekf_divergences"
 #define PLUMB_CAN_STATUS_TRAIN_WITHIN_NAME "train_within"
@@ -1014,6 +1015,15 @@ struct plumb_can_status_t {
      * Offset: 0
      */
     uint32_t rejected_stuck;
+
+    /**
+     * Entries into CAN bus-off since start (each left by the automatic recovery); saturates at 16777215.
+     *
+     * Range: 0..16777215 (0..16777215 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t bus_off_events;
 
     /**
      * Step alarms of the running ekf since it was configured (saturates at 16777215); 0 for the other estimators.
@@ -4321,6 +4331,46 @@ bool plumb_can_status_rejected_stuck_is_in_range(uint32_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_rejected_stuck_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_bus_off_events_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_bus_off_events_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_bus_off_events_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_bus_off_events_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
