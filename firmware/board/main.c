@@ -67,15 +67,19 @@ int main(void)
      * saved ADALINE the node loads its stored weights too */
     plumb_params params;
     plumb_params_default(&params);
-    const bool stored = plumb_node_stored_params(&params) == 0;
-    plumb_status st =
-        plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), PLUMB_BOARD_NODE);
+    params.v[PLUMB_P_NODE] = (double)PLUMB_BOARD_NODE;
+    const bool stored = plumb_node_stored_params(&params) == 0; /* its node number too */
+    const double saved_nr = params.v[PLUMB_P_NODE];
+    const uint32_t nr = (saved_nr >= 0.0 && saved_nr <= (double)PLUMB_NODE_MAX) ? (uint32_t)saved_nr
+                                                                                 : PLUMB_BOARD_NODE;
+    plumb_status st = plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), nr);
     if (stored && st != PLUMB_OK) { /* refused (another rate?): the defaults */
         console_printf("saved configuration refused: %s; defaults\n", plumb_status_str(st));
         plumb_params_default(&params);
+        params.v[PLUMB_P_NODE] = (double)PLUMB_BOARD_NODE;
         st = plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), PLUMB_BOARD_NODE);
     } else if (stored) {
-        console_printf("configuration: the saved one\n");
+        console_printf("configuration: the saved one (node %u)\n", (unsigned)node.node);
     } else {
         /* nothing saved: the defaults, already applied */
     }
@@ -86,7 +90,7 @@ int main(void)
     node.cpu_hz = board_sysclk_hz; /* on HSI (16 MHz), less fits: refused, not overrun */
 #endif
     hal_sensor_set_handler(plumb_app_sample_handler, &app);
-    const int can = can_init(PLUMB_CAN_BITRATE, PLUMB_BOARD_NODE);
+    const int can = can_init(PLUMB_CAN_BITRATE, node.node); /* the saved number, if any */
     console_printf("CAN: %s\n", can == 0 ? "bxCAN1 up" : can_down_str(can_down_reason()));
     const int adc = adc_init();
     if (adc == 0) { console_printf("ADC: ADS131M02 on SPI1, CLKIN 8 MHz from TIM1\n"); }

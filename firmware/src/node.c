@@ -9,6 +9,9 @@
 #include "plumb/gen/plumb_can.h"
 #include "plumb/weights.h"
 
+/* the firmware's enums the DBC names have the DBC's numbers (generated) */
+#include "gen/plumb_dbc_check.h"
+
 #define STATUS_PERIOD_MS 100u
 #define HEARTBEAT_PERIOD_MS 1000u
 #define EKF_COUNT_MAX 0xFFFFFFu /* STATUS pages 12..15: 24-bit counters */
@@ -96,6 +99,7 @@ plumb_status plumb_node_init(plumb_node *n, plumb_app *app, const plumb_params *
     n->params = *params;
     n->dt_s = dt_s;
     n->node = node;
+    n->params.v[PLUMB_P_NODE] = (double)node; /* the number in force (a saved one: the caller's) */
     n->design_budget = PLUMB_NODE_DESIGN_BUDGET;
     uint32_t uid[3];
     hal_device_uid(uid);
@@ -246,6 +250,20 @@ static uint8_t mode_of(const plumb_node *n)
     return PLUMB_MODE_RUN;
 }
 
+/* Why a command is refused (RESPONSE reason): a plumb_status negated (the
+ * DBC's reasons 1..63 are exactly these, gen/plumb_dbc_check.h), else 0. */
+static uint8_t reason_of(int st)
+{
+    return (st < 0 && st >= -63) ? (uint8_t)(-st) : (uint8_t)PLUMB_REASON_NONE;
+}
+
+/* Refuse with `result`, the reason kept for the RESPONSE. */
+static uint8_t refuse(plumb_node *n, uint8_t result, int reason)
+{
+    n->reason = (uint8_t)reason;
+    return result;
+}
+
 /* Apply new parameters. Cheap checks now; a redesign becomes a job whose
  * answer plumb_node_poll sends (n->pending). Returns a RESPONSE result, or
  * RESULT_PENDING when the answer will come later. */
@@ -265,21 +283,25 @@ static int fits(const plumb_node *n, const plumb_app_config *cfg)
 
 static uint8_t apply_params(plumb_node *n, const plumb_params *p, int redesign)
 {
-    if (n->pending != 0u) { return PLUMB_RESULT_REJECTED; } /* one job at a time */
-    if (plumb_params_validate(p, n->dt_s) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
+    if (n->pending != 0u) { /* one job at a time */
+        return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_JOB_RUNNING);
+    }
+    const plumb_status st = plumb_params_validate(p, n->dt_s);
+    if (st != PLUMB_OK) { return refuse(n, PLUMB_RESULT_REJECTED, reason_of((int)st)); }
     plumb_app_config cfg;
     (void)memset(&cfg, 0, sizeof cfg); /* every field defined, also those the parameters leave */
     plumb_params_to_config(p, n->dt_s, 0.0, &cfg);
     if (!redesign && cfg.estimator == n->app->cfg.estimator) {
         /* scale, null, the stopping rule, retune, step_restart: at once */
-        if (!fits(n, &cfg) || plumb_app_set_live(n->app, &cfg) != PLUMB_OK) {
-            return PLUMB_RESULT_REJECTED;
-        }
+        if (!fits(n, &cfg)) { return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_COST); }
+        const plumb_status live = plumb_app_set_live(n->app, &cfg);
+        if (live != PLUMB_OK) { return refuse(n, PLUMB_RESULT_REJECTED, reason_of((int)live)); }
         n->params = *p;
         return PLUMB_RESULT_OK;
     }
-    if (!fits(n, &cfg)) { return PLUMB_RESULT_REJECTED; }
-    if (plumb_app_configure_begin(n->app, &cfg) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
+    if (!fits(n, &cfg)) { return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_COST); }
+    const plumb_status begun = plumb_app_configure_begin(n->app, &cfg);
+    if (begun != PLUMB_OK) { return refuse(n, PLUMB_RESULT_REJECTED, reason_of((int)begun)); }
     n->pend_params = *p;
     n->pending = 1;
     return RESULT_PENDING;
@@ -309,7 +331,10 @@ static uint8_t save_config(plumb_node *n)
     c.count = PLUMB_P_COUNT;
     (void)memcpy(c.v, n->params.v, sizeof c.v);
     c.sum = checksum(&c);
-    if (n->pending || hal_config_save_start(&c, sizeof c) != 0) { return PLUMB_RESULT_STORAGE_ERROR; }
+    if (n->pending != 0u) { return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_JOB_RUNNING); }
+    if (hal_config_save_start(&c, sizeof c) != 0) {
+        return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_STORE);
+    }
     return RESULT_PENDING;
 }
 
@@ -327,7 +352,9 @@ int plumb_node_stored_params(plumb_params *p)
 static uint8_t load_config(plumb_node *n)
 {
     plumb_params p;
-    if (plumb_node_stored_params(&p) != 0) { return PLUMB_RESULT_STORAGE_ERROR; }
+    if (plumb_node_stored_params(&p) != 0) {
+        return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_NO_CONFIG);
+    }
     return apply_params(n, &p, 1);
 }
 
@@ -470,16 +497,25 @@ static void boot_load_weights(plumb_node *n)
 
 static uint8_t load_weights(plumb_node *n, float *value)
 {
-    if (n->pending == 3u) { return PLUMB_RESULT_STORAGE_ERROR; } /* a weights write runs */
-    if (n->pending || !plumb_estimator_is_adaline(n->app->cfg.estimator) ||
-        plumb_app_training(n->app)) {
-        return PLUMB_RESULT_REJECTED;
+    if (n->pending == 3u) { /* a weights write runs */
+        return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_JOB_RUNNING);
+    }
+    if (n->pending != 0u) { return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_JOB_RUNNING); }
+    if (!plumb_estimator_is_adaline(n->app->cfg.estimator)) {
+        return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_NOT_ADALINE);
+    }
+    if (plumb_app_training(n->app) != 0) {
+        return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_TRAINING);
     }
     plumb_weights_meta m;
     int validated;
     const int r = read_stored(n, &validated, &m);
-    if (r == (int)PLUMB_WEIGHTS_E_DESIGN) { return PLUMB_RESULT_REJECTED; }
-    if (r != (int)PLUMB_WEIGHTS_OK) { return PLUMB_RESULT_STORAGE_ERROR; }
+    if (r == (int)PLUMB_WEIGHTS_E_DESIGN) {
+        return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_OTHER_DESIGN);
+    }
+    if (r != (int)PLUMB_WEIGHTS_OK) {
+        return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_NO_WEIGHTS);
+    }
     if (take_loaded(n, &m) != 0) { return PLUMB_RESULT_REJECTED; }
     if (m.version > n->weights.stored_version) { n->weights.stored_version = m.version; }
     n->weights_before_train = n->weights;
@@ -491,11 +527,15 @@ static uint8_t load_weights(plumb_node *n, float *value)
  * writing them: answered by run_pending when the write ends. */
 static uint8_t save_weights(plumb_node *n)
 {
-    if (!plumb_estimator_is_adaline(n->app->cfg.estimator) || plumb_app_training(n->app)) {
-        return PLUMB_RESULT_REJECTED;
+    if (!plumb_estimator_is_adaline(n->app->cfg.estimator)) {
+        return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_NOT_ADALINE);
+    }
+    if (plumb_app_training(n->app) != 0) {
+        return refuse(n, PLUMB_RESULT_REJECTED, PLUMB_REASON_TRAINING);
     }
     uint8_t *buf = (uint8_t *)hal_weights_buffer();
-    if (n->pending || buf == NULL) { return PLUMB_RESULT_STORAGE_ERROR; }
+    if (n->pending != 0u) { return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_JOB_RUNNING); }
+    if (buf == NULL) { return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_STORE); }
     plumb_weights_meta m;
     if (want_meta(n, &m) != 0) { return PLUMB_RESULT_REJECTED; }
     uint32_t updates = 0;
@@ -513,7 +553,7 @@ static uint8_t save_weights(plumb_node *n)
     if (plumb_weights_encode(&m, &node_w.w, buf, hal_weights_capacity(), &len) !=
             (int)PLUMB_WEIGHTS_OK ||
         hal_weights_save_start(buf, len) != 0) {
-        return PLUMB_RESULT_STORAGE_ERROR;
+        return refuse(n, PLUMB_RESULT_STORAGE_ERROR, PLUMB_REASON_STORE);
     }
     n->save_version = m.version;
     n->save_crc = m.crc;
@@ -546,6 +586,12 @@ static uint8_t weights_saved(plumb_node *n, int rc)
     return PLUMB_RESULT_OK;
 }
 
+/* The app's training calls answer PLUMB_ERR_ESTIMATOR when no ADALINE runs. */
+static int train_reason(plumb_status st)
+{
+    return st == PLUMB_ERR_ESTIMATOR ? (int)PLUMB_REASON_NOT_ADALINE : (int)reason_of((int)st);
+}
+
 static uint8_t train_command(plumb_node *n, uint8_t opcode, float value)
 {
     plumb_node_weights *w = &n->weights;
@@ -554,7 +600,8 @@ static uint8_t train_command(plumb_node *n, uint8_t opcode, float value)
             return PLUMB_RESULT_OUT_OF_RANGE;
         }
         const uint8_t mode = (uint8_t)value;
-        if (plumb_app_train_start(n->app, mode) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
+        const plumb_status st = plumb_app_train_start(n->app, mode);
+        if (st != PLUMB_OK) { return refuse(n, PLUMB_RESULT_REJECTED, train_reason(st)); }
         n->train_mode = mode;
         n->tgt_mask = 0;
         n->weights_before_train = *w;
@@ -572,10 +619,13 @@ static uint8_t train_command(plumb_node *n, uint8_t opcode, float value)
         return PLUMB_RESULT_OK;
     }
     if (opcode == PLUMB_OP_TRAIN_STOP) {
-        return plumb_app_train_stop(n->app) == PLUMB_OK ? PLUMB_RESULT_OK : PLUMB_RESULT_REJECTED;
+        const plumb_status stop = plumb_app_train_stop(n->app);
+        if (stop != PLUMB_OK) { return refuse(n, PLUMB_RESULT_REJECTED, train_reason(stop)); }
+        return PLUMB_RESULT_OK;
     }
     /* TRAIN_ABORT: the weights from before TRAIN_START, and what was known of them */
-    if (plumb_app_train_abort(n->app) != PLUMB_OK) { return PLUMB_RESULT_REJECTED; }
+    const plumb_status st = plumb_app_train_abort(n->app);
+    if (st != PLUMB_OK) { return refuse(n, PLUMB_RESULT_REJECTED, train_reason(st)); }
     const uint32_t stored = w->stored_version, gen = w->gen;
     *w = n->weights_before_train;
     w->stored_version = stored;
@@ -744,8 +794,10 @@ int plumb_node_on_frame(plumb_node *n, const plumb_can_frame *in, plumb_can_fram
         r.opcode = c.opcode;
         r.index = c.index;
         float value = 0.0f;
+        n->reason = PLUMB_REASON_NONE;
         r.result = command(n, &c, frame_key(in->data), &value);
         r.value = value;
+        r.reason = r.result == PLUMB_RESULT_OK ? (uint8_t)PLUMB_REASON_NONE : n->reason;
         if (r.result == RESULT_PENDING) { /* answered by plumb_node_poll */
             n->pend_seq = c.cmd_seq;
             n->pend_opcode = c.opcode;
@@ -781,25 +833,30 @@ static float pending_value(const plumb_node *n)
 static void run_pending(plumb_node *n)
 {
     uint8_t result;
+    uint8_t reason = PLUMB_REASON_NONE;
     if (n->pending == 1u) {
         const int rc = plumb_app_configure_step(n->app, n->design_budget);
         if (rc == PLUMB_PENDING) { return; }
         if (rc == (int)PLUMB_OK) { n->params = n->pend_params; }
         result = rc == (int)PLUMB_OK ? PLUMB_RESULT_OK : PLUMB_RESULT_REJECTED;
+        reason = reason_of(rc); /* the design's own checks: a window too short, ... */
     } else if (n->pending == 2u) {
         const int rc = hal_config_poll();
         if (rc == HAL_CONFIG_PENDING) { return; }
         result = rc == 0 ? PLUMB_RESULT_OK : PLUMB_RESULT_STORAGE_ERROR;
+        reason = rc == 0 ? (uint8_t)PLUMB_REASON_NONE : (uint8_t)PLUMB_REASON_STORE;
     } else {
         const int rc = hal_weights_poll();
         if (rc == HAL_CONFIG_PENDING) { return; }
         result = weights_saved(n, rc);
+        reason = result == PLUMB_RESULT_OK ? (uint8_t)PLUMB_REASON_NONE : (uint8_t)PLUMB_REASON_STORE;
     }
     n->pending = 0;
     const struct plumb_can_response_t r = {.cmd_seq = n->pend_seq,
                                            .opcode = n->pend_opcode,
                                            .index = n->pend_index,
                                            .result = result,
+                                           .reason = reason,
                                            .value = pending_value(n)};
     plumb_can_frame f;
     pack_response(n, &r, &f);
@@ -939,11 +996,33 @@ static void send_heartbeat(plumb_node *n, uint32_t now_ms)
     plumb_node_send(n, &f);
 }
 
+/* The `node` parameter changed (SET_PARAM, LOAD_CONFIG): once its answer
+ * is out on the old identifier, the node takes the new number: its receive
+ * filter first (a refusal keeps the old number), then FW_VERSION and a
+ * HEARTBEAT on the new identifiers. */
+static void follow_node_number(plumb_node *n, uint32_t now_ms)
+{
+    const double want = n->params.v[PLUMB_P_NODE];
+    if (want == (double)n->node || !(want >= 0.0 && want <= (double)PLUMB_NODE_MAX)) { return; }
+    const uint32_t to = (uint32_t)want;
+    const uint32_t ids[3] = {plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, to),
+                             plumb_proto_id(PLUMB_ID_COMMAND, to),
+                             plumb_proto_id(PLUMB_ID_TRAINING_TARGET, to)};
+    if (hal_can_set_filter(ids, 3u) != 0) {
+        n->params.v[PLUMB_P_NODE] = (double)n->node; /* the target refused: nothing changes */
+        return;
+    }
+    n->node = to;
+    send_version(n);
+    n->next_heartbeat_ms = now_ms; /* due now: the bus sees the new number at once */
+}
+
 void plumb_node_poll(plumb_node *n, uint32_t now_ms)
 {
     n->sec.now_ms = now_ms;
     security_expire(n);
     if (n->pending != 0u) { run_pending(n); }
+    follow_node_number(n, now_ms); /* after every answer: those went out on the old number */
     (void)plumb_app_poll(n->app, n->design_budget); /* the app's own work (retuning, a rebuild) */
     const uint32_t wr = n->app->cnt.weights_resets;
     if (wr != n->last_weights_resets) { /* lost weights: rebuilt to the design's (docs/faults.md) */

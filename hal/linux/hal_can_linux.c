@@ -66,6 +66,26 @@ static int can_write(const hal_can_frame *f)
     return -1;
 }
 
+/* Standard identifiers only (an extended or remote frame never matches). */
+static int set_filter(int fd, const uint32_t *ids, unsigned nids)
+{
+    struct can_filter filt[8];
+    for (unsigned i = 0; i < nids && i < 8; i++) {
+        filt[i].can_id = ids[i];
+        filt[i].can_mask = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
+    }
+    return setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, filt, (socklen_t)(nids * sizeof filt[0]));
+}
+
+int hal_linux_can_set_filter(const uint32_t *ids, unsigned n)
+{
+    if (n > 8) return -1;
+    if (can_fd >= 0 && set_filter(can_fd, ids, n) < 0) return -1;
+    memcpy(link_ids, ids, n * sizeof ids[0]);
+    link_nids = n;
+    return 0;
+}
+
 int hal_linux_can_open(const char *ifname, const uint32_t *ids, unsigned nids, char *err,
                        size_t errlen)
 {
@@ -94,15 +114,10 @@ int hal_linux_can_open(const char *ifname, const uint32_t *ids, unsigned nids, c
         close(fd);
         return -1;
     }
-    struct can_filter filt[8];
     if (nids > 8) nids = 8;
-    for (unsigned i = 0; i < nids; i++) {
-        filt[i].can_id = ids[i];
-        filt[i].can_mask = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
-    }
     const can_err_mask_t errmask = CAN_ERR_MASK;
     const int rcvbuf = 4 * 1024 * 1024;
-    if (setsockopt(fd, SOL_CAN_RAW, CAN_RAW_FILTER, filt, (socklen_t)(nids * sizeof filt[0])) < 0 ||
+    if (set_filter(fd, ids, nids) < 0 ||
         setsockopt(fd, SOL_CAN_RAW, CAN_RAW_ERR_FILTER, &errmask, sizeof errmask) < 0) {
         (void)snprintf(err, errlen, "cannot set CAN filters on '%s': %s", ifname, strerror(errno));
         close(fd);

@@ -64,6 +64,9 @@ uint32_t hal_linux_can_link_downs(void);
  *  (hal_linux_can_fd changes), 0 while it is still down. Never blocks;
  *  call it every 100 ms or so. 1 when the link is not down. */
 int hal_linux_can_retry(void);
+/** hal_can_set_filter: the socket's CAN_RAW_FILTER (and the list a reopen
+ *  uses); without a socket only the list. 0, or -1 (n > 8, setsockopt failed). */
+int hal_linux_can_set_filter(const uint32_t *ids, unsigned n);
 /** The socket to poll (changes when hal_linux_can_retry reopens it). */
 int hal_linux_can_fd(void);
 /** Transmit failures other than a full queue (the interface went away...). */

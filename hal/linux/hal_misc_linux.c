@@ -219,6 +219,8 @@ static unsigned out_head, out_tail;
 
 void hal_linux_can_set_sender(int (*send)(const hal_can_frame *)) { sender = send; }
 
+int hal_can_set_filter(const uint32_t *ids, unsigned n) { return hal_linux_can_set_filter(ids, n); }
+
 int hal_can_send(const hal_can_frame *f)
 {
     if (sender != NULL) return sender(f);

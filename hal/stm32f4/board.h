@@ -78,6 +78,7 @@ uint8_t can_down_reason(void);             /* CAN_UP or CAN_DOWN_* */
 const char *can_down_str(uint8_t reason);
 int can_present(void);
 int can_recv(hal_can_frame *f);
+int can_set_filter(const uint32_t *ids, unsigned n); /* hal_can_set_filter */
 void can_poll_errors(uint8_t *bus_error, uint8_t *error_passive, uint8_t *bus_off,
                      uint32_t *bus_errors);
 extern volatile uint32_t can_tx_dropped, can_rx_overruns;

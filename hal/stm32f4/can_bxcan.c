@@ -43,7 +43,8 @@ static hal_can_frame txr[TXR], rxr[RXR];
 static volatile uint32_t tx_head, tx_tail, rx_head, rx_tail;
 static int present;
 static uint8_t down = CAN_DOWN_NOT_STARTED;
-static uint32_t cfg_btr, cfg_node, next_attempt_ms, retry_ms = CAN_RETRY_MS;
+static uint32_t cfg_btr, next_attempt_ms, retry_ms = CAN_RETRY_MS;
+static uint32_t cfg_fr1, cfg_fr2; /* filter bank 0: four 16-bit identifiers (list mode) */
 volatile uint32_t can_tx_dropped, can_rx_overruns, can_init_attempts, can_bus_off_events;
 
 int can_present(void) { return present; }
@@ -119,11 +120,8 @@ static uint8_t attempt(void)
     can1_wr(CAN_O_FS1R, can1_rd(CAN_O_FS1R) & ~1u);
     can1_wr(CAN_O_FM1R, can1_rd(CAN_O_FM1R) | 1u);
     can1_wr(CAN_O_FFA1R, can1_rd(CAN_O_FFA1R) & ~1u);
-    const uint32_t a = plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, cfg_node) << 5,
-                   b = plumb_proto_id(PLUMB_ID_COMMAND, cfg_node) << 5,
-                   c = plumb_proto_id(PLUMB_ID_TRAINING_TARGET, cfg_node) << 5;
-    can1_wr(CAN_O_F0R1, (b << 16) | a);
-    can1_wr(CAN_O_F0R2, (c << 16) | c);
+    can1_wr(CAN_O_F0R1, cfg_fr1);
+    can1_wr(CAN_O_F0R2, cfg_fr2);
     can1_wr(CAN_O_FA1R, can1_rd(CAN_O_FA1R) | 1u);
     can1_wr(CAN_O_FMR, can1_rd(CAN_O_FMR) & ~1u);
     can1_wr(CAN_O_IER, CAN_IER_TMEIE | CAN_IER_FMPIE0 | CAN_IER_FOVIE0 | CAN_IER_BOFIE | CAN_IER_ERRIE);
@@ -133,9 +131,43 @@ static uint8_t attempt(void)
     return CAN_UP;
 }
 
+/* The four 16-bit list entries (STID in bits 15..5, RTR and IDE 0: data
+ * frames with standard identifiers only) for 1..4 identifiers, the last
+ * repeated. */
+static int filter_words(const uint32_t *ids, unsigned n, uint32_t *fr1, uint32_t *fr2)
+{
+    if (n == 0u || n > 4u) { return -1; }
+    uint32_t e[4];
+    for (unsigned i = 0; i < 4u; i++) { e[i] = (ids[i < n ? i : n - 1u] & 0x7FFu) << 5; }
+    *fr1 = (e[1] << 16) | e[0];
+    *fr2 = (e[3] << 16) | e[2];
+    return 0;
+}
+
+int can_set_filter(const uint32_t *ids, unsigned n)
+{
+    uint32_t fr1, fr2;
+    if (filter_words(ids, n, &fr1, &fr2) != 0) { return -1; }
+    cfg_fr1 = fr1; /* also for every later start-up attempt */
+    cfg_fr2 = fr2;
+    if (present != 0) {
+        /* a bank's identifiers may change while it is deactivated (RM0090
+         * 32.7.4; no initialisation mode, the bus stays joined): a frame
+         * arriving in these few cycles finds no filter and is not taken */
+        can1_wr(CAN_O_FA1R, can1_rd(CAN_O_FA1R) & ~1u);
+        can1_wr(CAN_O_F0R1, fr1);
+        can1_wr(CAN_O_F0R2, fr2);
+        can1_wr(CAN_O_FA1R, can1_rd(CAN_O_FA1R) | 1u);
+    }
+    return 0;
+}
+
 int can_init(uint32_t bitrate, uint32_t node)
 {
-    cfg_node = node;
+    const uint32_t ids[3] = {plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, node),
+                             plumb_proto_id(PLUMB_ID_COMMAND, node),
+                             plumb_proto_id(PLUMB_ID_TRAINING_TARGET, node)};
+    (void)filter_words(ids, 3u, &cfg_fr1, &cfg_fr2);
     if (board_clock_fault != CLOCK_OK) {
         down = CAN_DOWN_CLOCK; /* never touch the bus with HSI timing */
         return -1;

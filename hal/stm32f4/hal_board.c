@@ -218,6 +218,8 @@ void hal_isr_unlock(void)
 }
 
 /* ---- CAN / SLCAN output ---------------------------------------------- */
+int hal_can_set_filter(const uint32_t *ids, unsigned n) { return can_set_filter(ids, n); }
+
 int hal_can_send(const hal_can_frame *f)
 {
     (void)slcan_send(f); /* a frame the link cannot carry is counted in link_dropped */

@@ -245,7 +245,7 @@ static void frame_op(fuzz_in *in)
     if (op == PLUMB_OP_UNLOCK && r.result != PLUMB_RESULT_OK)
         FUZZ_CHECK(plumb_node_unlocked(&node) == was_unlocked, "a refused UNLOCK changed the mode");
     FUZZ_CHECK((f.dlc != 8) == (r.result == PLUMB_RESULT_BAD_DLC));
-    if (f.dlc == 8) FUZZ_CHECK(r.index == idx);
+    if (f.dlc == 8 && r.result == PLUMB_RESULT_OK) FUZZ_CHECK(r.index == idx); /* a refusal: the reason (1.5) */
     stat_answer(0, op, r.result);
     if (r.result != PLUMB_RESULT_OK) {
         snap_take(&after_cmd);

@@ -200,7 +200,7 @@ def test_plot_from_log(data, node):
     finally:
         os.unlink(path)
     n = len(cols["t"])
-    assert n > 0 and all(len(v) == n for v in cols.values())
+    assert n > 0 and all(len(v) == n for k, v in cols.items() if k != "meta")  # meta: dt source, names
     assert all(isinstance(t, float) and isinstance(w, str) for t, w in events)
 
 

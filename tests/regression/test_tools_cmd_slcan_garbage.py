@@ -42,7 +42,7 @@ def run(capsys, *argv):
 
 @pytest.mark.parametrize("kind", GARBAGE)
 def test_garbage_before_each_frame_is_skipped(capsys, request, kind):
-    node = FakeNode(request.node.name)
+    node = FakeNode(request.node.name, alive=True)
     link = SlcanLink(request.node.name, garbage=GARBAGE[kind])
     try:
         rc, out, err = run(capsys, "--slcan", link.url, "--timeout", "10", "ping", "3")

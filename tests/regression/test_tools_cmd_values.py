@@ -68,7 +68,7 @@ def test_value_beyond_the_dbc_range_is_refused_before_sending(virtual, capsys, r
 
 
 def test_range_edges_and_nan_still_go_to_the_node(virtual, capsys, request):
-    node = FakeNode(request.node.name)
+    node = FakeNode(request.node.name, alive=True)
     try:
         rc, out, _ = run(capsys, "--can", request.node.name, "ping", f"{VALUE.maximum!r}")
         assert rc == 0 and "ping 3.4e+38 -> 3.4e+38" in out

@@ -1053,12 +1053,16 @@ static void params_train_and_companion(void **st)
     (void)st;
     plumb_params p;
     plumb_params_default(&p);
-    assert_int_equal(PLUMB_P_COUNT, 20);
+    assert_int_equal(PLUMB_P_COUNT, 21); /* 20: node (issue 12) */
+    assert_string_equal(plumb_param_name(PLUMB_P_NODE), "node");
+    assert_int_equal(plumb_param_check(PLUMB_P_NODE, 15.0), PLUMB_OK);
+    assert_int_equal(plumb_param_check(PLUMB_P_NODE, 16.0), PLUMB_ERR_VALUE);
+    assert_int_equal(plumb_param_redesigns(PLUMB_P_NODE), 0);
     assert_string_equal(plumb_param_name(PLUMB_P_TRAIN_TOL), "train_tol");
     assert_string_equal(plumb_param_name(PLUMB_P_TRAIN_HOLD), "train_hold");
     assert_string_equal(plumb_param_name(PLUMB_P_RETUNE), "retune");
     assert_string_equal(plumb_param_name(PLUMB_P_STEP_RESTART), "step_restart");
-    assert_null(plumb_param_name(20));
+    assert_null(plumb_param_name(21));
     assert_true(p.v[16] == -1.0 && p.v[17] == 0.0 && p.v[18] == 0.0 && p.v[19] == 0.0);
     for (unsigned i = 16; i < 20; i++) assert_false(plumb_param_redesigns(i));
     assert_int_equal(plumb_param_check(16, 1e-6), PLUMB_OK);
@@ -1075,7 +1079,7 @@ static void params_train_and_companion(void **st)
         assert_int_equal(plumb_param_check(i, 2.0), PLUMB_ERR_VALUE);
         assert_int_equal(plumb_param_check(i, 0.5), PLUMB_ERR_VALUE);
     }
-    assert_int_equal(plumb_param_check(20, 0.0), PLUMB_ERR_ESTIMATOR);
+    assert_int_equal(plumb_param_check(21, 0.0), PLUMB_ERR_ESTIMATOR);
     p.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_ADALINE;
     p.v[PLUMB_P_OMEGA_HZ] = 2.0;
     plumb_app_config c;

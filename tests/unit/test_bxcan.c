@@ -176,6 +176,33 @@ static void filter_takes_only_this_nodes_host_frames(void **state)
     assert_int_equal(can_recv(&got), 0);
 }
 
+/* Issue 12: the node number changes at run time: the filter bank is
+ * rewritten while deactivated, the controller stays on the bus. */
+static void filter_follows_a_new_node_number(void **state)
+{
+    (void)state;
+    up();
+    const uint32_t ids[3] = {plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, 9u),
+                             plumb_proto_id(PLUMB_ID_COMMAND, 9u),
+                             plumb_proto_id(PLUMB_ID_TRAINING_TARGET, 9u)};
+    assert_int_equal(can_set_filter(ids, 5u), -1); /* four entries at most: nothing changes */
+    bxcan_model_frame old = bus_frame(plumb_proto_id(PLUMB_ID_COMMAND, NODE), 1);
+    assert_int_equal(bxcan_model_bus_rx(&old), 1);
+    assert_int_equal(can_set_filter(ids, 3u), 0);
+    assert_int_equal(bxcan_m.config_refused, 0);
+    assert_int_equal(bxcan_m.msr & 1u, 0); /* never left normal mode */
+    assert_int_equal(bxcan_model_bus_rx(&old), 0);
+    for (size_t i = 0; i < 3u; i++) {
+        const bxcan_model_frame f = bus_frame(ids[i], (uint8_t)i);
+        assert_int_equal(bxcan_model_bus_rx(&f), i < 2u ? 1 : -1); /* the FIFO holds three */
+    }
+    run_irqs();
+    hal_can_frame got;
+    int n = 0;
+    while (can_recv(&got) == 1) { n++; }
+    assert_int_equal(n, 3);
+}
+
 static void rx_fifo_overrun_is_counted(void **state)
 {
     (void)state;
@@ -301,6 +328,7 @@ int main(void)
         cmocka_unit_test_setup(start_up_reports_no_controller_and_backs_off, setup),
         cmocka_unit_test_setup(start_up_waits_for_an_idle_bus, setup),
         cmocka_unit_test_setup(filter_takes_only_this_nodes_host_frames, setup),
+        cmocka_unit_test_setup(filter_follows_a_new_node_number, setup),
         cmocka_unit_test_setup(rx_fifo_overrun_is_counted, setup),
         cmocka_unit_test_setup(tx_ring_goes_out_in_order_and_drops_are_counted, setup),
         cmocka_unit_test_setup(bus_off_is_counted_reported_and_recovered, setup),

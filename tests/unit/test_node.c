@@ -191,6 +191,75 @@ static void wrong_dlc_unknown_opcode_train_reset_ping_version(void **st)
     assert_int_equal(node.cnt.rx_ignored, before + 1);
 }
 
+/* One immediate command to node `nr` (any number): the RESPONSE, or id 0 when none. */
+static plumb_can_frame cmd_to(uint32_t nr, uint8_t seq, uint8_t op, uint8_t index, float value)
+{
+    const struct plumb_can_command_t c = {.cmd_seq = seq, .opcode = op, .index = index, .value = value};
+    plumb_can_frame in = {.id = plumb_proto_id(PLUMB_ID_COMMAND, nr)}, out = {0};
+    in.dlc = (uint8_t)plumb_can_command_pack(in.data, &c, 8);
+    if (plumb_node_on_frame(&node, &in, &out) != 1) { out.id = 0; }
+    return out;
+}
+
+/* Issue 12 (multi-node): the node number is a parameter: set at run time
+ * (answered on the old identifier, then FW_VERSION and HEARTBEAT on the new
+ * ones, frames to the old number ignored), kept by SAVE_CONFIG and brought
+ * back by LOAD_CONFIG; out of range refused, nothing changes. */
+static void node_number_is_a_saved_parameter(void **st)
+{
+    (void)st;
+    char path[] = "/tmp/plumb-test-node-XXXXXX";
+    const int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    hal_linux_config_path(path);
+    assert_true(node.params.v[PLUMB_P_NODE] == 3.0);
+    assert_int_equal(cmd(1, PLUMB_OP_SET_PARAM, PLUMB_P_NODE, 16.0f).result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_int_equal(cmd(2, PLUMB_OP_SET_PARAM, PLUMB_P_NODE, 5.5f).result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_int_equal(node.node, 3);
+    struct plumb_can_response_t r = cmd(3, PLUMB_OP_SET_PARAM, PLUMB_P_NODE, 5.0f); /* on 0x093 */
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_true(r.value == 5.0f);
+    drain();
+    plumb_node_poll(&node, 10);
+    assert_int_equal(node.node, 5);
+    hal_can_frame f;
+    int version = 0, heartbeat = 0;
+    while (hal_linux_can_take(&f)) {
+        assert_true(f.id == PLUMB_ID_FW_VERSION + 5 || f.id == PLUMB_ID_HEARTBEAT + 5 ||
+                    f.id == PLUMB_ID_STATUS + 5); /* nothing on the old number */
+        version += f.id == PLUMB_ID_FW_VERSION + 5;
+        heartbeat += f.id == PLUMB_ID_HEARTBEAT + 5;
+    }
+    assert_int_equal(version, 1);
+    assert_int_equal(heartbeat, 1);
+    const uint32_t ignored = node.cnt.rx_ignored;
+    assert_int_equal(cmd_to(3, 4, PLUMB_OP_PING, 0, 1.0f).id, 0); /* the old number: not this node */
+    assert_int_equal(node.cnt.rx_ignored, ignored + 1);
+    plumb_can_frame out = cmd_to(5, 5, PLUMB_OP_GET_PARAM, PLUMB_P_NODE, 0.0f);
+    assert_int_equal(out.id, PLUMB_ID_RESPONSE + 5);
+    assert_int_equal(plumb_can_response_unpack(&r, out.data, out.dlc), 0);
+    assert_true(r.result == PLUMB_RESULT_OK && r.value == 5.0f);
+    /* saved with the configuration; the board starts from what is stored */
+    out = cmd_to(5, 6, PLUMB_OP_SAVE_CONFIG, 0, 0.0f);
+    for (int i = 0; out.id == 0 && i < 100000; i++) { /* a deferred answer: poll for it */
+        plumb_node_poll(&node, 20);
+        while (hal_linux_can_take(&f)) {
+            if (f.id == PLUMB_ID_RESPONSE + 5) { out = f; }
+        }
+    }
+    assert_int_equal(out.id, PLUMB_ID_RESPONSE + 5);
+    assert_int_equal(plumb_can_response_unpack(&r, out.data, out.dlc), 0);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    plumb_params sp;
+    plumb_params_default(&sp);
+    assert_int_equal(plumb_node_stored_params(&sp), 0);
+    assert_true(sp.v[PLUMB_P_NODE] == 5.0);
+    unlink(path);
+    hal_linux_config_path(NULL);
+    drain();
+}
+
 static void save_and_load_config(void **st)
 {
     (void)st;
@@ -521,6 +590,70 @@ static void refused_set_param_changes_nothing(void **st)
     assert_true(node.params.v[PLUMB_P_WINDOW] == p0.v[PLUMB_P_WINDOW]);
     assert_int_equal(cmd(62, PLUMB_OP_SET_PARAM, PLUMB_P_SIGMA, INFINITY).result, PLUMB_RESULT_OUT_OF_RANGE);
     assert_memory_equal(app.active, &before, sizeof before);
+}
+
+/* A refusal says why (protocol 1.5): RESPONSE byte 3 carries the reason,
+ * the plumb_status of the check that refused negated or the node's own
+ * (the DBC's RESPONSE reason); an OK answer echoes the index there. */
+static struct plumb_can_response_t raw_reason(uint8_t seq, uint8_t op, uint8_t index, float value,
+                                              uint8_t *byte3)
+{
+    const struct plumb_can_response_t r = cmd(seq, op, index, value);
+    uint8_t data[8];
+    assert_int_equal(plumb_can_response_pack(data, &r, sizeof data), 8);
+    *byte3 = data[3];
+    return r;
+}
+
+static void refusals_carry_their_reason(void **st)
+{
+    (void)st;
+    uint8_t b3 = 0xEEu;
+    /* OK: the index echoed */
+    struct plumb_can_response_t r = raw_reason(1, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 250.0f, &b3);
+    assert_int_equal(r.result, PLUMB_RESULT_OK);
+    assert_int_equal(b3, PLUMB_P_WINDOW);
+    /* the whole configuration: w dt >= pi at 1 kHz (answered at once) */
+    r = raw_reason(2, PLUMB_OP_SET_PARAM, PLUMB_P_OMEGA_HZ, 600.0f, &b3);
+    assert_int_equal(r.result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(r.reason, PLUMB_REASON_NYQUIST);
+    assert_int_equal(b3, (uint8_t)-(int)PLUMB_ERR_NYQUIST);
+    assert_true(r.value == 2.0f); /* the value in force, as before */
+    /* the design's own check, in the deferred answer: a 4-sample window
+     * cannot separate a 0.01 Hz oscillation */
+    assert_int_equal(cmd(3, PLUMB_OP_SET_PARAM, PLUMB_P_OMEGA_HZ, 0.01f).result, PLUMB_RESULT_OK);
+    r = raw_reason(4, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 4.0f, &b3);
+    assert_int_equal(r.result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(r.reason, PLUMB_REASON_SINGULAR);
+    assert_int_equal(b3, (uint8_t)-(int)PLUMB_ERR_SINGULAR);
+    assert_true(r.value == 250.0f);
+    /* the cost model (a board's CPU clock) */
+    node.cpu_hz = 16000000u;
+    r = cmd(5, PLUMB_OP_SET_PARAM, PLUMB_P_WINDOW, 4000.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(r.reason, PLUMB_REASON_COST);
+    node.cpu_hz = 0;
+    /* out of range: the result says it all */
+    r = cmd(6, PLUMB_OP_SET_PARAM, PLUMB_P_MU, 2.0f);
+    assert_int_equal(r.result, PLUMB_RESULT_OUT_OF_RANGE);
+    assert_int_equal(r.reason, PLUMB_REASON_NONE);
+    /* the node's own reasons */
+    r = cmd(7, PLUMB_OP_TRAIN_START, 0, 0.0f); /* lsq runs */
+    assert_int_equal(r.result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(r.reason, PLUMB_REASON_NOT_ADALINE);
+    r = cmd(8, PLUMB_OP_LOAD_CONFIG, 0, 0.0f); /* nothing saved */
+    assert_int_equal(r.result, PLUMB_RESULT_STORAGE_ERROR);
+    assert_int_equal(r.reason, PLUMB_REASON_NO_CONFIG);
+    /* a second job while one runs */
+    const struct plumb_can_command_t c = {.cmd_seq = 9, .opcode = PLUMB_OP_SET_PARAM,
+                                          .index = PLUMB_P_WINDOW, .value = 480.0f};
+    plumb_can_frame in = {.id = plumb_proto_id(PLUMB_ID_COMMAND, 3)}, out;
+    in.dlc = (uint8_t)plumb_can_command_pack(in.data, &c, 8);
+    assert_int_equal(plumb_node_on_frame(&node, &in, &out), 0); /* deferred */
+    r = cmd(10, PLUMB_OP_SET_PARAM, PLUMB_P_XI, 0.1f);
+    assert_int_equal(r.result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(r.reason, PLUMB_REASON_JOB_RUNNING);
+    while (plumb_node_busy(&node)) { plumb_node_poll(&node, 0); }
 }
 
 /* With a CPU clock set (the board), a configuration whose sample ISR would
@@ -1334,6 +1467,8 @@ int main(void)
         cmocka_unit_test_setup(redesign_is_deferred_and_bounded, setup),
         cmocka_unit_test_setup(refused_set_param_changes_nothing, setup),
         cmocka_unit_test_setup(too_costly_is_refused, setup),
+        cmocka_unit_test_setup(refusals_carry_their_reason, setup),
+        cmocka_unit_test_setup(node_number_is_a_saved_parameter, setup),
         cmocka_unit_test_setup(ekf_params_round_trip, setup),
         cmocka_unit_test(kf_default_memory_is_16_periods),
         cmocka_unit_test_setup(status_pages_carry_the_ekf, setup),

@@ -27,6 +27,11 @@ inside() {
   modprobe vcan 2>/dev/null || true
   ip link add dev vcan0 type vcan 2>/dev/null || true
   ip link set up vcan0
+  # plumb-link's udp_multicast needs a multicast route: the VM has only lo
+  if ! ip route get 239.74.163.2 >/dev/null 2>&1; then
+    ip link set lo up multicast on
+    ip route add 224.0.0.0/4 dev lo 2>/dev/null || true
+  fi
   export PLUMB_CAN_IFACE=vcan0 PLUMB_HOSTSIM=$HOSTSIM PATH=$ROOT/.venv/bin:$PATH
   export PLUMB_VM_REPORT=$ROOT/build/vm-report.txt
   cd "$ROOT"

@@ -986,6 +986,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cal-seeds", type=int,
                     help=f"runs of the ADALINE calibration (default {CAL_SEEDS}, --quick a tenth)")
     ap.add_argument("--no-throughput", action="store_true", help="skip the throughput part")
+    from .busio import add_version
+    add_version(ap)
     a = ap.parse_args(argv)
     try:
         hostsim = find_hostsim(a.hostsim)

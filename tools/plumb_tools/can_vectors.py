@@ -59,8 +59,19 @@ def pages(msg):
         return [(None, list(msg.signals))]
     m = mux[0]
     ids = sorted({i for s in msg.signals for i in (s.multiplexer_ids or [])})
-    return [(i, [m] + [s for s in msg.signals if s.multiplexer_ids and i in s.multiplexer_ids])
-            for i in ids]
+    # the signals each multiplexer value selects; of the values that select the
+    # same set (RESPONSE: every refusal result selects reason), the first and
+    # the last
+    plain = [s for s in msg.signals if not s.is_multiplexer and not s.multiplexer_ids]
+    sel = {i: tuple(s.name for s in msg.signals if s.multiplexer_ids and i in s.multiplexer_ids)
+           for i in ids}
+    keep = []
+    for i in ids:
+        same = [j for j in ids if sel[j] == sel[i]]
+        if i in (same[0], same[-1]):
+            keep.append(i)
+    return [(i, [m] + plain + [s for s in msg.signals if s.multiplexer_ids and
+                               i in s.multiplexer_ids]) for i in keep]
 
 
 def vectors():

@@ -21,14 +21,17 @@ import struct
 import sys
 import time
 
+from . import paramspec
 from .busio import (EXIT_MISMATCH, EXIT_SILENT, EXIT_USAGE, Protocol, ToolError, add_bus_args,
-                    check_protocol, dbc_protocol, fmt32, garbled_note, garbled_text, load_dbc,
+                    check_protocol, dbc_protocol, garbled_note, garbled_text, load_dbc,
                     open_bus)
 
+REASON_SINCE = (1, 5)  # the protocol version whose RESPONSE carries a refusal's reason
 RESULT_EXIT_BASE = 10  # exit code of a refusal = 10 + the RESPONSE result code (named in the DBC)
 RESULT_EXIT_MAX = 125  # ... up to here (126.. mean "not executable", signals, to a shell)
 EXIT_OTHER_RESULT = 9  # a refusal with a result the DBC does not name (or beyond the above)
 EXIT_NOT_TRAINED, EXIT_STILL_TRAINING = 5, 6  # train status --wait
+EXIT_ALARM = 7  # ping: the node answered, but health.py raised an alarm (node lost, no samples)
 
 # What the calibration verbs need from the DBC (protocol 1.3,
 # docs/calibration.md) is looked up by name, so against an older DBC these
@@ -123,11 +126,26 @@ def needs_unlock(verb: str, rest: list[str]) -> bool:
 
 
 EPILOG = """verbs:
-  ping [VALUE]             the node echoes VALUE
+  ping [VALUE]             the node echoes VALUE; then its traffic is checked
+                           (plumb_tools/health.py): no HEARTBEAT within 1.5 heartbeat
+                           periods (1.5 s) is "node lost"; samples_received 0 in its
+                           STATUS page 1 (waited for up to one cycle of the pages,
+                           2.6 s, unless estimates show samples flow) is "no
+                           samples"; mode FAULT "sensor fault"; each alarm on
+                           stderr, exit 7 (a stalled count needs two page-1 reports:
+                           plumb-monitor)
   version                  firmware and protocol version (checked against the DBC)
+  scan [SECONDS]           the nodes on the bus (GET_VERSION to nodes 0..15, then 1.2 s or
+                           SECONDS of listening): each with its firmware and protocol
+                           version, state and uptime from its HEARTBEAT (--node unused);
+                           exit 3 when none answers
   select ESTIMATOR         kf, lsq, adaline, kf-q31, lsq-q31, adaline-q31
-  get NAME | get --all     a parameter (names as in the DBC: omega_hz, sigma, window, ...)
-  set NAME VALUE           set a parameter (estimator takes a name too)
+  get NAME | get --all     a parameter (names as in the DBC: omega_hz, sigma, window, ...),
+                           with its unit or enum name (omega_hz = 1 Hz, equilibrium = stable)
+  set NAME VALUE           set a parameter: a number, or an enum name of the DBC (set
+                           equilibrium unstable, set kf_form ode, set retune on); a
+                           refusal says why (OUT_OF_RANGE: the parameter's range;
+                           REJECTED: the node's reason, protocol 1.5)
   reset                    restart the selected estimator
   train-start, train-stop  ADALINE training on / off; the targets come as
                            TRAINING_TARGET frames (plumb-replay --targets)
@@ -176,7 +194,8 @@ verb whose opcode or STATUS page this DBC does not have); 3 node silent (no
 RESPONSE within --timeout; garbled SLCAN lines are skipped and counted, on
 stderr); 4 protocol mismatch (the firmware's protocol major version differs
 from the DBC's, or its GET_VERSION answer is no version); 5, 6 train status
---wait (above); 9 a refusal with a result the DBC does not name (the number
+--wait (above); 7 ping answered but with an alarm (node lost, no samples,
+sensor fault, a reset by watchdog/fault: above); 9 a refusal with a result the DBC does not name (the number
 is in the message); 10 + the RESPONSE result on a refusal: 11 UNKNOWN_OPCODE,
 12 BAD_INDEX, 13 OUT_OF_RANGE, 14 BAD_DLC, 15 REJECTED, 16 STORAGE_ERROR,
 17 LOCKED (no --key), 18 RATE_LIMITED (UNLOCK refused for a while after wrong
@@ -203,7 +222,11 @@ class Node:
         self.ops = {v: k for k, v in proto.choices("COMMAND", "opcode").items()}
         self.results = proto.choices("RESPONSE", "result")
         self.params = {v: k for k, v in proto.choices("COMMAND", "index").items()}
+        self.specs = param_specs(proto)  # units, ranges, enum names (the DBC's)
+        self.reasons = _reasons(proto)
         self.fw = None  # the last FW_VERSION seen (the node sends it just before its RESPONSE)
+        self.proto = None  # the node's protocol version (major, minor), once asked
+        self.reason = None  # the last RESPONSE's reason (a refusal, protocol 1.5 on), or None
 
     def command(self, op: str, index: int = 0, value: float = 0.0) -> tuple[int, float]:
         self.seq = (self.seq + 1) & 0xFF
@@ -213,13 +236,19 @@ class Node:
     def unlock(self, key: int) -> tuple[int, float]:
         """UNLOCK with `key`: its 40 bits in the index byte (32..39) and the
         value's four bytes (0..31) as they are, not a float (docs/protocol.md)."""
-        import can
         op = self.op("UNLOCK", "unlock")
         self.seq = (self.seq + 1) & 0xFF
-        data = bytes([self.seq, self.ops[op], (key >> 32) & 0xFF, 0]) + \
-            struct.pack("<I", key & 0xFFFFFFFF)
-        return self._exchange(op, can.Message(arbitration_id=self.p.id("COMMAND"), data=data,
-                                              is_extended_id=False))
+        msg = encode_command(self.p, op, self.seq, self.ops[op], (key >> 32) & 0xFF, 0.0)
+        # the value's four bytes are the key's bits 0..31 as they are: written
+        # into the DBC's place of COMMAND value, not converted as a float (a
+        # float32 signalling NaN would come back quietened)
+        sig = self.p.db.get_message_by_name("COMMAND").get_signal_by_name("value")
+        assert sig.byte_order == "little_endian" and sig.start % 8 == 0 and sig.length == 32
+        at = sig.start // 8
+        data = bytearray(msg.data)
+        data[at:at + 4] = (key & 0xFFFFFFFF).to_bytes(4, "little")
+        msg.data = data
+        return self._exchange(op, msg)
 
     def _exchange(self, op: str, msg) -> tuple[int, float]:
         self.bus.send(msg)
@@ -235,6 +264,7 @@ class Node:
             if m.arbitration_id == vid:
                 self.fw = d.signals
             elif d.signals["cmd_seq"] == self.seq:
+                self.reason = int(d.signals["reason"]) if "reason" in d.signals else None
                 return int(d.signals["result"]), float(d.signals["value"])
         raise ToolError(f"node {self.p.node} silent: no RESPONSE to {op} within "
                         f"{self.timeout:g} s{garbled_note(self.bus)}", EXIT_SILENT)
@@ -243,10 +273,21 @@ class Node:
         self.fw = None
         res, value = self.command("GET_VERSION")
         if not (math.isfinite(value) and value == int(value) and 0 <= value <= 0xFFFF):
-            raise ToolError(f"node {self.p.node} answered GET_VERSION with {fmt32(value)}, not a "
+            raise ToolError(f"node {self.p.node} answered GET_VERSION with {f32_text(value)}, not a "
                             f"protocol version (major * 256 + minor)", EXIT_MISMATCH)
         major, minor = int(value) // 256, int(value) % 256
+        self.proto = (major, minor)
         return {"result": res, "proto": (major, minor), "fw": self.fw}
+
+    def why(self, res: int) -> str:
+        """A refusal in words: the result, and the reason when the node gives
+        one (protocol 1.5 on; a 1.4 node echoed the index in its place)."""
+        words = result_words(self.results, res)
+        r = self.reason
+        if r and self.proto is not None and self.proto >= REASON_SINCE and self.reasons:
+            name, text = self.reasons.get(r, (f"reason {r}", "not named in the DBC"))
+            words += f": {text} ({name})" if text else f" ({name})"
+        return words
 
     def op(self, name: str, verb: str) -> str:
         """`name` if the DBC has that opcode, else a usage error naming the hook."""
@@ -257,13 +298,17 @@ class Node:
                             f"are not in this protocol version)", EXIT_USAGE)
         return name
 
-    def status(self, seconds: float) -> dict:
-        """Listen `seconds` to STATUS (every page seen: its signals merged) and
-        ESTIMATE_INFO (the last one's flags, under 'info')."""
+    def status(self, seconds: float, need=()) -> dict:
+        """Listen to STATUS (every page seen: its signals merged) and
+        ESTIMATE_INFO (the last one's flags, under 'info'): until every signal
+        in `need` was seen (and an ESTIMATE_INFO, if one came by then), at
+        most `seconds`."""
         sid, iid = self.p.id("STATUS"), self.p.id("ESTIMATE_INFO")
         got: dict = {"pages": set()}
         end = time.monotonic() + seconds
         while (left := end - time.monotonic()) > 0:
+            if need and all(k in got for k in need):
+                break
             m = self.bus.recv(min(left, 0.1))
             if m is None or m.arbitration_id not in (sid, iid):
                 continue
@@ -282,6 +327,56 @@ class Node:
             raise ToolError(f"unknown parameter {name!r}; parameters: {', '.join(self.params)}",
                             EXIT_USAGE)
         return self.params[name]
+
+
+def param_specs(proto: Protocol) -> dict:
+    """{name: paramspec.Param} from the DBC; {} for a DBC without them (before 1.5)."""
+    got = getattr(proto.db, "_plumb_param_specs", None)
+    if got is None:
+        try:
+            got = paramspec.by_name(proto.db)
+        except (paramspec.SpecError, KeyError, AttributeError):
+            got = {}
+        proto.db._plumb_param_specs = got  # parsed once per DBC
+    return got
+
+
+def _reasons(proto: Protocol) -> dict:
+    try:
+        return paramspec.reasons(proto.db)
+    except (KeyError, AttributeError):
+        return {}
+
+
+def param_value(proto: Protocol, name: str, text: str) -> float:
+    """SET_PARAM's value from the command line: a number, or one of the
+    parameter's enum names (the DBC's); anything else a usage error that
+    lists the names."""
+    if _is_number(text):
+        return float(text)
+    spec = param_specs(proto).get(name)
+    if spec is not None and spec.enum:
+        ids = {v: k for k, v in spec.enum.items()}
+        if text in ids:
+            return float(ids[text])
+        names = ", ".join(f"{v} ({k})" for k, v in sorted(spec.enum.items()))
+        raise ToolError(f"set {name}: {text!r} is neither a number nor a name of {name}; "
+                        f"names: {names}", EXIT_USAGE)
+    if name == "estimator":
+        return float(_estimator_id(proto, text))
+    return _number(f"set {name}", text)
+
+
+def range_words(node: "Node", name: str) -> str:
+    """'; mu takes 0 < mu < 2' for an OUT_OF_RANGE (the DBC's range), or ''."""
+    spec = node.specs.get(name)
+    if spec is None:
+        return ""
+    unit = f" ({spec.unit})" if spec.unit else ""
+    words = spec.range_words()
+    if re.search(r"\b[A-Z][A-Z0-9_]{3,}\b", words) and spec.valid:
+        words = spec.valid  # a bound the firmware defines (PLUMB_MAX_WINDOW): the DBC's words
+    return f"; {name} takes {words}{unit}"
 
 
 def encode_command(proto: Protocol, what: str, seq: int, opcode: int, index: int, value: float):
@@ -342,7 +437,7 @@ def _number(what: str, text: str) -> float:
 
 def _count(v: float) -> str:
     """A count or version from a float answer (NaN, inf, fractions as they are)."""
-    return str(int(v)) if math.isfinite(v) and v == int(v) else fmt32(v)
+    return str(int(v)) if math.isfinite(v) and v == int(v) else f32_text(v)
 
 
 def _estimator_id(proto: Protocol, name: str) -> int:
@@ -353,7 +448,40 @@ def _estimator_id(proto: Protocol, name: str) -> int:
 
 
 def _fmt(v: float) -> str:
-    return fmt32(v)
+    return f32_text(v)
+
+
+def f32_text(v: float) -> str:
+    """busio.fmt32 without numpy (its import costs a tenth of a second of
+    every call): a float32 in the shortest form that reads back the same,
+    positional for 1e-4 <= |x| < 1e6, else scientific, as numpy prints it."""
+    if math.isnan(v):
+        return "nan"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    try:
+        x = struct.unpack("<f", struct.pack("<f", v))[0]
+    except OverflowError:  # beyond float32: what the wire would carry
+        return "inf" if v > 0 else "-inf"
+    if x == 0:
+        return "-0" if math.copysign(1.0, x) < 0 else "0"
+    for p in range(1, 10):
+        t = f"{x:.{p - 1}e}"
+        if struct.unpack("<f", struct.pack("<f", float(t)))[0] == x:
+            break
+    mant, e = t.split("e")
+    digits = mant.replace(".", "").lstrip("-").rstrip("0") or "0"
+    exp = int(e)
+    if 1e-4 <= abs(x) < 1e6:
+        if exp >= 0:
+            ip, fp = digits[:exp + 1].ljust(exp + 1, "0"), digits[exp + 1:]
+        else:
+            ip, fp = "0", "0" * (-exp - 1) + digits
+        text = ip + ("." + fp if fp else "")
+    else:
+        text = digits[0] + ("." + digits[1:] if len(digits) > 1 else "") + \
+            f"e{'+' if exp >= 0 else '-'}{abs(exp):02d}"
+    return ("-" if x < 0 else "") + text
 
 
 def run(a) -> int:
@@ -363,7 +491,7 @@ def run(a) -> int:
     nargs = {"ping": (0, 1), "version": (0, 0), "select": (1, 1), "get": (1, 1), "set": (2, 2),
              "reset": (0, 0), "train-start": (0, 0), "train-stop": (0, 0), "save": (0, 0),
              "load": (0, 0), "train": (1, 3), "weights": (1, 2), "unlock": (1, 1),
-             "lock": (0, 0), "key": (1, 3)}
+             "lock": (0, 0), "key": (1, 3), "scan": (0, 1)}
     if verb not in nargs:
         raise ToolError(f"unknown verb {verb!r} (plumb-cmd --help lists them)", EXIT_USAGE)
     lo, hi = nargs[verb]
@@ -373,6 +501,8 @@ def run(a) -> int:
         return _weights_file(rest[1])
     if verb == "key":
         return _key_verb(rest)
+    if verb == "scan":
+        return _scan_verb(a, db, rest)
     key = key_from_args(a) if needs_unlock(verb, rest) else None
     if verb == "unlock":
         key = parse_key(rest[0], "unlock")
@@ -384,12 +514,9 @@ def run(a) -> int:
         value = _number("ping", rest[0]) if rest else 1.0
         check_value(proto, f"ping {rest[0] if rest else ''}".strip(), value)
     elif verb == "set":
-        if rest[0] == "estimator" and not _is_number(rest[1]):
-            value = float(_estimator_id(proto, rest[1]))
-        else:
-            value = _number(f"set {rest[0]}", rest[1])
+        value = param_value(proto, rest[0], rest[1])
         check_value(proto, f"set {rest[0]} {rest[1]}", value)
-    bus = open_bus(a)
+    bus = open_bus(a, required=True)
     ok = False
     try:
         rc = _run_on_node(a, bus, db, proto, verb, rest, value)
@@ -431,7 +558,10 @@ def _run_on_node(a, bus, db, proto: Protocol, verb: str, rest: list[str], value)
                   f"{unlock_words(node.results, res, got)}; nothing else sent", file=sys.stderr)
             return refusal_exit(node.results, res)
         try:
-            return _verb(a, node, proto, verb, rest, value)
+            rc = _verb(a, node, proto, verb, rest, value)
+            if rc == 0 and verb == "set" and rest[0] == "node":  # it answers on its new number now
+                node.p = Protocol(proto.db, int(value))
+            return rc
         finally:
             try:
                 node.command("LOCK")  # close it again at once, whatever the verb did
@@ -447,6 +577,9 @@ def _verb(a, node: Node, proto: Protocol, verb: str, rest: list[str], value) -> 
     if verb == "ping":
         res, got = node.command("PING", 0, value)
         op_desc = f"ping {_fmt(value)} -> {_fmt(got)}"
+        if res == 0:
+            print(f"node {a.node}: ok: {op_desc}", flush=True)
+            return _ping_alarms(a, node)
     elif verb == "select":
         res, got = node.command("SELECT_ESTIMATOR", 0, _estimator_id(proto, rest[0]))
         op_desc = f"estimator {rest[0]}"
@@ -456,7 +589,7 @@ def _verb(a, node: Node, proto: Protocol, verb: str, rest: list[str], value) -> 
             for name, idx in node.params.items():
                 res, got = node.command("GET_PARAM", idx)
                 print(f"{name} = {_show(proto, name, got)}" if res == 0
-                      else f"{name}: {result_words(node.results, res)}")
+                      else f"{name}: {node.why(res)}")
                 worst = worst or res
             return refusal_exit(node.results, worst) if worst else 0
         res, got = node.command("GET_PARAM", node.param_index(rest[0]))
@@ -474,11 +607,66 @@ def _verb(a, node: Node, proto: Protocol, verb: str, rest: list[str], value) -> 
     if res == 0:
         print(f"node {a.node}: ok: {op_desc}")
         return 0
-    why = result_words(node.results, res)
+    why = node.why(res)
+    if verb == "set" and node.results.get(res) == "OUT_OF_RANGE":
+        why += range_words(node, rest[0])
     extra = f" (the value now in force: {_show(proto, rest[0], got)})" if verb == "set" else ""
     print(f"node {a.node}: refused: {' '.join([verb, *rest])}: {why}{extra}"
           f"{locked_hint(node.results, res)}", file=sys.stderr)
     return refusal_exit(node.results, res)
+
+
+PING_LISTEN_PERIODS = 1.5  # ping: heartbeat periods of traffic checked after the answer
+
+
+def _ping_alarms(a, node: Node) -> int:
+    """After a ping's answer: up to PING_LISTEN_PERIODS heartbeat periods of
+    the node's frames through health.py (ending early once a HEARTBEAT and
+    samples were seen); each alarm on stderr, EXIT_ALARM if any. Times are
+    when frames arrive here (monotonic), whatever clock the bus stamps."""
+    from .busio import Decoded
+    from .health import HEARTBEAT_PERIOD_S, STATUS_PAGES, STATUS_PERIOD_S, Health
+    window = PING_LISTEN_PERIODS * HEARTBEAT_PERIOD_S
+    start = time.monotonic()
+    h = Health(since=start)
+    # a node heard but with nothing said of samples yet: on to its STATUS page 1
+    # (once per cycle of the pages, 2.3 s), which says how many it received
+    longest = max(window, STATUS_PAGES * STATUS_PERIOD_S + 0.3)
+    while (left := start + (longest if h.heard_heartbeat() else window) - time.monotonic()) > 0:
+        m = node.bus.recv(min(left, 0.1))
+        if m is None:
+            continue
+        d = node.p.decode(m)  # None: another node's, or not a frame of the DBC
+        if d is None:
+            continue
+        h.feed(Decoded(d.name, d.signals, time.monotonic()))
+        if h.heard_heartbeat() and h.samples_known():
+            break
+    alarms = h.alarms(time.monotonic(), lost_periods=PING_LISTEN_PERIODS)
+    for al in alarms:
+        print(f"node {a.node}: alarm: {al}", file=sys.stderr)
+    return EXIT_ALARM if alarms else 0
+
+
+def _scan_verb(a, db, rest: list[str]) -> int:
+    """scan [SECONDS]: every node present, with its versions (plumb_tools/scan.py)."""
+    from . import scan
+    seconds = _number("scan", rest[0]) if rest else 1.2
+    if not (math.isfinite(seconds) and 0 < seconds <= 60):
+        raise ToolError("scan: SECONDS must be > 0 and at most 60", EXIT_USAGE)
+    bus = open_bus(a, required=True)
+    try:
+        found = scan.scan(bus, db, seconds)
+    finally:
+        bus.shutdown()
+    names = scan.state_names(db)
+    for n in found:
+        print(n.words(names))
+    if not found:
+        print(f"plumb-cmd: no plumb node answered within {seconds:g} s{garbled_note(bus)}",
+              file=sys.stderr)
+        return EXIT_SILENT
+    return 0
 
 
 def _key_verb(rest: list[str]) -> int:
@@ -571,10 +759,10 @@ def _train_words(node: Node, st: dict, tol, hold) -> str:
         s += f", {int(st['train_within'])}" + (f"/{_count(hold)}" if hold else "") + \
             " samples within tolerance"
         s += "; |error| alpha_r {}, alpha_c {}, alpha_s {} rad".format(
-            *(fmt32(abs(st[f"train_err_{c}"])) for c in "rcs"))
+            *(f32_text(abs(st[f"train_err_{c}"])) for c in "rcs"))
         if tol is not None:
-            s += f" (stops at <= {fmt32(tol)} for {_count(hold)} samples)" if hold else \
-                f" (tolerance {fmt32(tol)})"
+            s += f" (stops at <= {f32_text(tol)} for {_count(hold)} samples)" if hold else \
+                f" (tolerance {f32_text(tol)})"
         if int(st.get("train_no_teacher", 0)):
             s += f"; {int(st['train_no_teacher'])} samples waited for the ekf teacher"
     return s
@@ -596,7 +784,7 @@ def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> 
         desc = "weights load" + (f": version {_count(got)}" if res == 0 else "")
     elif verb == "weights":  # info, from the node
         _need_signals(proto, "weights info", WEIGHTS_SIGNALS)
-        st = node.status(_status_seconds(proto))
+        st = node.status(_status_seconds(proto), need=WEIGHTS_SIGNALS)
         if not all(k in st for k in WEIGHTS_SIGNALS):
             raise ToolError(f"node {a.node} sent no weights STATUS pages within "
                             f"{_status_seconds(proto):.1f} s", EXIT_SILENT)
@@ -657,7 +845,7 @@ def _calibration(a, node: Node, proto: Protocol, verb: str, rest: list[str]) -> 
     if res == 0:
         print(f"node {a.node}: ok: {desc}")
         return 0
-    why = result_words(node.results, res)
+    why = node.why(res)
     print(f"node {a.node}: refused: {desc}: {why}{locked_hint(node.results, res)}",
           file=sys.stderr)
     return refusal_exit(node.results, res)
@@ -672,9 +860,16 @@ def _is_number(s: str) -> bool:
 
 
 def _show(proto: Protocol, name: str, v: float) -> str:
-    if name == "estimator" and math.isfinite(v):
-        return proto.choices("ESTIMATE_INFO", "estimator").get(int(v), _fmt(v))
-    return _fmt(v)
+    """A parameter's value in words: its enum name, or the number and its
+    unit (the DBC's)."""
+    spec = param_specs(proto).get(name)
+    if spec is None:  # a DBC without the parameters described (before 1.5)
+        if name == "estimator" and math.isfinite(v) and v == int(v):
+            return proto.choices("ESTIMATE_INFO", "estimator").get(int(v), _fmt(v))
+        return _fmt(v)
+    if spec.enum and math.isfinite(v) and v == int(v) and int(v) in spec.enum:
+        return spec.enum[int(v)]
+    return spec.with_unit(_fmt(v))
 
 
 def main(argv=None) -> int:

@@ -8,6 +8,21 @@ The DBC is the one source of truth. This writes:
       the frame and signal tables;
   tests/unit/gen/plumb_can_table.h
       a table of every message's fields for the generic codec test;
+  firmware/include/plumb/gen/plumb_ids.h
+      the protocol's constants as the firmware names them: the version
+      (DBC VERSION), frame identifiers PLUMB_ID_*, opcodes PLUMB_OP_*,
+      results PLUMB_RESULT_*, refusal reasons PLUMB_REASON_*, parameter
+      indices PLUMB_P_* and the parameters' enum values PLUMB_V_* (proto.h,
+      node.h and params.h include it: nothing of it is written by hand);
+  firmware/src/gen/plumb_params_table.h
+      each parameter's name, valid values and whether it redesigns
+      (paramspec.py: the DBC's param_NAME attributes), for params.c;
+  firmware/src/gen/plumb_dbc_check.h
+      _Static_asserts that the firmware's own enums the DBC names (the
+      plumb_status codes as refusal reasons, the estimator ids, the
+      equilibrium and Kalman form) have the DBC's numbers, for node.c;
+  docs/protocol.md, between the GENERATED markers
+      the parameter and reason tables too;
   firmware/src/gen/sin_table_q31.h
       the quarter-wave sine table of the integer sincos (fixed.h), not from
       the DBC but generated and checked the same way.
@@ -38,6 +53,16 @@ H_OUT = os.path.join(ROOT, "firmware", "include", "plumb", "gen", "plumb_can.h")
 DOC = os.path.join(ROOT, "docs", "protocol.md")
 TABLE_OUT = os.path.join(ROOT, "tests", "unit", "gen", "plumb_can_table.h")
 SIN_OUT = os.path.join(ROOT, "firmware", "src", "gen", "sin_table_q31.h")
+IDS_OUT = os.path.join(ROOT, "firmware", "include", "plumb", "gen", "plumb_ids.h")
+PTABLE_OUT = os.path.join(ROOT, "firmware", "src", "gen", "plumb_params_table.h")
+CHECK_OUT = os.path.join(ROOT, "firmware", "src", "gen", "plumb_dbc_check.h")
+PBEGIN = "<!-- BEGIN GENERATED parameters from tools/plumb.dbc by python -m plumb_tools.codegen -->"
+PEND = "<!-- END GENERATED parameters -->"
+# The firmware's enums that a DBC value table names (plumb_dbc_check.h): the
+# table, the C prefix of its constants, and the C enum's count constant.
+C_ENUMS = {"ESTIMATE_INFO.estimator": ("PLUMB_ESTIMATOR_", "PLUMB_ESTIMATOR_COUNT"),
+           "equilibrium": ("PLUMB_EQ_", None), "kf_form": ("PLUMB_KF_FORM_", None)}
+REASON_STATUS_MAX = 63  # reasons 1..63 are plumb_status codes negated (PLUMB_ERR_<NAME>)
 SIN_STEPS = 256  # intervals per quarter turn
 BEGIN = "<!-- BEGIN GENERATED from tools/plumb.dbc by python -m plumb_tools.codegen -->"
 END = "<!-- END GENERATED -->"
@@ -144,6 +169,167 @@ def doc_tables() -> str:
     return "\n".join(lines)
 
 
+HEAD = "/* Generated from tools/plumb.dbc by python -m plumb_tools.codegen; do not edit. */"
+
+
+def c_ident(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]", "_", name).upper()
+
+
+def _choices(db, msg: str, sig: str) -> dict[int, str]:
+    s = db.get_message_by_name(msg).get_signal_by_name(sig)
+    return {int(k): str(v) for k, v in (s.choices or {}).items()}
+
+
+def _enum(lines: list, prefix: str, items, typedef: str | None = None, comment: str = "",
+          fmt=str) -> None:
+    if comment:
+        lines.append(f"/** {comment} */")
+    lines.append("typedef enum {" if typedef else "enum {")
+    items = list(items)
+    for i, (name, val) in enumerate(items):
+        lines.append(f"    {prefix}{c_ident(name)} = {fmt(val)}{',' if i + 1 < len(items) else ''}")
+    lines.append(f"}} {typedef};" if typedef else "};")
+    lines.append("")
+
+
+def ids_header() -> str:
+    """plumb_ids.h: the DBC's numbers under the firmware's names."""
+    from . import paramspec
+    db = cantools.database.load_file(DBC)
+    m = re.search(r"(\d+)\.(\d+)", db.version or "")
+    out = [HEAD, "#ifndef PLUMB_GEN_PLUMB_IDS_H", "#define PLUMB_GEN_PLUMB_IDS_H", "",
+           "/** The protocol version: the DBC's VERSION (GET_VERSION, FW_VERSION, HEARTBEAT). */",
+           f"#define PLUMB_PROTO_MAJOR {m.group(1)}u", f"#define PLUMB_PROTO_MINOR {m.group(2)}u", ""]
+    _enum(out, "PLUMB_ID_", [(msg.name, msg.frame_id) for msg in db.messages],
+          comment="Base identifiers (node 0): the DBC's frames.", fmt=lambda v: f"0x{v:03X}")
+    _enum(out, "PLUMB_OP_", [(v, k) for k, v in sorted(_choices(db, "COMMAND", "opcode").items())],
+          comment="COMMAND opcode.")
+    _enum(out, "PLUMB_RESULT_", [(v, k) for k, v in sorted(_choices(db, "RESPONSE", "result").items())],
+          comment="RESPONSE result: 0 OK, else why the command was refused.")
+    _enum(out, "PLUMB_REASON_", [(v, k) for k, v in sorted(_choices(db, "RESPONSE", "reason").items())],
+          comment="RESPONSE reason of a refusal (1..63: a plumb_status negated).")
+    ps = paramspec.params(db)
+    _enum(out, "PLUMB_P_", [(p.name, p.index) for p in ps] + [("COUNT", len(ps))],
+          typedef="plumb_param_index", comment="GET_PARAM / SET_PARAM index.")
+    done = set()
+    for p in ps:
+        if p.enum and p.enum_source not in done:
+            done.add(p.enum_source)
+            pre = f"PLUMB_V_{c_ident(p.enum_source.split('.')[-1])}_"
+            _enum(out, pre, [(v, k) for k, v in sorted(p.enum.items())],
+                  comment=f"Values of the parameter(s) with enum={p.enum_source}.")
+    out += ["#endif", ""]
+    return "\n".join(out)
+
+
+def _merge_pieces(pieces):
+    """Consecutive single whole values -> one whole interval (the estimator ids)."""
+    out = []
+    for pc in pieces:
+        prev = out[-1] if out else None
+        single = pc.whole and pc.lo == pc.hi and isinstance(pc.lo, float)
+        if (single and prev is not None and prev.whole and isinstance(prev.hi, float)
+                and not prev.hi_open and pc.lo == prev.hi + 1):
+            prev.hi = pc.hi
+        else:
+            out.append(type(pc)(pc.lo, pc.hi, pc.lo_open, pc.hi_open, pc.whole))
+    return out
+
+
+def _c_bound(b) -> tuple[str, bool]:
+    """C text of a bound, and whether an infinite one became DBL_MAX (closed)."""
+    import math
+    if isinstance(b, str):
+        return f"(double){b}", False
+    if math.isinf(b):
+        return ("DBL_MAX" if b > 0 else "-DBL_MAX"), True
+    return repr(float(b)), False
+
+
+def params_table() -> str:
+    """plumb_params_table.h: plumb_param_check's ranges, the names, redesigns."""
+    from . import paramspec
+    db = cantools.database.load_file(DBC)
+    ps = paramspec.params(db)
+    merged = [_merge_pieces(p.pieces) for p in ps]
+    most = max(len(m) for m in merged)
+    out = [HEAD, "/* The parameters (GET_PARAM / SET_PARAM) as the DBC describes them",
+           " * (attributes param_NAME, tools/plumb_tools/paramspec.py): for params.c only. */",
+           "#ifndef PLUMB_GEN_PLUMB_PARAMS_TABLE_H", "#define PLUMB_GEN_PLUMB_PARAMS_TABLE_H", "",
+           "#include <float.h>", "#include <stdint.h>", "", '#include "plumb/gen/plumb_ids.h"', "",
+           "/** One piece of a parameter's valid values: lo .. hi, each end open or",
+           " *  closed, whole numbers only when `whole`. */",
+           "typedef struct {", "    double lo, hi;", "    uint8_t lo_open, hi_open, whole;",
+           "} plumb_param_piece;", "",
+           f"#define PLUMB_PARAM_PIECES_MAX {most}u", "",
+           "typedef struct {", "    const char *name;", "    uint8_t redesigns; /**< 1: a change rebuilds the estimators */",
+           "    uint8_t pieces;    /**< valid: in any of piece[0 .. pieces-1] (and finite) */",
+           "    plumb_param_piece piece[PLUMB_PARAM_PIECES_MAX];", "} plumb_param_spec;", "",
+           "static const plumb_param_spec plumb_param_specs[PLUMB_P_COUNT] = {"]
+    for p, pieces in zip(ps, merged):
+        cells = []
+        for pc in pieces:
+            lo, lo_inf = _c_bound(pc.lo)
+            hi, hi_inf = _c_bound(pc.hi)
+            lo_open = 0 if lo_inf else int(pc.lo_open)
+            hi_open = 0 if hi_inf else int(pc.hi_open)
+            cells.append(f"{{{lo}, {hi}, {lo_open}u, {hi_open}u, {int(pc.whole)}u}}")
+        out.append(f"    [PLUMB_P_{c_ident(p.name)}] = {{\"{p.name}\", {int(p.redesigns)}u, "
+                   f"{len(pieces)}u, {{{', '.join(cells)}}}}}, /* {p.range_words()} */")
+    out += ["};", "", "#endif", ""]
+    return "\n".join(out)
+
+
+def check_header() -> str:
+    """plumb_dbc_check.h: the firmware's enums have the DBC's numbers."""
+    from . import paramspec
+    db = cantools.database.load_file(DBC)
+    out = [HEAD, "/* Compile-time checks that the firmware's own enums which the DBC names",
+           " * have the DBC's numbers: a DBC change without the C (or the other way",
+           " * round) fails the build. Included by node.c. */",
+           "#ifndef PLUMB_GEN_PLUMB_DBC_CHECK_H", "#define PLUMB_GEN_PLUMB_DBC_CHECK_H", "",
+           '#include "plumb/app.h"', '#include "plumb/gen/plumb_ids.h"', '#include "plumb/kf.h"',
+           '#include "plumb/types.h"', "", "/* refusal reasons 1..63: plumb_status codes negated */"]
+    for k, name in sorted(_choices(db, "RESPONSE", "reason").items()):
+        if 1 <= k <= REASON_STATUS_MAX:
+            out.append(f"_Static_assert((int)PLUMB_ERR_{c_ident(name)} == -(int)PLUMB_REASON_{c_ident(name)}, "
+                       f"\"reason {name}: the DBC's number is plumb_status PLUMB_ERR_{c_ident(name)} negated\");")
+    for src, (prefix, count) in C_ENUMS.items():
+        table = paramspec.enum_table(db, src)
+        out += ["", f"/* {src} */"]
+        for k, name in sorted(table.items()):
+            out.append(f"_Static_assert((int){prefix}{c_ident(name)} == {k}, "
+                       f"\"{src} {name} is {k} in the DBC\");")
+        if count:
+            out.append(f"_Static_assert((int){count} == {len(table)}, "
+                       f"\"{src}: the DBC names {len(table)} values\");")
+    out += ["", "#endif", ""]
+    return "\n".join(out)
+
+
+def param_tables() -> str:
+    """docs/protocol.md: the parameters and the refusal reasons."""
+    from . import paramspec
+    db = cantools.database.load_file(DBC)
+
+    def md(t: str) -> str:
+        return t.replace("|", "\\|")
+    lines = [PBEGIN, "", "| index | name | unit | valid values | applies |", "|---|---|---|---|---|"]
+    for p in paramspec.params(db):
+        valid = p.valid
+        if p.enum and p.valid != p.range_words():
+            valid = f"{p.range_words()}: {p.valid}" if not p.valid.startswith(p.range_words()[:1]) \
+                else p.valid
+        lines.append(f"| {p.index} | {p.name} | {md(p.unit) or '-'} | {md(valid)} | {md(p.applies)} |")
+    lines += ["", "Refusal reasons (RESPONSE `reason`, protocol 1.5):", "",
+              "| reason | name | meaning |", "|---|---|---|"]
+    for k, (name, words) in sorted(paramspec.reasons(db).items()):
+        lines.append(f"| {k} | {name} | {md(words)} |")
+    lines += ["", PEND]
+    return "\n".join(lines)
+
+
 def sin_table() -> str:
     """sin(i * pi / (2 * SIN_STEPS)) in Q31, i = 0..SIN_STEPS, saturated to 2^31 - 1."""
     import math
@@ -162,7 +348,12 @@ def render_doc(current: str) -> str:
         raise ValueError(f"{DOC}: the GENERATED markers are missing")
     head, rest = current.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    return head + doc_tables() + tail
+    text = head + doc_tables() + tail
+    if PBEGIN not in text or PEND not in text:
+        raise ValueError(f"{DOC}: the GENERATED parameters markers are missing")
+    head, rest = text.split(PBEGIN, 1)
+    _, tail = rest.split(PEND, 1)
+    return head + param_tables() + tail
 
 
 def main(argv=None) -> int:
@@ -175,6 +366,9 @@ def main(argv=None) -> int:
     want = generate_c()
     want[TABLE_OUT] = c_table()
     want[SIN_OUT] = sin_table()
+    want[IDS_OUT] = ids_header()
+    want[PTABLE_OUT] = params_table()
+    want[CHECK_OUT] = check_header()
     with open(DOC) as f:
         want[DOC] = render_doc(f.read())
     stale = []

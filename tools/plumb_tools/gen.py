@@ -74,6 +74,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     ap = _parser()
+    from .busio import add_version
+    add_version(ap)
     a = ap.parse_args(argv)
     over = {f.name: getattr(a, f.name) for f in fields(SignalParams) if f.name != "extra"}
     try:

@@ -293,6 +293,8 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds (default 600)")
     ap.add_argument("--nlms-check", metavar="BIN", help="the host's plumb-nlms-check (default: "
                     "build/host-release or host-debug; the check is skipped without one)")
+    from .busio import add_version
+    add_version(ap)
     a = ap.parse_args(argv)
     try:
         b = run(a.elf, a.timeout)

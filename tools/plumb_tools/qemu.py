@@ -162,6 +162,8 @@ def main(argv=None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--elf", help=f"image (default {os.path.relpath(DEFAULT_ELF)})")
     ap.add_argument("--port", type=int, default=5555, help="TCP port of the SLCAN link")
+    from .busio import add_version
+    add_version(ap)
     a = ap.parse_args(argv)
     try:
         elf = find_elf(a.elf)

@@ -40,6 +40,7 @@ KF_Q = SIGMA**2 * (2 / 32) ** 2
 N = 2000  # the Kalman filters reach their steady gains within this
 FS = 2.0**23 * LSB  # rad
 DB = cantools.database.load_file(os.path.join(ROOT, "tools", "plumb.dbc"))
+V = "%d.%d" % __import__("plumb_tools.busio", fromlist=["dbc_protocol"]).dbc_protocol(DB)
 
 
 def recording(path, rate_hz):
@@ -220,7 +221,7 @@ def test_tools_over_slcan(tmp_path):
                                capture_output=True, text=True, timeout=60)
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("version")
-        assert rc == 0 and "firmware 0.1.0, protocol 1.4 (DBC: 1.4)" in out, out
+        assert rc == 0 and f"firmware 0.1.0, protocol {V} (DBC: {V})" in out, out
         assert cmd("set", "window", "321")[0] == 0
         rc, out = cmd("get", "window")
         assert rc == 0 and "window = 321" in out
@@ -231,4 +232,4 @@ def test_tools_over_slcan(tmp_path):
         r = subprocess.run([os.path.join(bindir, "plumb-monitor"), "--slcan", url, "--headless",
                             "--duration-s", "2.5"], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
-        assert "protocol  1.4 (DBC 1.4)" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout
+        assert f"protocol  {V} (DBC {V})" in r.stdout and "estimator / mode  lsq / RUN" in r.stdout

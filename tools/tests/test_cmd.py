@@ -22,11 +22,12 @@ class FakeNode(threading.Thread):
 
     PRIVILEGED = {1, 2, 3, 4, 6, 7, 8, 11, 12, 13}  # docs/protocol.md
 
-    def __init__(self, channel, node=0, proto=VERSION, answers=None, key=None):
+    def __init__(self, channel, node=0, proto=VERSION, answers=None, key=None, alive=False):
         super().__init__(daemon=True)
+        self.alive = alive  # sends HEARTBEAT and STATUS (a silent-telemetry node: False)
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.node, self.proto, self.stop = node, proto, threading.Event()
-        self.params = {0: 1.0, 1: 1.0, 2: 1e-5, 3: 0.0, 12: 1e-8}
+        self.params = {0: 1.0, 1: 1.0, 2: 1e-5, 3: 0.0, 5: 0.0, 6: 1.0, 9: 0.02, 12: 1e-8}
         self.answers = answers or {}
         self.commands = 0  # COMMAND frames received
         self.ops = []      # their opcodes, in order
@@ -34,8 +35,27 @@ class FakeNode(threading.Thread):
         self.keys_seen = []                   # the keys UNLOCK frames carried
         self.start()
 
+    def telemetry(self):
+        """A live node's HEARTBEAT and STATUS page 1 (samples received, growing):
+        what plumb-cmd ping's health check listens for (issue 12)."""
+        import time
+        now = time.monotonic()
+        if now - getattr(self, "_last_tm", 0.0) < 0.1:
+            return
+        self._last_tm = now
+        self.samples = getattr(self, "samples", 0) + 100
+        db = load_dbc()
+        for name, sig in (("HEARTBEAT", {"uptime_ms": self.samples, "state": 1, "counter": 0,
+                                         "proto_major": self.proto[0], "proto_minor": self.proto[1]}),
+                          ("STATUS", {"page": 1, "samples_received": self.samples})):
+            msg = db.get_message_by_name(name)
+            self.bus.send(can.Message(arbitration_id=msg.frame_id + self.node,
+                                      data=msg.encode(sig, strict=False), is_extended_id=False))
+
     def run(self):
         while not self.stop.is_set():
+            if self.alive:
+                self.telemetry()
             m = self.bus.recv(0.05)
             if m is None or m.arbitration_id != 0x080 + self.node:
                 continue
@@ -43,7 +63,7 @@ class FakeNode(threading.Thread):
             seq, op, idx = m.data[0], m.data[1], m.data[2]
             self.ops.append(op)
             value = struct.unpack("<f", bytes(m.data[4:8]))[0]
-            res, out = 0, 0.0
+            res, out, reason = 0, 0.0, 0
             if op in self.answers:
                 res, out = self.answers[op]
             elif self.key is not None and op == 14:  # UNLOCK: the key as bytes
@@ -65,7 +85,11 @@ class FakeNode(threading.Thread):
                 res, out = (0, self.params.get(idx, 0.0)) if idx < N_PARAMS else (2, 0.0)
             elif op == 6:
                 if idx == 3 and value < 4:
-                    res, out = 5, self.params[3]
+                    res, out, reason = 5, self.params[3], 10  # SINGULAR
+                elif idx == 1 and value > 400:  # w dt >= pi at 1 kHz
+                    res, out, reason = 5, self.params[1], 4  # NYQUIST
+                elif idx == 9 and not 0 < value < 2:
+                    res, out = 3, self.params[9]  # OUT_OF_RANGE
                 else:
                     self.params[idx] = value
                     out = value
@@ -76,7 +100,9 @@ class FakeNode(threading.Thread):
             else:
                 res = 1
             self.bus.send(can.Message(arbitration_id=0x090 + self.node,
-                                      data=bytes([seq, op, res, idx]) + struct.pack("<f", out),
+                                      # byte 3: the index echoed (OK), the reason (a refusal, 1.5)
+                                      data=bytes([seq, op, res, idx if res == 0 or self.proto < (1, 5)
+                                                  else reason]) + struct.pack("<f", out),
                                       is_extended_id=False))
 
     def close(self):
@@ -88,7 +114,7 @@ class FakeNode(threading.Thread):
 @pytest.fixture
 def node(monkeypatch, request):
     monkeypatch.setenv("PLUMB_TEST_VIRTUAL_BUS", "1")
-    n = FakeNode(request.node.name)
+    n = FakeNode(request.node.name, alive=True)
     yield request.node.name
     n.close()
 
@@ -249,3 +275,101 @@ def test_key_file_and_environment(locked, capsys, tmp_path, monkeypatch):
     with pytest.raises(SystemExit):
         cmd.main(["--can", ch, "--key", "1", "--key-file", str(kf), "reset"])
     assert n.commands == 0
+
+
+# ---- parameters described once (issue 12): units, enum names, ranges, reasons --------
+
+
+def test_get_shows_units_and_enum_names(node, capsys):
+    rc, out = run(capsys, "--can", node, "get", "omega_hz")
+    assert rc == 0 and "omega_hz = 1 Hz" in out
+    rc, out = run(capsys, "--can", node, "get", "equilibrium")
+    assert rc == 0 and "equilibrium = stable" in out
+    rc, out = run(capsys, "--can", node, "get", "--all")
+    assert rc == 0
+    for line in ("estimator = lsq", "omega_hz = 1 Hz", "sigma = 1e-05 rad", "window = 0 samples",
+                 "equilibrium = stable", "kf_form = quadrature", "mu = 0.02", "retune = off",
+                 "lsb_rad = 1e-08 rad per LSB", "step_restart = off"):
+        assert line + "\n" in out, line
+
+
+def test_set_takes_enum_names_and_numbers(node, capsys):
+    rc, out = run(capsys, "--can", node, "set", "equilibrium", "unstable")
+    assert rc == 0 and "equilibrium = unstable" in out
+    rc, out = run(capsys, "--can", node, "get", "equilibrium")
+    assert rc == 0 and "equilibrium = unstable" in out
+    rc, out = run(capsys, "--can", node, "set", "kf_form", "ode")
+    assert rc == 0 and "kf_form = ode" in out
+    rc, out = run(capsys, "--can", node, "set", "retune", "on")
+    assert rc == 0 and "retune = on" in out
+    # a number for an enum still works
+    rc, out = run(capsys, "--can", node, "set", "equilibrium", "0")
+    assert rc == 0 and "equilibrium = stable" in out
+    rc, out = run(capsys, "--can", node, "set", "estimator", "ekf")
+    assert rc == 0 and "estimator = ekf" in out
+
+
+def test_unknown_enum_name_is_a_usage_error_listing_the_names(monkeypatch, request, capsys):
+    monkeypatch.setenv("PLUMB_TEST_VIRTUAL_BUS", "1")
+    n = FakeNode(request.node.name)
+    try:
+        rc, out = run(capsys, "--can", request.node.name, "set", "equilibrium", "sideways")
+        assert rc == 2 and "'sideways' is neither a number nor a name of equilibrium" in out
+        assert "names: stable (0), unstable (1)" in out and "Traceback" not in out
+        rc, out = run(capsys, "--can", request.node.name, "set", "window", "wide")
+        assert rc == 2 and "'wide' is not a number" in out
+        assert n.commands == 0  # refused before anything was sent
+    finally:
+        n.close()
+
+
+def test_out_of_range_shows_the_range(node, capsys):
+    rc, out = run(capsys, "--can", node, "set", "mu", "3")
+    assert rc == 13 and "OUT_OF_RANGE; mu takes 0 < mu < 2" in out
+    assert "the value now in force: 0.02" in out
+
+
+def test_rejected_shows_the_reason(node, capsys):
+    rc, out = run(capsys, "--can", node, "set", "omega_hz", "600")
+    assert rc == 15
+    assert "REJECTED: w*dt >= pi: the oscillation aliases at this rate (NYQUIST)" in out
+    assert "the value now in force: 1 Hz" in out
+    rc, out = run(capsys, "--can", node, "set", "window", "2")
+    assert rc == 15 and "window too short to separate the oscillation (SINGULAR)" in out
+
+
+def test_a_1_4_node_gives_no_reason(monkeypatch, capsys):
+    monkeypatch.setenv("PLUMB_TEST_VIRTUAL_BUS", "1")
+    n = FakeNode("node-1-4", proto=(VERSION[0], 4))
+    try:
+        rc, out = run(capsys, "--can", "node-1-4", "set", "window", "2")
+        # byte 3 is the echoed index (3 = window) there, not a reason (3 OMEGA)
+        assert rc == 15 and "REJECTED (the value now in force: 0 samples)" in out
+        assert "OMEGA" not in out
+    finally:
+        n.close()
+
+
+def test_f32_text_is_fmt32_without_numpy():
+    import random
+    from plumb_tools.busio import fmt32
+    rng = random.Random(12)
+    vals = [0.0, -0.0, 1.0, 500.0, 1e-8, 0.02, 1e-4, 9.99e-5, 1e6, 999999.9, 123456789.0,
+            3.4e38, 1e-45, 4294967295.0, float("nan"), float("inf"), -float("inf")]
+    vals += [rng.choice([1, -1]) * 10 ** rng.uniform(-45, 38.5) for _ in range(3000)]
+    vals += [float(rng.randint(-10 ** 9, 10 ** 9)) for _ in range(1000)]
+    for v in vals:
+        assert cmd.f32_text(v) == fmt32(v), v
+
+
+def test_unlock_sends_the_key_bytes_as_they_are(monkeypatch, capsys):
+    """UNLOCK is packed by the DBC's COMMAND with the key's low 32 bits
+    written as bytes: a float32 signalling NaN pattern is not quietened."""
+    monkeypatch.setenv("PLUMB_TEST_VIRTUAL_BUS", "1")
+    key = 0xAB7F800001  # bits 0..31: a signalling NaN as a float32
+    n = FakeNode("snan-key", key=key)
+    try:
+        rc, out = run(capsys, "--can", "snan-key", "unlock", "ab7f800001")
+        assert rc == 0 and n.keys_seen == [key] and n.unlocked
+    finally:
+        n.close()

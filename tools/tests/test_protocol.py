@@ -94,17 +94,91 @@ def test_estimators_and_parameters_match_the_firmware():
         assert _choices(msg, "estimator") == firmware, msg
         sig = DB.get_message_by_name(msg).get_signal_by_name("estimator")
         assert sig.maximum == max(firmware) and 2 ** sig.length > max(firmware)
-    src = open(os.path.join(ROOT, "firmware", "src", "params.c")).read()
-    body = src[src.index("names[PLUMB_P_COUNT] = {"):].split("};")[0]
-    names = re.findall(r"\"(\w+)\"", body)
-    assert names[14:] == ["q_w", "step_threshold", "train_tol", "train_hold", "retune", "step_restart"]
+    from plumb_tools import paramspec
+    names = [p.name for p in paramspec.params(DB)]
+    assert names[14:] == ["q_w", "step_threshold", "train_tol", "train_hold", "retune", "step_restart",
+                          "node"]
     for msg in ("COMMAND", "RESPONSE"):
         assert _choices(msg, "index") == dict(enumerate(names)), msg
-    proto = open(os.path.join(ROOT, "firmware", "include", "plumb", "proto.h")).read()
-    major = int(re.search(r"PLUMB_PROTO_MAJOR (\d+)u", proto).group(1))
-    minor = int(re.search(r"PLUMB_PROTO_MINOR (\d+)u", proto).group(1))
+    # the version: the DBC's, generated into plumb_ids.h (proto.h includes it)
+    ids = open(codegen.IDS_OUT).read()
+    major = int(re.search(r"PLUMB_PROTO_MAJOR (\d+)u", ids).group(1))
+    minor = int(re.search(r"PLUMB_PROTO_MINOR (\d+)u", ids).group(1))
     assert DB.version == f"plumb protocol {major}.{minor}"
     assert f"# CAN protocol (version {major}.{minor})" in open(os.path.join(ROOT, "docs", "protocol.md")).read()
+    assert '#include "plumb/gen/plumb_ids.h"' in open(os.path.join(ROOT, "firmware", "include", "plumb", "proto.h")).read()
+
+
+def _hand_written(path):
+    """A firmware source without its comments."""
+    import re
+    text = open(os.path.join(ROOT, path)).read()
+    return re.sub(r"/\*.*?\*/|//[^\n]*", "", text, flags=re.S)
+
+
+def test_protocol_constants_are_written_once():
+    """The frame ids, opcodes, results, parameter indices and the version are
+    the DBC's, generated (plumb_ids.h): no hand-written copy in the headers
+    that name them, and params.c has no parameter names or ranges of its own
+    (the generated table)."""
+    import re
+    for path in ("firmware/include/plumb/proto.h", "firmware/include/plumb/node.h",
+                 "firmware/include/plumb/params.h", "firmware/src/params.c",
+                 "firmware/src/node.c", "firmware/src/proto.c"):
+        code = _hand_written(path)
+        for pat in (r"PLUMB_(ID|OP|RESULT|REASON|P)_\w+\s*=", r"#define PLUMB_PROTO_M(AJ|IN)OR"):
+            assert not re.search(pat, code), (path, pat)
+    params_c = _hand_written("firmware/src/params.c")
+    assert '"omega_hz"' not in params_c and '#include "gen/plumb_params_table.h"' in params_c
+    assert '#include "gen/plumb_dbc_check.h"' in open(os.path.join(ROOT, "firmware", "src", "node.c")).read()
+
+
+def test_every_parameter_is_described():
+    """Each parameter has its unit, range or enum in the DBC; the ranges parse
+    and mean what the firmware checked before they moved there."""
+    from plumb_tools import paramspec
+    ps = paramspec.by_name(DB)
+    assert len(ps) == len(_choices("COMMAND", "index"))
+    assert ps["omega_hz"].unit == "Hz" and ps["sigma"].unit == "rad"
+    assert ps["equilibrium"].enum == {0: "stable", 1: "unstable"}
+    assert ps["kf_form"].enum == {1: "quadrature", 2: "ode"}
+    assert ps["retune"].enum == ps["step_restart"].enum == {0: "off", 1: "on"}
+    assert ps["estimator"].enum == _choices("ESTIMATE_INFO", "estimator")
+    m = {"PLUMB_MAX_WINDOW": 4096}
+    cases = {"window": ([0, 4, 4096], [1, 3, 4.5, 4097, -1]), "mu": ([0.02, 1.99], [0, 2, -1]),
+             "q_r": ([-1, 0, 1e-9], [-0.5, -2]), "train_tol": ([-1, 1e-6], [0, -2]),
+             "train_hold": ([0, 1, 4294967295], [-1, 0.5, 4294967296]),
+             "telemetry_divider": ([1, 65535], [0, 65536]), "scale": ([-3e38, 0, 3e38], []),
+             "estimator": ([0, 7], [8, -1, 0.5]), "kf_form": ([1, 2], [0, 3])}
+    for name, (good, bad) in cases.items():
+        for v in good:
+            assert ps[name].contains(v, m) is True, (name, v)
+        for v in bad + [float("nan"), float("inf")]:
+            assert ps[name].contains(v, m) is False, (name, v)
+    redesign = {n for n, p in ps.items() if p.redesigns}
+    assert redesign == {"omega_hz", "sigma", "window", "xi", "equilibrium", "kf_form", "q_r",
+                        "q_v", "mu", "lsb_rad", "q_w", "step_threshold"}
+
+
+def test_refusal_reasons_are_the_firmware_status_codes():
+    """RESPONSE reason 1..63 are types.h's plumb_status codes negated, by
+    name, and reason_text their plumb_status_str words (types.c): a status
+    added or renumbered without the DBC fails here (the numbers also at
+    compile time, plumb_dbc_check.h)."""
+    import re
+    from plumb_tools import paramspec
+    types_h = open(os.path.join(ROOT, "firmware", "include", "plumb", "types.h")).read()
+    status = {-int(v): k for k, v in re.findall(r"PLUMB_ERR_(\w+) = (-\d+)", types_h)}
+    types_c = open(os.path.join(ROOT, "firmware", "src", "types.c")).read()
+    words = dict(re.findall(r"case PLUMB_ERR_(\w+): return \"([^\"]*)\";", types_c))
+    reasons = paramspec.reasons(DB)
+    assert {k: v[0] for k, v in reasons.items() if 1 <= k <= 63} == status
+    for k, name in status.items():
+        assert reasons[k][1] == words[name], name
+    assert all(text for _, text in reasons.values())
+    resp = DB.get_message_by_name("RESPONSE")
+    assert resp.get_signal_by_name("index").multiplexer_ids == [0]
+    assert resp.get_signal_by_name("reason").multiplexer_ids == list(range(1, 256))
 
 
 def test_status_pages_are_described():

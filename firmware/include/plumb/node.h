@@ -46,36 +46,13 @@
 
 enum { PLUMB_MODE_IDLE = 0, PLUMB_MODE_RUN = 1, PLUMB_MODE_TRAINING = 2, PLUMB_MODE_FAULT = 3 };
 
-enum {
-    PLUMB_RESULT_OK = 0,
-    PLUMB_RESULT_UNKNOWN_OPCODE = 1,
-    PLUMB_RESULT_BAD_INDEX = 2,
-    PLUMB_RESULT_OUT_OF_RANGE = 3,
-    PLUMB_RESULT_BAD_DLC = 4,
-    PLUMB_RESULT_REJECTED = 5,
-    PLUMB_RESULT_STORAGE_ERROR = 6,
-    PLUMB_RESULT_LOCKED = 7,       /**< privileged: needs the maintenance mode */
-    PLUMB_RESULT_RATE_LIMITED = 8, /**< UNLOCK refused unchecked (backoff after wrong keys) */
-    PLUMB_RESULT_BAD_KEY = 9       /**< UNLOCK with a wrong key */
-};
-
-enum {
-    PLUMB_OP_SELECT_ESTIMATOR = 1,
-    PLUMB_OP_RESET = 2,
-    PLUMB_OP_TRAIN_START = 3,
-    PLUMB_OP_TRAIN_STOP = 4,
-    PLUMB_OP_GET_PARAM = 5,
-    PLUMB_OP_SET_PARAM = 6,
-    PLUMB_OP_SAVE_CONFIG = 7,
-    PLUMB_OP_LOAD_CONFIG = 8,
-    PLUMB_OP_GET_VERSION = 9,
-    PLUMB_OP_PING = 10,
-    PLUMB_OP_TRAIN_ABORT = 11,
-    PLUMB_OP_SAVE_WEIGHTS = 12,
-    PLUMB_OP_LOAD_WEIGHTS = 13,
-    PLUMB_OP_UNLOCK = 14, /**< index: key bits 32..39, value's four bytes: bits 0..31 */
-    PLUMB_OP_LOCK = 15
-};
+/* The RESPONSE results PLUMB_RESULT_*, the refusal reasons PLUMB_REASON_*
+ * and the opcodes PLUMB_OP_* are the DBC's (plumb/gen/plumb_ids.h, included by
+ * proto.h): 7 LOCKED a privileged command without the maintenance mode, 8
+ * RATE_LIMITED UNLOCK refused unchecked (backoff after wrong keys), 9 BAD_KEY
+ * UNLOCK with a wrong key; UNLOCK's index: key bits 32..39, value's four
+ * bytes: bits 0..31. A refusal's RESPONSE carries a reason (protocol 1.5):
+ * a plumb_status negated (1..63), or the node's own (64..). */
 
 /* ---- maintenance mode (docs/security.md) ---- */
 #define PLUMB_KEY_BITS 40u
@@ -183,6 +160,8 @@ typedef struct {
     uint8_t pending;            /**< 0 none, 1 reconfiguration, 2 configuration
                                      write, 3 weights write */
     uint8_t pend_seq, pend_opcode, pend_index;
+    uint8_t reason;             /**< why the command being answered was refused
+                                     (PLUMB_REASON_*, 0 none): set by its checks */
     plumb_node_weights weights, weights_before_train; /**< (TRAIN_ABORT restores) */
     uint32_t save_version, save_crc, save_gen; /**< the weights write under way */
     uint8_t save_trained;

@@ -10,30 +10,13 @@
 #include <stdint.h>
 
 #include "plumb/app.h"
+#include "plumb/gen/plumb_ids.h"
 
-typedef enum {
-    PLUMB_P_ESTIMATOR = 0,
-    PLUMB_P_OMEGA_HZ = 1,
-    PLUMB_P_SIGMA = 2,
-    PLUMB_P_WINDOW = 3,
-    PLUMB_P_XI = 4,
-    PLUMB_P_EQUILIBRIUM = 5,
-    PLUMB_P_KF_FORM = 6,
-    PLUMB_P_Q_R = 7,
-    PLUMB_P_Q_V = 8,
-    PLUMB_P_MU = 9,
-    PLUMB_P_SCALE = 10,
-    PLUMB_P_NULL = 11,
-    PLUMB_P_LSB_RAD = 12,
-    PLUMB_P_TELEMETRY_DIVIDER = 13,
-    PLUMB_P_Q_W = 14,
-    PLUMB_P_STEP_THRESHOLD = 15,
-    PLUMB_P_TRAIN_TOL = 16,
-    PLUMB_P_TRAIN_HOLD = 17,
-    PLUMB_P_RETUNE = 18,
-    PLUMB_P_STEP_RESTART = 19,
-    PLUMB_P_COUNT = 20
-} plumb_param_index;
+/* plumb_param_index (PLUMB_P_<NAME>, PLUMB_P_COUNT) and the parameters' enum
+ * values (PLUMB_V_*) are the DBC's (plumb/gen/plumb_ids.h), as are each
+ * one's unit, valid values and whether it redesigns (the DBC's param_NAME
+ * attributes; plumb_param_check and plumb_param_redesigns read the table
+ * generated from them, firmware/src/gen/plumb_params_table.h). */
 
 /** The Kalman filter's default memory, in periods of w: q_r = q_v =
  *  sigma^2 (2/M)^2 with M = this many periods of samples (docs/estimators.md:
@@ -58,9 +41,9 @@ void plumb_params_default(plumb_params *p);
 /** Name of a parameter ("omega_hz"), NULL if the index is unknown. */
 const char *plumb_param_name(unsigned index);
 
-/** Check one value against the parameter's own range (not the whole
- *  configuration): PLUMB_OK, PLUMB_ERR_ESTIMATOR for an unknown index,
- *  PLUMB_ERR_VALUE when out of range. */
+/** Check one value against the parameter's own range (the DBC's, not the
+ *  whole configuration): PLUMB_OK, PLUMB_ERR_ESTIMATOR for an unknown index,
+ *  PLUMB_ERR_VALUE when out of range (or not finite). */
 plumb_status plumb_param_check(unsigned index, double value);
 
 /** 1 when changing this parameter needs the estimators rebuilt. */

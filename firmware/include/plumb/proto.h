@@ -1,6 +1,7 @@
 /*
  * plumb: the CAN protocol (docs/protocol.md) on top of the codec generated
- * from tools/plumb.dbc (plumb/gen/plumb_can.h). Identifiers: the DBC's
+ * from tools/plumb.dbc (plumb/gen/plumb_can.h) and its constants
+ * (plumb/gen/plumb_ids.h). Identifiers: the DBC's
  * (node 0) plus the node number. Pure functions: no I/O, no state.
  */
 #ifndef PLUMB_PROTO_H
@@ -9,28 +10,15 @@
 #include <stdint.h>
 
 #include "hal/hal.h"
+#include "plumb/gen/plumb_ids.h" /* PLUMB_PROTO_MAJOR/MINOR, PLUMB_ID_*: the DBC's */
 #include "plumb/spsc.h"
 
-#define PLUMB_PROTO_MAJOR 1u
-#define PLUMB_PROTO_MINOR 4u
 #define PLUMB_NODE_MAX 15u
 
 typedef hal_can_frame plumb_can_frame;
 
-/** Base identifiers (node 0), as in the DBC. */
-enum {
-    PLUMB_ID_SENSOR_SAMPLE = 0x040,
-    PLUMB_ID_COMMAND = 0x080,
-    PLUMB_ID_RESPONSE = 0x090,
-    PLUMB_ID_TRAINING_TARGET = 0x0C0,
-    PLUMB_ID_ESTIMATE = 0x200,
-    PLUMB_ID_OSC_STATE = 0x210,
-    PLUMB_ID_ESTIMATE_INFO = 0x220,
-    PLUMB_ID_STATUS = 0x300,
-    PLUMB_ID_HEARTBEAT = 0x700,
-    PLUMB_ID_FW_VERSION = 0x710,
-    PLUMB_ID_RESET_REPORT = 0x720
-};
+/* The base identifiers (node 0), PLUMB_ID_<FRAME>, and the protocol version are
+ * generated from the DBC (plumb/gen/plumb_ids.h, python -m plumb_tools.codegen). */
 
 /** The identifier of a base frame for a node. */
 static inline uint32_t plumb_proto_id(uint32_t base, uint32_t node) { return base + node; }

@@ -381,12 +381,1041 @@ int plumb_can_response_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->cmd_seq, 0u, 0xffu);
     dst_p[1] |= pack_left_shift_u8(src_p->opcode, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->result, 0u, 0xffu);
-    dst_p[3] |= pack_left_shift_u8(src_p->index, 0u, 0xffu);
     memcpy(&value, &src_p->value, sizeof(value));
     dst_p[4] |= pack_left_shift_u32(value, 0u, 0xffu);
     dst_p[5] |= pack_right_shift_u32(value, 8u, 0xffu);
     dst_p[6] |= pack_right_shift_u32(value, 16u, 0xffu);
     dst_p[7] |= pack_right_shift_u32(value, 24u, 0xffu);
+
+    switch (src_p->result) {
+
+    case 0:
+        dst_p[3] |= pack_left_shift_u8(src_p->index, 0u, 0xffu);
+        break;
+
+    case 1:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 2:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 3:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 4:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 5:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 6:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 7:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 8:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 9:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 10:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 11:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 12:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 13:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 14:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 15:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 16:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 17:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 18:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 19:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 20:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 21:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 22:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 23:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 24:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 25:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 26:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 27:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 28:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 29:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 30:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 31:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 32:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 33:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 34:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 35:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 36:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 37:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 38:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 39:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 40:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 41:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 42:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 43:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 44:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 45:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 46:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 47:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 48:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 49:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 50:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 51:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 52:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 53:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 54:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 55:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 56:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 57:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 58:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 59:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 60:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 61:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 62:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 63:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 64:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 65:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 66:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 67:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 68:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 69:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 70:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 71:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 72:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 73:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 74:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 75:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 76:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 77:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 78:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 79:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 80:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 81:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 82:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 83:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 84:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 85:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 86:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 87:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 88:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 89:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 90:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 91:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 92:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 93:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 94:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 95:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 96:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 97:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 98:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 99:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 100:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 101:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 102:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 103:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 104:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 105:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 106:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 107:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 108:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 109:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 110:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 111:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 112:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 113:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 114:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 115:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 116:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 117:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 118:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 119:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 120:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 121:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 122:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 123:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 124:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 125:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 126:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 127:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 128:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 129:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 130:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 131:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 132:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 133:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 134:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 135:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 136:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 137:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 138:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 139:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 140:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 141:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 142:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 143:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 144:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 145:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 146:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 147:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 148:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 149:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 150:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 151:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 152:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 153:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 154:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 155:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 156:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 157:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 158:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 159:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 160:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 161:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 162:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 163:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 164:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 165:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 166:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 167:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 168:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 169:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 170:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 171:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 172:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 173:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 174:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 175:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 176:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 177:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 178:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 179:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 180:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 181:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 182:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 183:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 184:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 185:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 186:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 187:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 188:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 189:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 190:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 191:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 192:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 193:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 194:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 195:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 196:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 197:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 198:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 199:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 200:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 201:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 202:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 203:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 204:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 205:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 206:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 207:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 208:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 209:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 210:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 211:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 212:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 213:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 214:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 215:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 216:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 217:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 218:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 219:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 220:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 221:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 222:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 223:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 224:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 225:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 226:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 227:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 228:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 229:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 230:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 231:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 232:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 233:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 234:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 235:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 236:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 237:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 238:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 239:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 240:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 241:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 242:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 243:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 244:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 245:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 246:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 247:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 248:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 249:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 250:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 251:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 252:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 253:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 254:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    case 255:
+        dst_p[3] |= pack_left_shift_u8(src_p->reason, 0u, 0xffu);
+        break;
+
+    default:
+        break;
+    }
 
     return (8);
 }
@@ -405,12 +1434,1041 @@ int plumb_can_response_unpack(
     dst_p->cmd_seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
     dst_p->opcode = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->result = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-    dst_p->index = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
     value = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
     value |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
     value |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
     value |= unpack_left_shift_u32(src_p[7], 24u, 0xffu);
     memcpy(&dst_p->value, &value, sizeof(dst_p->value));
+
+    switch (dst_p->result) {
+
+    case 0:
+        dst_p->index = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 1:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 2:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 3:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 4:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 5:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 6:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 7:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 8:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 9:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 10:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 11:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 12:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 13:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 14:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 15:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 16:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 17:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 18:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 19:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 20:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 21:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 22:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 23:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 24:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 25:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 26:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 27:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 28:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 29:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 30:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 31:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 32:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 33:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 34:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 35:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 36:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 37:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 38:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 39:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 40:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 41:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 42:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 43:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 44:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 45:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 46:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 47:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 48:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 49:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 50:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 51:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 52:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 53:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 54:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 55:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 56:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 57:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 58:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 59:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 60:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 61:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 62:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 63:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 64:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 65:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 66:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 67:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 68:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 69:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 70:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 71:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 72:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 73:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 74:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 75:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 76:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 77:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 78:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 79:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 80:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 81:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 82:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 83:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 84:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 85:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 86:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 87:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 88:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 89:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 90:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 91:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 92:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 93:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 94:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 95:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 96:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 97:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 98:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 99:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 100:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 101:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 102:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 103:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 104:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 105:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 106:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 107:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 108:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 109:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 110:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 111:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 112:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 113:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 114:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 115:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 116:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 117:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 118:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 119:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 120:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 121:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 122:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 123:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 124:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 125:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 126:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 127:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 128:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 129:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 130:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 131:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 132:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 133:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 134:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 135:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 136:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 137:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 138:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 139:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 140:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 141:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 142:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 143:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 144:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 145:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 146:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 147:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 148:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 149:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 150:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 151:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 152:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 153:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 154:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 155:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 156:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 157:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 158:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 159:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 160:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 161:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 162:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 163:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 164:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 165:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 166:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 167:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 168:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 169:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 170:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 171:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 172:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 173:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 174:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 175:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 176:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 177:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 178:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 179:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 180:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 181:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 182:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 183:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 184:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 185:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 186:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 187:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 188:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 189:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 190:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 191:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 192:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 193:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 194:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 195:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 196:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 197:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 198:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 199:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 200:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 201:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 202:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 203:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 204:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 205:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 206:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 207:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 208:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 209:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 210:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 211:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 212:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 213:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 214:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 215:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 216:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 217:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 218:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 219:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 220:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 221:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 222:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 223:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 224:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 225:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 226:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 227:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 228:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 229:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 230:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 231:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 232:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 233:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 234:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 235:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 236:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 237:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 238:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 239:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 240:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 241:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 242:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 243:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 244:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 245:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 246:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 247:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 248:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 249:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 250:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 251:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 252:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 253:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 254:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    case 255:
+        dst_p->reason = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        break;
+
+    default:
+        break;
+    }
 
     return (0);
 }
@@ -508,6 +2566,28 @@ bool plumb_can_response_index_is_in_range(uint8_t value)
 }
 
 bool plumb_can_response_index_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t plumb_can_response_reason_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_response_reason_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_response_reason_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_response_reason_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }

@@ -90,6 +90,13 @@ typedef struct {
  *  room (the caller counts the drop). */
 int hal_can_send(const hal_can_frame *f);
 
+/** The identifiers the target receives (standard 11-bit, at most 4): the
+ *  node's own, replaced when its number changes at run time (the node's
+ *  `node` parameter). Main loop only; nothing waits (the board rewrites its
+ *  acceptance filter bank, the Linux target its socket's CAN_RAW_FILTER).
+ *  0, or -1 (more than 4, or the target refused: the old filter stays). */
+int hal_can_set_filter(const uint32_t *ids, unsigned n);
+
 /** Monotonic milliseconds since start (wraps after 49 days). */
 uint32_t hal_millis(void);
 

@@ -77,6 +77,7 @@ static const pt_message PT_MESSAGES[] = {
         {"opcode", offsetof(struct plumb_can_response_t, opcode), PT_TYPE(((struct plumb_can_response_t *)0)->opcode)},
         {"result", offsetof(struct plumb_can_response_t, result), PT_TYPE(((struct plumb_can_response_t *)0)->result)},
         {"index", offsetof(struct plumb_can_response_t, index), PT_TYPE(((struct plumb_can_response_t *)0)->index)},
+        {"reason", offsetof(struct plumb_can_response_t, reason), PT_TYPE(((struct plumb_can_response_t *)0)->reason)},
         {"value", offsetof(struct plumb_can_response_t, value), PT_TYPE(((struct plumb_can_response_t *)0)->value)},
     }},
     {"TRAINING_TARGET", 0x0c0u, 8u, sizeof(struct plumb_can_training_target_t), pt_pack_training_target, pt_unpack_training_target, {

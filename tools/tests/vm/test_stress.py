@@ -78,6 +78,8 @@ import subprocess
 import sys
 import time
 
+N_PARAMS = 21  # GET_PARAM/SET_PARAM indices 0..20 (the DBC's COMMAND index table: checked below)
+
 FLOOD_S = 30.0
 # frame kinds of the flood: (name, weight, what the node must do with it)
 FLOOD_KINDS = (
@@ -151,12 +153,12 @@ def flood_pool(seed: int):
             resp = (data[0], op, 1)
         elif name == "command_bad_index":
             cid, dlc = 0x080, 8
-            data = bytes([rng.randrange(256), 5, rng.randrange(20, 256), 0]) + rnd(4)
+            data = bytes([rng.randrange(256), 5, rng.randrange(N_PARAMS, 256), 0]) + rnd(4)
             resp = (data[0], 5, 2)
         elif name == "command_privileged":  # the result: PRIVILEGED, by the protocol version
             cid, dlc = 0x080, 8
             op, index, value = rng.choice([
-                (6, rng.randrange(20), rng.choice([NAN, INF, -INF])),       # SET_PARAM
+                (6, rng.randrange(N_PARAMS), rng.choice([NAN, INF, -INF])),  # SET_PARAM
                 (1, 0, rng.choice([NAN, INF, -1.0, 8.0, 0.5, 255.0, 1e9])),  # SELECT_ESTIMATOR
                 (3, 0, rng.choice([NAN, 2.0, -1.0, 0.5, 1e9]))])            # TRAIN_START mode
             data = bytes([rng.randrange(256), op, index, 0]) + f32b(value)
@@ -252,6 +254,9 @@ if __name__ == "__main__":
 import pytest  # noqa: E402
 
 from plumb_tools import gen, model  # noqa: E402
+from plumb_tools.busio import load_dbc  # noqa: E402
+
+assert N_PARAMS == len(load_dbc().get_message_by_name("COMMAND").get_signal_by_name("index").choices)
 from plumb_tools.replay import quantise  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))

@@ -21,7 +21,7 @@ import can
 import pytest
 
 from plumb_tools import gen
-from plumb_tools.busio import fmt32
+from plumb_tools.busio import dbc_protocol, fmt32, load_dbc
 from plumb_tools.cmd import SIM_KEY, format_key
 
 sys.path.insert(0, os.path.dirname(__file__))
@@ -170,9 +170,11 @@ def test_cmd_verbs_and_refusals(tmp_path):
                      *(["--key", format_key(SIM_KEY)] if key else []), *a)
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("version")
-        assert rc == 0 and "protocol 1.4 (DBC: 1.4)" in out and "firmware 0.1.0" in out
+        v = "%d.%d" % dbc_protocol(load_dbc())
+        assert rc == 0 and f"protocol {v} (DBC: {v})" in out and "firmware 0.1.0" in out
         assert cmd("set", "window", "300", key=False)[0] == 17  # LOCKED without the key
-        assert cmd("ping", "7") == (0, "node 0: ok: ping 7 -> 7\n")
+        rc, out = cmd("ping", "7")  # answered; no samples yet (lock-step, nothing replayed)
+        assert rc == 7 and "node 0: ok: ping 7 -> 7\n" in out and "no samples" in out, out
         assert cmd("select", "adaline-q31")[0] == 0
         rc, out = cmd("get", "estimator")
         assert rc == 0 and "estimator = adaline-q31" in out
@@ -202,3 +204,78 @@ def test_cmd_verbs_and_refusals(tmp_path):
         stop_sim(sim)
     r = tool("plumb-cmd", "--can", "nosuch0", "ping")
     assert r.returncode == 1 and "nosuch0 not found" in r.stderr
+
+
+def test_link_and_every_python_can_way_to_the_simulator(tmp_path):
+    """Issue 12: the simulator on vcan0 reached through python-can's own
+    options (-i socketcan -c vcan0), its configuration ($CAN_INTERFACE,
+    $CAN_CHANNEL) and plumb-link (--link, udp_multicast), with several
+    tools on the link at once: a lock-step replay, plumb-log writing ASC
+    and BLF (read back by python-can), plumb-cmd."""
+    import random
+    rec = tmp_path / "rec.csv"
+    assert gen.main(["ideal", "-o", str(rec), "--duration-s", "0.2", "--seed", "4"]) == 0
+    sim = start_sim("--lockstep", "--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5",
+                    "--lsb-rad", str(LSB))
+    group = f"239.74.{random.randrange(164, 255)}.{random.randrange(1, 255)}"
+    lk = ["--link", "--link-group", group]
+    link = bg("plumb-link", "--can", IFACE, "--link-group", group, stdout=subprocess.DEVNULL)
+    try:
+        def version(*a, env=None):  # (ping would add the lock-step simulator's "no samples")
+            r = tool("plumb-cmd", *a, "--timeout", "30", "version",
+                     env=None if env is None else {**os.environ, **env})
+            return r.returncode, r.stdout + r.stderr
+        rc, out = version("-i", "socketcan", "-c", IFACE)
+        assert rc == 0 and out.startswith("node 0: firmware 0.1.0"), out
+        assert version(env={"CAN_INTERFACE": "socketcan", "CAN_CHANNEL": IFACE})[0] == 0
+        wait_for(lambda: version(*lk)[0] == 0, "plumb-cmd answered through plumb-link", proc=link)
+        logs = {ext: tmp_path / f"run.{ext}" for ext in ("asc", "blf")}
+        loggers = {ext: bg("plumb-log", *lk, "-o", str(p), "--duration-s", "0")
+                   for ext, p in logs.items()}
+        for ext, p in loggers.items():  # each one recording (its bus open) before the replay
+            line = p.stderr.readline()
+            assert "plumb-log: recording" in line, line + p.stderr.read()
+        r = tool("plumb-replay", str(rec), *lk, "--lsb-rad", str(LSB), "--wait-ack",
+                 "--ack-timeout", "60", "--no-progress")
+        assert r.returncode == 0 and "200 samples sent" in r.stderr, r.stderr
+        assert version(*lk)[0] == 0
+        for ext, p in loggers.items():
+            p.send_signal(signal.SIGINT)
+            _, err = p.communicate(timeout=120)
+            assert p.returncode == 0, err
+        for ext, p in logs.items():
+            frames = list(can.LogReader(str(p)))
+            infos = [m for m in frames if m.arbitration_id == 0x220]
+            assert len(infos) <= 200 and {0x040, 0x220, 0x300} <= {m.arbitration_id for m in frames}
+    finally:
+        link.send_signal(signal.SIGTERM)
+        link.communicate(timeout=120)
+        stop_sim(sim)
+    assert link.returncode == 0
+
+
+def test_node_number_at_run_time_scan_and_cantools_mask(tmp_path):
+    """Issue 12 (multi-node): `set node 4` moves the simulator to node 4's
+    identifiers (answered on the old one); `plumb-cmd scan` lists it with its
+    versions; cantools decodes node 4's frames with the documented mask."""
+    sim = start_sim("--estimator", "lsq", "--omega-hz", "2", "--sigma", "1e-5",
+                    "--config-file", str(tmp_path / "plumb.cfg"))
+    try:
+        def cmd(*a):
+            r = tool("plumb-cmd", "--can", IFACE, "--timeout", "30", *a)
+            return r.returncode, r.stdout + r.stderr
+        rc, out = cmd("--key", format_key(SIM_KEY), "set", "node", "4")
+        assert rc == 0 and "node = 4" in out and "warning" not in out, out  # LOCK to node 4
+        rc, out = cmd("scan", "2")
+        v = "%d.%d" % dbc_protocol(load_dbc())
+        assert rc == 0 and out.startswith(f"node 4: firmware 0.1.0") and f"protocol {v}" in out, out
+        assert "node 0:" not in out
+        rc, out = cmd("--node", "4", "get", "node")
+        assert rc == 0 and "node = 4" in out, out
+        assert cmd("--node", "4", "--key", format_key(SIM_KEY), "save")[0] == 0
+        # cantools with the mask that leaves the node number out
+        dec = subprocess.run(f"candump -n 3 {IFACE},304:7FF | {BIN}/cantools decode -m 0x7F0 {DBC}",
+                             shell=True, capture_output=True, text=True, timeout=120)
+        assert dec.returncode == 0 and "STATUS(" in dec.stdout, dec.stdout + dec.stderr
+    finally:
+        stop_sim(sim)

@@ -123,6 +123,7 @@ extern "C" {
 #define PLUMB_CAN_COMMAND_INDEX_TRAIN_HOLD_CHOICE (17u)
 #define PLUMB_CAN_COMMAND_INDEX_RETUNE_CHOICE (18u)
 #define PLUMB_CAN_COMMAND_INDEX_STEP_RESTART_CHOICE (19u)
+#define PLUMB_CAN_COMMAND_INDEX_NODE_CHOICE (20u)
 
 #define PLUMB_CAN_RESPONSE_OPCODE_SELECT_ESTIMATOR_CHOICE (1u)
 #define PLUMB_CAN_RESPONSE_OPCODE_RESET_CHOICE (2u)
@@ -171,6 +172,43 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_INDEX_TRAIN_HOLD_CHOICE (17u)
 #define PLUMB_CAN_RESPONSE_INDEX_RETUNE_CHOICE (18u)
 #define PLUMB_CAN_RESPONSE_INDEX_STEP_RESTART_CHOICE (19u)
+#define PLUMB_CAN_RESPONSE_INDEX_NODE_CHOICE (20u)
+
+#define PLUMB_CAN_RESPONSE_REASON_NONE_CHOICE (0u)
+#define PLUMB_CAN_RESPONSE_REASON_NULL_CHOICE (1u)
+#define PLUMB_CAN_RESPONSE_REASON_RATE_CHOICE (2u)
+#define PLUMB_CAN_RESPONSE_REASON_OMEGA_CHOICE (3u)
+#define PLUMB_CAN_RESPONSE_REASON_NYQUIST_CHOICE (4u)
+#define PLUMB_CAN_RESPONSE_REASON_XI_CHOICE (5u)
+#define PLUMB_CAN_RESPONSE_REASON_EQUILIBRIUM_CHOICE (6u)
+#define PLUMB_CAN_RESPONSE_REASON_T0_CHOICE (7u)
+#define PLUMB_CAN_RESPONSE_REASON_SIGMA_CHOICE (8u)
+#define PLUMB_CAN_RESPONSE_REASON_WINDOW_CHOICE (9u)
+#define PLUMB_CAN_RESPONSE_REASON_SINGULAR_CHOICE (10u)
+#define PLUMB_CAN_RESPONSE_REASON_FORM_CHOICE (11u)
+#define PLUMB_CAN_RESPONSE_REASON_X0_CHOICE (12u)
+#define PLUMB_CAN_RESPONSE_REASON_P0_CHOICE (13u)
+#define PLUMB_CAN_RESPONSE_REASON_Q_CHOICE (14u)
+#define PLUMB_CAN_RESPONSE_REASON_MU_CHOICE (15u)
+#define PLUMB_CAN_RESPONSE_REASON_EPS_CHOICE (16u)
+#define PLUMB_CAN_RESPONSE_REASON_TOL_CHOICE (17u)
+#define PLUMB_CAN_RESPONSE_REASON_HOLD_CHOICE (18u)
+#define PLUMB_CAN_RESPONSE_REASON_SCALE_CHOICE (19u)
+#define PLUMB_CAN_RESPONSE_REASON_ESTIMATOR_CHOICE (20u)
+#define PLUMB_CAN_RESPONSE_REASON_SIZE_CHOICE (21u)
+#define PLUMB_CAN_RESPONSE_REASON_VALUE_CHOICE (22u)
+#define PLUMB_CAN_RESPONSE_REASON_VALID_CHOICE (23u)
+#define PLUMB_CAN_RESPONSE_REASON_LSB_CHOICE (24u)
+#define PLUMB_CAN_RESPONSE_REASON_FIXED_CHOICE (25u)
+#define PLUMB_CAN_RESPONSE_REASON_BUSY_CHOICE (26u)
+#define PLUMB_CAN_RESPONSE_REASON_COST_CHOICE (27u)
+#define PLUMB_CAN_RESPONSE_REASON_NOT_ADALINE_CHOICE (64u)
+#define PLUMB_CAN_RESPONSE_REASON_TRAINING_CHOICE (65u)
+#define PLUMB_CAN_RESPONSE_REASON_NO_CONFIG_CHOICE (66u)
+#define PLUMB_CAN_RESPONSE_REASON_STORE_CHOICE (67u)
+#define PLUMB_CAN_RESPONSE_REASON_OTHER_DESIGN_CHOICE (68u)
+#define PLUMB_CAN_RESPONSE_REASON_NO_WEIGHTS_CHOICE (69u)
+#define PLUMB_CAN_RESPONSE_REASON_JOB_RUNNING_CHOICE (70u)
 
 #define PLUMB_CAN_TRAINING_TARGET_COMPONENT_ALPHA_R_CHOICE (0u)
 #define PLUMB_CAN_TRAINING_TARGET_COMPONENT_ALPHA_C_CHOICE (1u)
@@ -280,6 +318,7 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_OPCODE_NAME "opcode"
 #define PLUMB_CAN_RESPONSE_RESULT_NAME "result"
 #define PLUMB_CAN_RESPONSE_INDEX_NAME "index"
+#define PLUMB_CAN_RESPONSE_REASON_NAME "reason"
 #define PLUMB_CAN_RESPONSE_VALUE_NAME "value"
 #define PLUMB_CAN_TRAINING_TARGET_COMPONENT_NAME "component"
 #define PLUMB_CAN_TRAINING_TARGET_SEQ_NAME "seq"
@@ -422,7 +461,7 @@ struct plumb_can_command_t {
     uint8_t opcode;
 
     /**
-     * Parameter index for GET_PARAM and SET_PARAM; UNLOCK: bits 32..39 of the 40-bit key; else 0. 16 train_tol: the ADALINE stopping rule's tolerance, rad (> 0, or -1: sigma/sqrt(3)). 17 train_hold: samples in a row within train_tol that stop training (>= 1, or 0: the window K). 18 retune: 1 a window estimator (lsq, adaline) follows the companion ekf's w by redesigns, 0 off. 19 step_restart: 1 a window estimator empties its window on a step alarm of the companion ekf, 0 off.
+     * Parameter index for GET_PARAM and SET_PARAM (names: the value table; unit, valid values and enum names of each: the database attributes param_NAME, docs/protocol.md); UNLOCK: bits 32..39 of the 40-bit key; else 0.
      *
      * Range: 0..255 (0..255 -)
      * Scale: 1
@@ -472,11 +511,22 @@ struct plumb_can_response_t {
     uint8_t result;
 
     /**
+     * OK (result 0): the COMMAND's index, echoed.
+     *
      * Range: 0..255 (0..255 -)
      * Scale: 1
      * Offset: 0
      */
     uint8_t index;
+
+    /**
+     * A refusal (result 1..255, protocol 1.5 on; 1.4 echoed the index here): why, 0 none given; 1..27 the firmware's plumb_status codes negated (types.h), 64.. the node's own; in words: the value table reason_text.
+     *
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t reason;
 
     /**
      * Result value: the parameter read, the value now in force after SET_PARAM, the weights version stored by SAVE_WEIGHTS or loaded by LOAD_WEIGHTS; UNLOCK: the seconds the maintenance mode stays open without a privileged command (OK), or as the result says.
@@ -1786,6 +1836,46 @@ bool plumb_can_response_index_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_response_index_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_response_reason_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_response_reason_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_response_reason_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_response_reason_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.

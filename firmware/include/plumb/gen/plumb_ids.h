@@ -1,0 +1,152 @@
+/* Generated from tools/plumb.dbc by python -m plumb_tools.codegen; do not edit. */
+#ifndef PLUMB_GEN_PLUMB_IDS_H
+#define PLUMB_GEN_PLUMB_IDS_H
+
+/** The protocol version: the DBC's VERSION (GET_VERSION, FW_VERSION, HEARTBEAT). */
+#define PLUMB_PROTO_MAJOR 1u
+#define PLUMB_PROTO_MINOR 5u
+
+/** Base identifiers (node 0): the DBC's frames. */
+enum {
+    PLUMB_ID_SENSOR_SAMPLE = 0x040,
+    PLUMB_ID_COMMAND = 0x080,
+    PLUMB_ID_RESPONSE = 0x090,
+    PLUMB_ID_TRAINING_TARGET = 0x0C0,
+    PLUMB_ID_ESTIMATE = 0x200,
+    PLUMB_ID_OSC_STATE = 0x210,
+    PLUMB_ID_ESTIMATE_INFO = 0x220,
+    PLUMB_ID_STATUS = 0x300,
+    PLUMB_ID_HEARTBEAT = 0x700,
+    PLUMB_ID_FW_VERSION = 0x710,
+    PLUMB_ID_RESET_REPORT = 0x720
+};
+
+/** COMMAND opcode. */
+enum {
+    PLUMB_OP_SELECT_ESTIMATOR = 1,
+    PLUMB_OP_RESET = 2,
+    PLUMB_OP_TRAIN_START = 3,
+    PLUMB_OP_TRAIN_STOP = 4,
+    PLUMB_OP_GET_PARAM = 5,
+    PLUMB_OP_SET_PARAM = 6,
+    PLUMB_OP_SAVE_CONFIG = 7,
+    PLUMB_OP_LOAD_CONFIG = 8,
+    PLUMB_OP_GET_VERSION = 9,
+    PLUMB_OP_PING = 10,
+    PLUMB_OP_TRAIN_ABORT = 11,
+    PLUMB_OP_SAVE_WEIGHTS = 12,
+    PLUMB_OP_LOAD_WEIGHTS = 13,
+    PLUMB_OP_UNLOCK = 14,
+    PLUMB_OP_LOCK = 15
+};
+
+/** RESPONSE result: 0 OK, else why the command was refused. */
+enum {
+    PLUMB_RESULT_OK = 0,
+    PLUMB_RESULT_UNKNOWN_OPCODE = 1,
+    PLUMB_RESULT_BAD_INDEX = 2,
+    PLUMB_RESULT_OUT_OF_RANGE = 3,
+    PLUMB_RESULT_BAD_DLC = 4,
+    PLUMB_RESULT_REJECTED = 5,
+    PLUMB_RESULT_STORAGE_ERROR = 6,
+    PLUMB_RESULT_LOCKED = 7,
+    PLUMB_RESULT_RATE_LIMITED = 8,
+    PLUMB_RESULT_BAD_KEY = 9
+};
+
+/** RESPONSE reason of a refusal (1..63: a plumb_status negated). */
+enum {
+    PLUMB_REASON_NONE = 0,
+    PLUMB_REASON_NULL = 1,
+    PLUMB_REASON_RATE = 2,
+    PLUMB_REASON_OMEGA = 3,
+    PLUMB_REASON_NYQUIST = 4,
+    PLUMB_REASON_XI = 5,
+    PLUMB_REASON_EQUILIBRIUM = 6,
+    PLUMB_REASON_T0 = 7,
+    PLUMB_REASON_SIGMA = 8,
+    PLUMB_REASON_WINDOW = 9,
+    PLUMB_REASON_SINGULAR = 10,
+    PLUMB_REASON_FORM = 11,
+    PLUMB_REASON_X0 = 12,
+    PLUMB_REASON_P0 = 13,
+    PLUMB_REASON_Q = 14,
+    PLUMB_REASON_MU = 15,
+    PLUMB_REASON_EPS = 16,
+    PLUMB_REASON_TOL = 17,
+    PLUMB_REASON_HOLD = 18,
+    PLUMB_REASON_SCALE = 19,
+    PLUMB_REASON_ESTIMATOR = 20,
+    PLUMB_REASON_SIZE = 21,
+    PLUMB_REASON_VALUE = 22,
+    PLUMB_REASON_VALID = 23,
+    PLUMB_REASON_LSB = 24,
+    PLUMB_REASON_FIXED = 25,
+    PLUMB_REASON_BUSY = 26,
+    PLUMB_REASON_COST = 27,
+    PLUMB_REASON_NOT_ADALINE = 64,
+    PLUMB_REASON_TRAINING = 65,
+    PLUMB_REASON_NO_CONFIG = 66,
+    PLUMB_REASON_STORE = 67,
+    PLUMB_REASON_OTHER_DESIGN = 68,
+    PLUMB_REASON_NO_WEIGHTS = 69,
+    PLUMB_REASON_JOB_RUNNING = 70
+};
+
+/** GET_PARAM / SET_PARAM index. */
+typedef enum {
+    PLUMB_P_ESTIMATOR = 0,
+    PLUMB_P_OMEGA_HZ = 1,
+    PLUMB_P_SIGMA = 2,
+    PLUMB_P_WINDOW = 3,
+    PLUMB_P_XI = 4,
+    PLUMB_P_EQUILIBRIUM = 5,
+    PLUMB_P_KF_FORM = 6,
+    PLUMB_P_Q_R = 7,
+    PLUMB_P_Q_V = 8,
+    PLUMB_P_MU = 9,
+    PLUMB_P_SCALE = 10,
+    PLUMB_P_NULL = 11,
+    PLUMB_P_LSB_RAD = 12,
+    PLUMB_P_TELEMETRY_DIVIDER = 13,
+    PLUMB_P_Q_W = 14,
+    PLUMB_P_STEP_THRESHOLD = 15,
+    PLUMB_P_TRAIN_TOL = 16,
+    PLUMB_P_TRAIN_HOLD = 17,
+    PLUMB_P_RETUNE = 18,
+    PLUMB_P_STEP_RESTART = 19,
+    PLUMB_P_NODE = 20,
+    PLUMB_P_COUNT = 21
+} plumb_param_index;
+
+/** Values of the parameter(s) with enum=ESTIMATE_INFO.estimator. */
+enum {
+    PLUMB_V_ESTIMATOR_KF = 0,
+    PLUMB_V_ESTIMATOR_LSQ = 1,
+    PLUMB_V_ESTIMATOR_ADALINE = 2,
+    PLUMB_V_ESTIMATOR_KF_Q31 = 3,
+    PLUMB_V_ESTIMATOR_LSQ_Q31 = 4,
+    PLUMB_V_ESTIMATOR_ADALINE_Q31 = 5,
+    PLUMB_V_ESTIMATOR_EKF = 6,
+    PLUMB_V_ESTIMATOR_EKF_Q31 = 7
+};
+
+/** Values of the parameter(s) with enum=equilibrium. */
+enum {
+    PLUMB_V_EQUILIBRIUM_STABLE = 0,
+    PLUMB_V_EQUILIBRIUM_UNSTABLE = 1
+};
+
+/** Values of the parameter(s) with enum=kf_form. */
+enum {
+    PLUMB_V_KF_FORM_QUADRATURE = 1,
+    PLUMB_V_KF_FORM_ODE = 2
+};
+
+/** Values of the parameter(s) with enum=off_on. */
+enum {
+    PLUMB_V_OFF_ON_OFF = 0,
+    PLUMB_V_OFF_ON_ON = 1
+};
+
+#endif
