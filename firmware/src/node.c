@@ -57,14 +57,8 @@ void plumb_node_send(plumb_node *n, const plumb_can_frame *f)
 
 static void send_version(plumb_node *n)
 {
-    const struct plumb_can_fw_version_t v = {.proto_major = PLUMB_PROTO_MAJOR,
-                                             .proto_minor = PLUMB_PROTO_MINOR,
-                                             .fw_major = PLUMB_FW_MAJOR,
-                                             .fw_minor = PLUMB_FW_MINOR,
-                                             .fw_patch = PLUMB_FW_PATCH,
-                                             .build = 0};
-    plumb_can_frame f = {.id = plumb_proto_id(PLUMB_ID_FW_VERSION, n->node)};
-    f.dlc = (uint8_t)plumb_can_fw_version_pack(f.data, &v, sizeof f.data);
+    plumb_can_frame f;
+    plumb_proto_encode_fw_version(PLUMB_FW_MAJOR, PLUMB_FW_MINOR, PLUMB_FW_PATCH, n->node, &f);
     plumb_node_send(n, &f);
 }
 
@@ -74,10 +68,8 @@ static void send_reset_report(plumb_node *n)
     hal_reset_info ri;
     hal_reset_info_get(&ri);
     for (uint8_t page = 0; page < 2u; page++) {
-        const struct plumb_can_reset_report_t r = {
-            .page = page, .cause = ri.cause, .count = ri.count, .pc = ri.pc, .cfsr = ri.cfsr};
-        plumb_can_frame f = {.id = plumb_proto_id(PLUMB_ID_RESET_REPORT, n->node)};
-        f.dlc = (uint8_t)plumb_can_reset_report_pack(f.data, &r, sizeof f.data);
+        plumb_can_frame f;
+        plumb_proto_encode_reset_report(page, ri.cause, ri.count, ri.pc, ri.cfsr, n->node, &f);
         plumb_node_send(n, &f);
     }
 }
@@ -756,8 +748,7 @@ static void training_target(plumb_node *n, const plumb_can_frame *in)
 static void pack_response(const plumb_node *n, const struct plumb_can_response_t *r,
                           plumb_can_frame *resp)
 {
-    resp->id = plumb_proto_id(PLUMB_ID_RESPONSE, n->node);
-    resp->dlc = (uint8_t)plumb_can_response_pack(resp->data, r, sizeof resp->data);
+    plumb_proto_encode_response(r, n->node, resp);
 }
 
 int plumb_node_on_frame(plumb_node *n, const plumb_can_frame *in, plumb_can_frame *resp)
@@ -976,8 +967,8 @@ static void send_status(plumb_node *n)
         break;
     }
     }
-    plumb_can_frame f = {.id = plumb_proto_id(PLUMB_ID_STATUS, n->node)};
-    f.dlc = (uint8_t)plumb_can_status_pack(f.data, &s, sizeof f.data);
+    plumb_can_frame f;
+    plumb_proto_encode_status(&s, n->node, &f);
     plumb_node_send(n, &f);
     n->status_page = (uint8_t)((n->status_page + 1u) % PLUMB_NODE_STATUS_PAGES);
 }
@@ -986,13 +977,8 @@ static void send_heartbeat(plumb_node *n, uint32_t now_ms)
 {
     const uint8_t counter = n->hb_counter;
     n->hb_counter++;
-    const struct plumb_can_heartbeat_t h = {.uptime_ms = now_ms,
-                                            .state = mode_of(n),
-                                            .counter = counter,
-                                            .proto_major = PLUMB_PROTO_MAJOR,
-                                            .proto_minor = PLUMB_PROTO_MINOR};
-    plumb_can_frame f = {.id = plumb_proto_id(PLUMB_ID_HEARTBEAT, n->node)};
-    f.dlc = (uint8_t)plumb_can_heartbeat_pack(f.data, &h, sizeof f.data);
+    plumb_can_frame f;
+    plumb_proto_encode_heartbeat(now_ms, mode_of(n), counter, n->node, &f);
     plumb_node_send(n, &f);
 }
 

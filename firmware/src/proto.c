@@ -44,6 +44,53 @@ void plumb_proto_encode_record(const plumb_record *r, uint32_t node, plumb_can_f
           plumb_can_estimate_info_pack(out[2].data, &info, 8));
 }
 
+void plumb_proto_encode_status(const struct plumb_can_status_t *s, uint32_t node, plumb_can_frame *f)
+{
+    (void)memset(f, 0, sizeof *f);
+    frame(f, PLUMB_ID_STATUS, node, plumb_can_status_pack(f->data, s, sizeof f->data));
+}
+
+void plumb_proto_encode_response(const struct plumb_can_response_t *r, uint32_t node,
+                                 plumb_can_frame *f)
+{
+    (void)memset(f, 0, sizeof *f);
+    frame(f, PLUMB_ID_RESPONSE, node, plumb_can_response_pack(f->data, r, sizeof f->data));
+}
+
+void plumb_proto_encode_heartbeat(uint32_t uptime_ms, uint8_t state, uint8_t counter, uint32_t node,
+                                  plumb_can_frame *f)
+{
+    const struct plumb_can_heartbeat_t h = {.uptime_ms = uptime_ms,
+                                            .state = state,
+                                            .counter = counter,
+                                            .proto_major = PLUMB_PROTO_MAJOR,
+                                            .proto_minor = PLUMB_PROTO_MINOR};
+    (void)memset(f, 0, sizeof *f);
+    frame(f, PLUMB_ID_HEARTBEAT, node, plumb_can_heartbeat_pack(f->data, &h, sizeof f->data));
+}
+
+void plumb_proto_encode_fw_version(uint8_t fw_major, uint8_t fw_minor, uint8_t fw_patch,
+                                   uint32_t node, plumb_can_frame *f)
+{
+    const struct plumb_can_fw_version_t v = {.proto_major = PLUMB_PROTO_MAJOR,
+                                             .proto_minor = PLUMB_PROTO_MINOR,
+                                             .fw_major = fw_major,
+                                             .fw_minor = fw_minor,
+                                             .fw_patch = fw_patch,
+                                             .build = 0};
+    (void)memset(f, 0, sizeof *f);
+    frame(f, PLUMB_ID_FW_VERSION, node, plumb_can_fw_version_pack(f->data, &v, sizeof f->data));
+}
+
+void plumb_proto_encode_reset_report(uint8_t page, uint8_t cause, uint16_t count, uint32_t pc,
+                                     uint32_t cfsr, uint32_t node, plumb_can_frame *f)
+{
+    const struct plumb_can_reset_report_t r = {
+        .page = page, .cause = cause, .count = count, .pc = pc, .cfsr = cfsr};
+    (void)memset(f, 0, sizeof *f);
+    frame(f, PLUMB_ID_RESET_REPORT, node, plumb_can_reset_report_pack(f->data, &r, sizeof f->data));
+}
+
 int plumb_proto_decode_sample(const plumb_can_frame *f, uint16_t *seq, int32_t *code)
 {
     struct plumb_can_sensor_sample_t s;

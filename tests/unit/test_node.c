@@ -191,6 +191,46 @@ static void wrong_dlc_unknown_opcode_train_reset_ping_version(void **st)
     assert_int_equal(node.cnt.rx_ignored, before + 1);
 }
 
+/* Issue 12: the node's frames are packed with the protocol code (proto.c):
+ * identifier base + node, the DBC's layout, the protocol version filled in. */
+static void node_frames_are_packed_by_the_protocol_code(void **st)
+{
+    (void)st;
+    plumb_can_frame f;
+    plumb_proto_encode_heartbeat(1234u, 1u, 7u, 5u, &f);
+    assert_int_equal(f.id, PLUMB_ID_HEARTBEAT + 5);
+    struct plumb_can_heartbeat_t h;
+    assert_int_equal(plumb_can_heartbeat_unpack(&h, f.data, f.dlc), 0);
+    assert_true(h.uptime_ms == 1234u && h.state == 1u && h.counter == 7u);
+    assert_true(h.proto_major == PLUMB_PROTO_MAJOR && h.proto_minor == PLUMB_PROTO_MINOR);
+    plumb_proto_encode_fw_version(0u, 1u, 2u, 15u, &f);
+    struct plumb_can_fw_version_t v;
+    assert_int_equal(f.id, PLUMB_ID_FW_VERSION + 15);
+    assert_int_equal(plumb_can_fw_version_unpack(&v, f.data, f.dlc), 0);
+    assert_true(v.fw_patch == 2u && v.proto_minor == PLUMB_PROTO_MINOR);
+    plumb_proto_encode_reset_report(1u, 3u, 9u, 0x08001234u, 0x100u, 2u, &f);
+    struct plumb_can_reset_report_t rr;
+    assert_int_equal(f.id, PLUMB_ID_RESET_REPORT + 2);
+    assert_int_equal(plumb_can_reset_report_unpack(&rr, f.data, f.dlc), 0);
+    assert_true(rr.page == 1u && rr.cfsr == 0x100u);
+    plumb_proto_encode_reset_report(0u, 3u, 9u, 0x08001234u, 0x100u, 2u, &f);
+    assert_int_equal(plumb_can_reset_report_unpack(&rr, f.data, f.dlc), 0);
+    assert_true(rr.page == 0u && rr.cause == 3u && rr.count == 9u && rr.pc == 0x08001234u);
+    const struct plumb_can_status_t s = {.page = 7, .bus_errors = 3, .bus_off_events = 2};
+    plumb_proto_encode_status(&s, 4u, &f);
+    struct plumb_can_status_t s2;
+    assert_int_equal(f.id, PLUMB_ID_STATUS + 4);
+    assert_int_equal(plumb_can_status_unpack(&s2, f.data, f.dlc), 0);
+    assert_true(s2.page == 7u && s2.bus_errors == 3u && s2.bus_off_events == 2u);
+    const struct plumb_can_response_t r = {.cmd_seq = 9, .opcode = 6, .result = 5, .reason = 4,
+                                           .value = 2.5f};
+    plumb_proto_encode_response(&r, 1u, &f);
+    struct plumb_can_response_t r2;
+    assert_int_equal(f.id, PLUMB_ID_RESPONSE + 1);
+    assert_int_equal(plumb_can_response_unpack(&r2, f.data, f.dlc), 0);
+    assert_true(r2.result == 5u && r2.reason == 4u && r2.value == 2.5f);
+}
+
 /* One immediate command to node `nr` (any number): the RESPONSE, or id 0 when none. */
 static plumb_can_frame cmd_to(uint32_t nr, uint8_t seq, uint8_t op, uint8_t index, float value)
 {
@@ -1469,6 +1509,7 @@ int main(void)
         cmocka_unit_test_setup(too_costly_is_refused, setup),
         cmocka_unit_test_setup(refusals_carry_their_reason, setup),
         cmocka_unit_test_setup(node_number_is_a_saved_parameter, setup),
+        cmocka_unit_test(node_frames_are_packed_by_the_protocol_code),
         cmocka_unit_test_setup(ekf_params_round_trip, setup),
         cmocka_unit_test(kf_default_memory_is_16_periods),
         cmocka_unit_test_setup(status_pages_carry_the_ekf, setup),

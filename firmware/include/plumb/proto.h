@@ -32,6 +32,31 @@ uint32_t plumb_proto_base(uint32_t id, uint32_t node);
  */
 void plumb_proto_encode_record(const plumb_record *r, uint32_t node, plumb_can_frame out[3]);
 
+/* The node's own frames, packed by the DBC's generated codec
+ * (plumb/gen/plumb_can.h): the node fills what they say, these the layout,
+ * the identifier and the protocol's facts (its version). */
+struct plumb_can_status_t;
+struct plumb_can_response_t;
+
+/** STATUS (one page, s->page) of `node`. */
+void plumb_proto_encode_status(const struct plumb_can_status_t *s, uint32_t node, plumb_can_frame *f);
+
+/** RESPONSE of `node` (the reason of a refusal in place of the index: protocol 1.5). */
+void plumb_proto_encode_response(const struct plumb_can_response_t *r, uint32_t node,
+                                 plumb_can_frame *f);
+
+/** HEARTBEAT: uptime, state (HEARTBEAT.state's values), counter, and the protocol version. */
+void plumb_proto_encode_heartbeat(uint32_t uptime_ms, uint8_t state, uint8_t counter, uint32_t node,
+                                  plumb_can_frame *f);
+
+/** FW_VERSION: the protocol version and the firmware's major.minor.patch. */
+void plumb_proto_encode_fw_version(uint8_t fw_major, uint8_t fw_minor, uint8_t fw_patch,
+                                   uint32_t node, plumb_can_frame *f);
+
+/** RESET_REPORT page 0 (cause, count, pc) or 1 (cfsr): the fields of the other page not sent. */
+void plumb_proto_encode_reset_report(uint8_t page, uint8_t cause, uint16_t count, uint32_t pc,
+                                     uint32_t cfsr, uint32_t node, plumb_can_frame *f);
+
 /** SENSOR_SAMPLE: 0 and seq/code filled, or -1 (wrong DLC). */
 int plumb_proto_decode_sample(const plumb_can_frame *f, uint16_t *seq, int32_t *code);
 
