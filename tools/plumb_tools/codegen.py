@@ -133,6 +133,19 @@ def c_table() -> str:
     return "\n".join(out)
 
 
+def _id_runs(ids) -> str:
+    """Multiplexer values as runs: [0] -> '0', [1, ..., 255] -> '1..255', [2, 3, 7] -> '2, 3, 7'."""
+    ids = sorted(ids)
+    out, i = [], 0
+    while i < len(ids):
+        j = i
+        while j + 1 < len(ids) and ids[j + 1] == ids[j] + 1:
+            j += 1
+        out.append(f"{ids[i]}..{ids[j]}" if j - i >= 2 else ", ".join(str(v) for v in ids[i:j + 1]))
+        i = j + 1
+    return ", ".join(out)
+
+
 def _range(sig):
     if sig.is_float:
         return "binary32"
@@ -158,7 +171,7 @@ def doc_tables() -> str:
             if s.is_multiplexer:
                 mux = " (multiplexer)"
             elif s.multiplexer_ids:
-                mux = f" (page {', '.join(str(i) for i in s.multiplexer_ids)})"
+                mux = f" ({s.multiplexer_signal or 'page'} {_id_runs(s.multiplexer_ids)})"
             choices = ""
             if s.choices:
                 choices = ", ".join(f"{k} {v}" for k, v in s.choices.items())
