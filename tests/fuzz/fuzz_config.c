@@ -40,7 +40,7 @@
 
 /* The saved configuration record (node.c's saved_config): its on-disk layout. */
 #define CFG_MAGIC 0x424d4c50u
-#define CFG_BYTES 176u /* 4 magic, 4 count, 20 x 8, 4 checksum, 4 padding */
+#define CFG_BYTES (8u * PLUMB_P_COUNT + 16u) /* 4 magic, 4 count, 8 per parameter, 4 checksum, 4 padding */
 #define CFG_SUM_AT (8u + 8u * PLUMB_P_COUNT)
 
 static uint32_t fnv1a(const uint8_t *b, size_t n)
@@ -280,6 +280,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         wr32(cfg + 4, PLUMB_P_COUNT);
         memset(cfg + CFG_SUM_AT + 4, 0, CFG_BYTES - CFG_SUM_AT - 4);
         if (cmode == 2u) memcpy(cfg + 8, stored_config + 8, 8u * PLUMB_P_COUNT); /* a real set */
+        { /* the node number stays NODE_ID (its change: test_node.c, the VM stage) */
+            const double keep = (double)NODE_ID;
+            memcpy(cfg + 8u + 8u * PLUMB_P_NODE, &keep, sizeof keep);
+        }
         if (cmode == 5u) wr32(cfg + 4, 16u + flags2 % 8u == PLUMB_P_COUNT ? 16u : 16u + flags2 % 8u);
         if (cmode == 6u) cfg[flags2 % 4u] ^= (uint8_t)(1u + (flags2 >> 2)); /* another magic */
         wr32(cfg + CFG_SUM_AT, fnv1a(cfg, CFG_SUM_AT));

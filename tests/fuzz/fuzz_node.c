@@ -133,7 +133,8 @@ static void look_at_sent(void)
         FUZZ_CHECK(pend.active, "a RESPONSE nobody waits for");
         struct plumb_can_response_t r;
         FUZZ_CHECK(plumb_can_response_unpack(&r, f->data, f->dlc) == 0 && f->dlc == 8);
-        FUZZ_CHECK(r.cmd_seq == pend.seq && r.opcode == pend.opcode && r.index == pend.index,
+        FUZZ_CHECK(r.cmd_seq == pend.seq && r.opcode == pend.opcode &&
+                       (r.result != PLUMB_RESULT_OK || r.index == pend.index), /* else the reason */
                    "deferred answer %u/%u/%u to %u/%u/%u", r.cmd_seq, r.opcode, r.index, pend.seq,
                    pend.opcode, pend.index);
         FUZZ_CHECK(!plumb_node_busy(&node), "answered while still busy");
@@ -194,6 +195,12 @@ static void frame_op(fuzz_in *in)
         (void)plumb_can_training_target_pack(f.data, &t, 8);
     } else {
         fuzz_bytes(in, f.data, 8);
+    }
+    if (base == PLUMB_ID_COMMAND && f.data[1] == PLUMB_OP_SET_PARAM && f.data[2] == PLUMB_P_NODE) {
+        /* the node number stays NODE_ID (its change: test_node.c, test_bxcan.c, the VM
+         * stage): every property here keeps the node's identifiers */
+        const float keep = (float)NODE_ID;
+        memcpy(&f.data[4], &keep, sizeof keep);
     }
     for (unsigned i = f.dlc; i < 8u; i++) f.data[i] = (uint8_t)(sel * 31u + i); /* beyond the DLC */
 
