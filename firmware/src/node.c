@@ -991,10 +991,9 @@ static void follow_node_number(plumb_node *n, uint32_t now_ms)
     const double want = n->params.v[PLUMB_P_NODE];
     if (want == (double)n->node || !(want >= 0.0 && want <= (double)PLUMB_NODE_MAX)) { return; }
     const uint32_t to = (uint32_t)want;
-    const uint32_t ids[3] = {plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, to),
-                             plumb_proto_id(PLUMB_ID_COMMAND, to),
-                             plumb_proto_id(PLUMB_ID_TRAINING_TARGET, to)};
-    if (hal_can_set_filter(ids, 3u) != 0) {
+    uint32_t ids[PLUMB_PROTO_RX_IDS];
+    plumb_proto_rx_ids(to, ids);
+    if (hal_can_set_filter(ids, PLUMB_PROTO_RX_IDS) != 0) {
         n->params.v[PLUMB_P_NODE] = (double)n->node; /* the target refused: nothing changes */
         return;
     }

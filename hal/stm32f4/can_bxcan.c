@@ -164,10 +164,9 @@ int can_set_filter(const uint32_t *ids, unsigned n)
 
 int can_init(uint32_t bitrate, uint32_t node)
 {
-    const uint32_t ids[3] = {plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, node),
-                             plumb_proto_id(PLUMB_ID_COMMAND, node),
-                             plumb_proto_id(PLUMB_ID_TRAINING_TARGET, node)};
-    (void)filter_words(ids, 3u, &cfg_fr1, &cfg_fr2);
+    uint32_t ids[PLUMB_PROTO_RX_IDS];
+    plumb_proto_rx_ids(node, ids);
+    (void)filter_words(ids, PLUMB_PROTO_RX_IDS, &cfg_fr1, &cfg_fr2);
     if (board_clock_fault != CLOCK_OK) {
         down = CAN_DOWN_CLOCK; /* never touch the bus with HSI timing */
         return -1;

@@ -438,11 +438,10 @@ int hostsim_run(int argc, char **argv)
     hal_linux_set_period(dt);
     hal_linux_sensor_lockstep(lockstep);
     /* open the bus first: a missing interface is the likeliest error */
-    const uint32_t ids[] = {plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, nd),
-                            plumb_proto_id(PLUMB_ID_COMMAND, nd),
-                            plumb_proto_id(PLUMB_ID_TRAINING_TARGET, nd)};
+    uint32_t ids[PLUMB_PROTO_RX_IDS];
+    plumb_proto_rx_ids(nd, ids);
     char err[512];
-    const int fd = hal_linux_can_open(iface, ids, 3, err, sizeof err);
+    const int fd = hal_linux_can_open(iface, ids, PLUMB_PROTO_RX_IDS, err, sizeof err);
     if (fd < 0) {
         (void)fprintf(stderr, "plumb-hostsim run: %s\n", err);
         return 1;

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from .busio import NODE_MAX, ToolError
+from .busio import NODE_MAX, Protocol, ToolError
 
 SCAN_SEQ = 0xA5  # cmd_seq of the scan's GET_VERSION (any value: each node answers its own)
 
@@ -87,5 +87,4 @@ def scan(bus, db, seconds: float = 1.2) -> list[Node]:
 
 
 def state_names(db) -> dict[int, str]:
-    s = db.get_message_by_name("HEARTBEAT").get_signal_by_name("state")
-    return {int(k): str(v) for k, v in (s.choices or {}).items()}
+    return Protocol(db).choices("HEARTBEAT", "state")

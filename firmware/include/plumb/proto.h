@@ -23,6 +23,16 @@ typedef hal_can_frame plumb_can_frame;
 /** The identifier of a base frame for a node. */
 static inline uint32_t plumb_proto_id(uint32_t base, uint32_t node) { return base + node; }
 
+/** The identifiers a node receives (its receive filter: SENSOR_SAMPLE,
+ *  COMMAND, TRAINING_TARGET), for hal_can_set_filter and the targets' start. */
+#define PLUMB_PROTO_RX_IDS 3u
+static inline void plumb_proto_rx_ids(uint32_t node, uint32_t ids[PLUMB_PROTO_RX_IDS])
+{
+    ids[0] = plumb_proto_id(PLUMB_ID_SENSOR_SAMPLE, node);
+    ids[1] = plumb_proto_id(PLUMB_ID_COMMAND, node);
+    ids[2] = plumb_proto_id(PLUMB_ID_TRAINING_TARGET, node);
+}
+
 /** Which base frame an identifier is for this node, 0 if none. */
 uint32_t plumb_proto_base(uint32_t id, uint32_t node);
 
