@@ -199,6 +199,7 @@ static void soft_reset(plumb_ekf_core *c)
     c->cur_y = 0.0f;
     c->pww_last = 0.0f;
     c->arm = 0;
+    c->parked = 0;
     c->test_n = 0;
     c->loc_k = 0;
     c->stored = 0;
@@ -342,5 +343,7 @@ void plumb_ekf_core_health(const plumb_ekf_core *c, plumb_ekf_health *h)
     h->steps = c->steps;
     h->divergences = c->divergences;
     h->since_restart = c->since;
+    h->range_exits = c->range_exits;
     h->acquired = c->acquired;
+    h->parked = c->parked;
 }

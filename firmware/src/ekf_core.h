@@ -303,6 +303,21 @@ static inline int ekf_cov_ok(const plumb_ekf_core *c)
 /* A non-finite state: count it and go back to the prior (time runs on). */
 void plumb_ekf_core_diverge(plumb_ekf_core *c);
 
+/* Unstable equilibrium: the state left the linear model's interval on
+ * this sample; from the next one the variant holds it (ekf.h "Range"). */
+static inline void ekf_park(plumb_ekf_core *c)
+{
+    c->parked = 1u;
+    c->range_exits++;
+}
+
+/* Parked: 1 when z - alpha_r (state units) is back within the interval. */
+static inline int ekf_reenters(const plumb_ekf_core *c, float z_minus_r)
+{
+    const float d = z_minus_r < 0.0f ? -z_minus_r : z_minus_r;
+    return d <= c->vmax; /* 0 for a NaN */
+}
+
 /* dw clamped to +-50 % of w0. */
 static inline float ekf_clamp_dw(const plumb_ekf_core *c, float dw)
 {

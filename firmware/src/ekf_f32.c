@@ -38,9 +38,27 @@ void plumb_ekf_f32_reset(plumb_ekf_f32 *s)
     plumb_ekf_core_reset(&s->c);
 }
 
+/* Parked (unstable, out of range): the state held and shown with RANGE. */
+static void parked_out(const plumb_ekf_f32 *s, float z_minus_r, plumb_estimate *out)
+{
+    out->alpha_r = s->xr_hi + s->xr_lo;
+    ekf_to_abs(&s->c, s->u, s->v, &out->alpha_c, &out->alpha_s);
+    out->innovation = z_minus_r;
+    out->innov_var = s->c.L;
+    out->flags = PLUMB_EST_RANGE;
+}
+
 void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
 {
     plumb_ekf_core *c = &s->c;
+    if (c->parked != 0u) {
+        const float d = (z - s->xr_hi) - s->xr_lo;
+        if (ekf_reenters(c, d) == 0) {
+            parked_out(s, d, out);
+            return;
+        }
+        plumb_ekf_f32_reset(s); /* back in the interval: a new run from here */
+    }
     ekf_rot r;
     ekf_rot_of(c, &r);
     ekf_phase_advance(c, &r); /* to this sample, by this step's rotation */
@@ -80,7 +98,10 @@ void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
         flags = PLUMB_EST_DIVERGED;
     }
     const float au = s->u < 0.0f ? -s->u : s->u;
-    if (!(au <= c->vmax)) { flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE; }
+    if (!(au <= c->vmax)) {
+        flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+        if (c->stable == 0u) { ekf_park(c); }
+    }
     out->alpha_r = ar;
     ekf_to_abs(c, s->u, s->v, &out->alpha_c, &out->alpha_s);
     out->innovation = nu;

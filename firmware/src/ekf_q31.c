@@ -83,11 +83,34 @@ static int32_t f_to_q8(float v, uint32_t *sat)
     return (int32_t)(x + (x >= 0.0f ? 0.5f : -0.5f));
 }
 
+/* Parked (unstable, out of range): the state held and shown with RANGE. */
+static void parked_out(const plumb_ekf_q31 *s, float z_minus_r, uint32_t sat,
+                       plumb_estimate_q31 *out)
+{
+    out->alpha_r = to_q8(s->x[0], &sat);
+    float ac, as;
+    ekf_to_abs(&s->c, to_codes(s->x[1]), to_codes(s->x[2]), &ac, &as);
+    out->alpha_c = f_to_q8(ac, &sat);
+    out->alpha_s = f_to_q8(as, &sat);
+    out->innovation = f_to_q8(z_minus_r, &sat);
+    out->innov_var = s->c.L;
+    out->flags = sat ? PLUMB_EST_RANGE | PLUMB_EST_SATURATED : PLUMB_EST_RANGE;
+}
+
 void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
 {
     plumb_ekf_core *c = &s->c;
     uint32_t sat = 0;
     const int64_t z = (int64_t)plumb_code_clamp(code, &sat) * 4294967296LL;
+    const uint32_t clipped = sat;
+    if (c->parked != 0u) {
+        const float d = to_codes(z - s->x[0]); /* |z| < 2^55, |x| <= 2^60 */
+        if (clipped != 0u || ekf_reenters(c, d) == 0) {
+            parked_out(s, d, sat, out);
+            return;
+        }
+        plumb_ekf_q31_reset(s); /* back in the interval: a new run from here */
+    }
     ekf_rot r;
     ekf_rot_of(c, &r);
     ekf_phase_advance(c, &r); /* to this sample, by this step's rotation */
@@ -138,6 +161,10 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     }
     const float au = u_now < 0.0f ? -u_now : u_now;
     if (!(au <= c->vmax)) { flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE; }
+    if (c->stable == 0u && ((flags & PLUMB_EST_RANGE) | clipped) != 0u) {
+        flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+        ekf_park(c);
+    }
     out->alpha_r = to_q8(s->x[0], &sat);
     float ac, as;
     ekf_to_abs(c, u_now, v_now, &ac, &as);

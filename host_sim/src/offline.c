@@ -52,7 +52,9 @@ static const char offline_usage[] =
     "Output: t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2 (written to a temporary\n"
     "        file, renamed into place only when complete); the fixed-point\n"
     "        estimators add alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated: their\n"
-    "        exact outputs in ADC codes (multiples of 1/256) and the flag.\n"
+    "        exact outputs in ADC codes (multiples of 1/256) and the flag; last,\n"
+    "        flags: the estimate's status bits (valid, diverged, out of range,\n"
+    "        step, rejected, ...) as an unsigned integer (docs/formats.md).\n"
     "        EST.csv (and --save-weights FILE) must be a writable regular file or\n"
     "        not exist yet; a symbolic link, a device, a FIFO, a read-only file,\n"
     "        the input or the --weights file is refused before any work (exit 4),\n"
@@ -84,9 +86,11 @@ static const char offline_usage[] =
     "  --stats             print throughput (samples/s) to stderr, and per estimator:\n"
     "                      adaline: NLMS updates, stopping rule; ekf, ekf-q31 one line\n"
     "                      '  ekf: steps N divergences N w_hz F sd_w_hz F nis F\n"
-    "                      acquired 0|1' (step alarms, divergence resets, w/(2 pi)\n"
-    "                      and its sd, the mean NIS, alpha_r re-opened after w\n"
-    "                      converged), at the end of the recording; and the\n"
+    "                      acquired 0|1 range_exits N parked 0|1' (step alarms,\n"
+    "                      divergence resets, w/(2 pi) and its sd, the mean NIS,\n"
+    "                      alpha_r re-opened after w converged; unstable\n"
+    "                      equilibrium: times the state left the range, out of it\n"
+    "                      now), at the end of the recording; and the\n"
     "                      fault counters (docs/faults.md) in one '  faults:' line\n"
     "\n"
     "Exit: 0 done, 2 usage error (an option or its value), 3 bad input file\n"
@@ -234,8 +238,8 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
     /* the writes' results are not checked one by one: the stream's error is
      * sticky, ferror() and fclose() below decide */
     (void)fputs(fixed ? "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,"
-                        "alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated\n"
-                      : "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2\n", f);
+                        "alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated,flags\n"
+                      : "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,flags\n", f);
     for (size_t i = 0; i < rec->n; i++) {
         const plumb_record *r = &out[i];
         (void)fprintf(f, "%.12g,%d,%.9g,%.9g,%.9g,%.9g", rec->t[i],
@@ -246,7 +250,7 @@ static int write_output(const char *path, const recording *rec, const plumb_reco
         else if (fixed) /* q / 256 is exact in 8 decimals */
             (void)fprintf(f, ",%.8f,%.8f,%.8f,%d", r->fx[0] / 256.0, r->fx[1] / 256.0, r->fx[2] / 256.0,
                           (r->est.flags & PLUMB_EST_SATURATED) ? 1 : 0);
-        (void)fputc('\n', f);
+        (void)fprintf(f, ",%u\n", (unsigned)r->est.flags); /* PLUMB_EST_* (docs/formats.md) */
     }
     int bad = ferror(f);
     if (fclose(f) != 0) bad = 1;
@@ -556,9 +560,9 @@ int hostsim_offline(int argc, char **argv)
         plumb_ekf_health h;
         if (plumb_app_ekf_health(&app, &h) == 0) /* one line; the benchmark parses it */
             (void)fprintf(stderr, "  %s: steps %u divergences %u w_hz %.9g sd_w_hz %.9g nis %.9g "
-                                  "acquired %d\n",
+                                  "acquired %d range_exits %u parked %d\n",
                           name, h.steps, h.divergences, (double)h.w / TWO_PI, (double)h.sd_w / TWO_PI,
-                          (double)h.nis, h.acquired ? 1 : 0);
+                          (double)h.nis, h.acquired ? 1 : 0, h.range_exits, h.parked ? 1 : 0);
     }
     free(out);
     recording_free(&rec);

@@ -14,7 +14,7 @@ check top-help 0 "Commands:" -- "$bin" --help
 check no-command 2 "usage" -- "$bin"
 check bad-command 2 "unknown command" -- "$bin" fly
 check ok-lsq 0 "estimator loop" -- "$bin" "${run[@]}" --estimator lsq --window 100 --stats
-head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL header"; }
+head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,flags" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL header"; }
 [ "$(wc -l < est.csv)" -eq 601 ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL row count"; }
 # valid=0 while the window fills (99 rows), then 1
 [ "$(awk -F, 'NR>1 && $2==0' est.csv | wc -l)" -eq 99 ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL valid count"; }
@@ -34,7 +34,7 @@ check bad-lsb 2 "lsb-rad must be > 0" -- "$bin" "${run[@]}" --estimator lsq --ls
 check saturating-lsb 0 "600 samples saturated" -- "$bin" "${run[@]}" --estimator lsq --window 100 --lsb-rad 1e-12
 # fixed point: codes from --lsb-rad or from a code column, the exact Q.8 columns
 check ok-lsq-q31 0 "" -- "$bin" "${run[@]}" --estimator lsq-q31 --window 100 --lsb-rad 1e-6
-head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 header"; }
+head -1 est.csv | grep -qx "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,alpha_r_lsb,alpha_c_lsb,alpha_s_lsb,saturated,flags" && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 header"; }
 # good.csv's angle is a constant: code 1000 every sample, a stuck ADC from
 # the 256th (docs/faults.md): exact before, no estimate (rejected) after
 [ "$(sed -n 201p est.csv | cut -d, -f2,7,10)" = "1,1000.00000000,0" ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL q31 value: $(sed -n 201p est.csv)"; }
@@ -46,7 +46,7 @@ for e in kf-q31 lsq-q31 adaline-q31 ekf-q31; do
   check "ok-codes-$e" 0 "300 samples rejected, no estimate \(300 at the rails" -- "$bin" offline --input codes.csv --output est.csv --estimator $e --omega-hz 2 --sigma 1e-5 --window 50 --lsb-rad 1e-9
 done
 # the ekf: its --stats line (the benchmark parses it), its options
-ekf_line='^  ekf: steps [0-9]+ divergences [0-9]+ w_hz [-+0-9.eE]+ sd_w_hz [-+0-9.eEna]+ nis [-+0-9.eEna]+ acquired [01]$'
+ekf_line='^  ekf: steps [0-9]+ divergences [0-9]+ w_hz [-+0-9.eE]+ sd_w_hz [-+0-9.eEna]+ nis [-+0-9.eEna]+ acquired [01] range_exits [0-9]+ parked [01]$'
 check ok-ekf-stats 0 "$ekf_line" -- "$bin" "${run[@]}" --estimator ekf --stats
 [ "$(grep -cE "$ekf_line" err.txt)" = 1 ] && pass=$((pass+1)) || { fail=$((fail+1)); echo "FAIL ekf stats: not one line"; cat err.txt; }
 check ok-ekf-q31-stats 0 "^  ekf-q31: steps [0-9]+ divergences" -- "$bin" "${run[@]}" --estimator ekf-q31 --lsb-rad 1e-6 --stats

@@ -89,8 +89,8 @@ struct RefEkf {
     // health
     double nis = 1.0;
     uint32_t nis_over = 0;
-    bool acquired = false;
-    uint32_t since = 0, steps = 0, divergences = 0;
+    bool acquired = false, parked = false;
+    uint32_t since = 0, steps = 0, divergences = 0, range_exits = 0;
     double done_e = 0.0, done_y = 0.0, best = 1.0;
     bool pend_store = false;
     uint32_t test_n = 0, win = 0, loc_k = 0;
@@ -141,6 +141,18 @@ struct RefEkf {
 
     void step(double z) {
         flags = 0;
+        // unstable, parked beyond the range: hold until z is back within
+        // alpha_v_max of alpha_r, then a new run from this sample (ekf.h)
+        if (parked) {
+            if (!(std::fabs(z - x(0)) <= c.alpha_v_max)) {
+                flags = PLUMB_EST_RANGE;
+                n++;
+                return;
+            }
+            parked = false;
+            restart_filter();
+            phase = w10 * (c.model.t0_s - dt);
+        }
         // predict
         const double w = x(3), w1 = w1_of(w), th = w1 * dt, g = warm ? 0.0 : dt * w / w1;
         const double cc = st ? std::cos(th) : std::cosh(th), ss = st ? std::sin(th) : std::sinh(th);
@@ -172,7 +184,10 @@ struct RefEkf {
             restart_filter();
             flags = PLUMB_EST_DIVERGED;
         }
-        if (!(std::fabs(x(1)) <= c.alpha_v_max)) flags = (flags & ~PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+        if (!(std::fabs(x(1)) <= c.alpha_v_max)) {
+            flags = (flags & ~PLUMB_EST_VALID) | PLUMB_EST_RANGE;
+            if (!st) { parked = true; range_exits++; }
+        }
         ref_to_abs(st, phase, x(1), x(2), ac, as);
         n++;
     }
@@ -343,6 +358,7 @@ struct Scenario {
     int step_at;      // -1: none
     double step;      // rad
     uint64_t seed;
+    int recage_at = -1; // unstable: the element re-centred here, a new run (-1: none)
 };
 
 const Scenario kScenarios[] = {
@@ -352,7 +368,15 @@ const Scenario kScenarios[] = {
     {"damped xi 0.2, w +2%", PLUMB_EQ_STABLE, 5.0, 0.02, 0.2, 1e-3, 0.9, 20000, -1, 0.0, 14},
     {"step 20 bounds, w +0.5%", PLUMB_EQ_STABLE, 5.0, 0.005, 0.0, 1e-3, 0.4, 30000, 20000, 1.4e-6, 15},
     {"unstable, w +2%, xi 0.5", PLUMB_EQ_UNSTABLE, 1.0, 0.02, 0.5, 1e-6, -0.5, 2250, -1, 0.0, 16},
+    // out of range at ~2.3 s, parked, re-centred at 2.4 s: a second run,
+    // out of range again at ~4.7 s (the first scenario ends before it)
+    {"unstable, re-centred", PLUMB_EQ_UNSTABLE, 1.0, 0.02, 0.5, 1e-6, -0.5, 4850, -1, 0.0, 17, 2400},
 };
+
+// Time since the element's (last) release: the oscillation's own clock.
+double osc_time(const Scenario &s, int i, double dt) {
+    return (s.recage_at >= 0 && i >= s.recage_at ? i - s.recage_at : i) * dt;
+}
 
 struct Truth {
     double z, u; // signal, true oscillation alpha_v
@@ -432,9 +456,9 @@ void run(const Scenario &s, double lsb) {
     double sum2 = 0.0, worst = 0.0, err2_ref = 0.0, worst_w = 0.0, worst_osc = 0.0;
     int cnt = 0, first_cmp = -1;
     for (int i = 0; i < s.n; i++) {
-        const double t = i * m.dt_s;
+        const double t = osc_time(s, i, m.dt_s);
         const double ar = alpha_r0 + (s.step_at >= 0 && i >= s.step_at ? s.step : 0.0);
-        if (i == s.step_at) crb.clear();
+        if (i == s.step_at || i == s.recage_at) crb.clear();
         crb.add(st, s.xi, w1t, ta, tb, t);
         const Truth tr = generate(s, w1t, t, ar, sigma0, rng);
         double got_r, got_ac, got_as;
@@ -468,6 +492,9 @@ void run(const Scenario &s, double lsb) {
         const uint32_t mask = PLUMB_EST_VALID | PLUMB_EST_STEP | PLUMB_EST_RANGE | PLUMB_EST_DIVERGED;
         ev_v.note(i, flags & mask, pf_v, h.acquired != 0, pa_v);
         ev_r.note(i, r.flags, pf_r, r.acquired, pa_r);
+        if (h.range_exits != r.range_exits || (h.parked != 0) != r.parked)
+            fail_msg("%s sample %d: range exits %u parked %u; reference %u, %d", s.name, i, h.range_exits,
+                     h.parked, r.range_exits, r.parked ? 1 : 0);
         if (h.steps != r.steps || h.divergences != r.divergences)
             fail_msg("%s sample %d: steps %u, divergences %u; reference %u, %u (last change at %lld, w %.6g / "
                      "%.6g)", s.name, i, h.steps, h.divergences, r.steps, r.divergences,
@@ -522,6 +549,12 @@ void run(const Scenario &s, double lsb) {
     same_events("divergence", ev_v.div, ev_r.div, 1);
     same_events("range", ev_v.range_first, ev_r.range_first, 1);
     same_events("valid", ev_v.valid_first, ev_r.valid_first, 1);
+    if (!st) { // re-centred: left the range once per run, parked, came back
+        const uint32_t runs = s.recage_at >= 0 ? 2u : 1u;
+        assert_int_equal(r.range_exits, s.recage_at >= 0 ? 2u : 0u);
+        assert_int_equal(ev_r.valid_first.size(), runs);
+        assert_int_equal(ev_r.reopen.size(), runs);
+    }
     assert_true(cnt > s.n / 10);
     assert_true(rms <= 0.1);
     // alpha_c, alpha_s (stable; ch/sh cancel in float once w1 t is large):
@@ -554,9 +587,10 @@ void reference_near_the_bound(void **) {
         double e2 = 0.0, e2_end = 0.0, bound_step = 0.0;
         int cnt = 0, cnt_end = 0, reopen = -1, valid = -1;
         for (int i = 0; i < s.n; i++) {
-            const double t = i * m.dt_s;
+            const double t = osc_time(s, i, m.dt_s);
             const double ar = alpha_r0 + (s.step_at >= 0 && i >= s.step_at ? s.step : 0.0);
             if (i == s.step_at) { bound_step = std::sqrt(crb.var_r()); crb.clear(); }
+            if (i == s.recage_at) crb.clear();
             crb.add(st, s.xi, w1t, ta, tb, t);
             r.step(generate(s, w1t, t, ar, sigma0, rng).z);
             if (r.acquired && reopen < 0) reopen = i;

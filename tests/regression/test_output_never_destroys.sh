@@ -114,7 +114,7 @@ check save-over-weights 0 "version 2" -- "$bin" offline --input rec.csv --output
 # an existing writable output is replaced, keeping its permissions
 echo old > out.csv; chmod 600 out.csv
 check replace-ok 0 "" -- "$bin" offline --input rec.csv --output out.csv "${opts[@]}"
-[ "$(head -1 out.csv)" = "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2" ] && ok || bad "out.csv not written"
+[ "$(head -1 out.csv)" = "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,flags" ] && ok || bad "out.csv not written"
 [ "$(stat -c %a out.csv)" = 600 ] && ok || bad "out.csv mode $(stat -c %a out.csv), was 600"
 # a directory that cannot take the temporary: refused before any work
 check no-dir 4 "cannot write /nonexistent/d/e.csv: directory /nonexistent/d" -- \

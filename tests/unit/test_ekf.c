@@ -524,53 +524,115 @@ static void divergence_detected_reset_and_recovered(void **st)
 }
 
 /* Unstable equilibrium: the state grows past alpha_v_max: RANGE set, valid
- * cleared, the filter keeps running (no reset). */
-static void range_flag_for_the_unstable_equilibrium(void **st)
+ * cleared, and the filter parks (ekf.h "Range"): it holds its state, shows
+ * RANGE alone, raises no step, divergence nor reset however far the angle
+ * goes, until the element is re-centred; then a new run acquires again. */
+typedef struct {
+    uint32_t flags;
+    double alpha_r;
+    plumb_ekf_health h;
+} ekf_out;
+
+static ekf_out step_var(int var, double z, double lsb)
+{
+    ekf_out o;
+    if (var == 0) {
+        plumb_estimate e;
+        plumb_ekf_f32_step(&ef, (float)z, &e);
+        plumb_ekf_f32_health(&ef, &o.h);
+        o.flags = e.flags;
+        o.alpha_r = e.alpha_r;
+    } else {
+        plumb_estimate_q31 q;
+        int32_t code = code_of(z, lsb);
+        if (code > PLUMB_CODE_MAX) code = PLUMB_CODE_MAX + 1000; /* beyond the converter */
+        if (code < PLUMB_CODE_MIN) code = PLUMB_CODE_MIN - 1000;
+        plumb_ekf_q31_step(&eq, code, &q);
+        plumb_ekf_q31_health(&eq, &o.h);
+        o.flags = q.flags;
+        o.alpha_r = q.alpha_r / 256.0 * lsb;
+    }
+    return o;
+}
+
+static void range_parks_the_unstable_equilibrium(void **st)
 {
     (void)st;
     plumb_ekf_config c = cfg_default();
     c.model.equilibrium = PLUMB_EQ_UNSTABLE;
-    const double w1 = plumb_model_w1(&c.model) * 1.01, lsb = 1e-7; /* q31: full scale 0.84 rad */
-    for (int var = 0; var < 2; var++) {
+    const double w1 = plumb_model_w1(&c.model) * 1.01;
+    /* q31 with full scale 0.84 rad (lsb 1e-7), and 0.084 rad (1e-8): the
+     * converter clips before alpha_v_max, and the clipped code parks it */
+    for (int var = 0; var < 3; var++) {
+        const double lsb = var == 2 ? 1e-8 : 1e-7, inside = var == 2 ? 0.08 : 0.18;
         if (var == 0)
             assert_int_equal(plumb_ekf_f32_init(&ef, &c), PLUMB_OK);
         else
             assert_int_equal(plumb_ekf_q31_init(&eq, &c, lsb), PLUMB_OK);
         test_rng rng = {51};
-        int first = -1, n_over = 0, n_valid = 0;
-        for (int i = 0;; i++) {
-            const double t = i * 1e-3, u = 2e-6 * cosh(w1 * t) - 1e-6 * sinh(w1 * t);
-            if (fabs(u) > 0.6) break;
-            const double z = 1e-3 + u + SIGMA0 * test_gauss(&rng);
-            uint32_t flags;
-            plumb_ekf_health h;
-            if (var == 0) {
-                plumb_estimate e;
-                plumb_ekf_f32_step(&ef, (float)z, &e);
-                plumb_ekf_f32_health(&ef, &h);
-                flags = e.flags;
-            } else {
-                plumb_estimate_q31 q;
-                plumb_ekf_q31_step(&eq, code_of(z, lsb), &q);
-                plumb_ekf_q31_health(&eq, &h);
-                flags = q.flags;
-                assert_false(flags & PLUMB_EST_SATURATED);
+        for (int run = 0; run < 2; run++) { /* released, out of range, re-centred, again */
+            int first = -1, n_over = 0, n_valid = 0, i = 0;
+            double held = 0.0, last_valid = 0.0;
+            for (;; i++) {
+                const double t = i * 1e-3, u = 2e-6 * cosh(w1 * t) - 1e-6 * sinh(w1 * t);
+                if (fabs(u) > 3.0) break; /* far beyond: a float32 filter run on would blow up */
+                const ekf_out o = step_var(var > 0, 1e-3 + u + SIGMA0 * test_gauss(&rng), lsb);
+                assert_false(o.flags & (PLUMB_EST_STEP | PLUMB_EST_DIVERGED));
+                assert_int_equal(o.h.divergences, 0);
+                assert_int_equal(o.h.steps, 0);
+                if (fabs(u) < inside) {
+                    assert_false(o.flags & PLUMB_EST_RANGE);
+                    assert_false(o.h.parked);
+                }
+                if (o.flags & PLUMB_EST_VALID) last_valid = o.alpha_r;
+                if ((o.flags & PLUMB_EST_RANGE) && first < 0) {
+                    first = i;
+                    held = o.alpha_r;
+                    assert_int_equal(o.h.range_exits, (uint32_t)run + 1u);
+                }
+                if (first >= 0) { /* parked from the exit on: RANGE alone, alpha_r held */
+                    assert_true(o.h.parked);
+                    assert_int_equal(o.flags & ~(uint32_t)PLUMB_EST_SATURATED, PLUMB_EST_RANGE);
+                    assert_true(o.alpha_r == held);
+                    n_over++;
+                }
+                n_valid += (o.flags & PLUMB_EST_VALID) != 0;
             }
-            assert_int_equal(h.divergences, 0);
-            if (fabs(u) < 0.18) assert_false(flags & PLUMB_EST_RANGE);
-            if (fabs(u) > 0.22) {
-                n_over++;
-                assert_true(flags & PLUMB_EST_RANGE);
-                assert_false(flags & PLUMB_EST_VALID);
-            }
-            if ((flags & PLUMB_EST_RANGE) && first < 0) first = i;
-            n_valid += (flags & PLUMB_EST_VALID) != 0;
+            print_message("%s run %d: RANGE from sample %d (|u| = %.3f), %d samples parked, %d valid\n",
+                          var == 0 ? "f32" : var == 1 ? "q31" : "q31, lsb 1e-8", run, first,
+                          2e-6 * cosh(w1 * first * 1e-3) - 1e-6 * sinh(w1 * first * 1e-3), n_over, n_valid);
+            assert_true(first > 0 && n_over > 20 && n_valid > 500);
+            assert_near(last_valid, 1e-3, 2e-6); /* alpha_r was right before the exit */
+            /* re-centred: the next sample back within the interval starts a
+             * new run (time origin there), as the loop's i = 0 */
         }
-        print_message("%s: RANGE from sample %d (|u| = %.3f), %d samples beyond 0.22 rad, %d valid\n",
-                      var ? "q31" : "f32", first, 2e-6 * cosh(w1 * first * 1e-3) - 1e-6 * sinh(w1 * first * 1e-3),
-                      n_over, n_valid);
-        assert_true(first > 0 && n_over > 20);
     }
+}
+
+/* Stable equilibrium: a large oscillation beyond alpha_v_max sets RANGE
+ * while it lasts, but the filter runs on (the oscillation comes back as it
+ * decays): no parking, valid again once |u| is back inside. */
+static void range_flag_stable_runs_on(void **st)
+{
+    (void)st;
+    plumb_ekf_config c = cfg_default();
+    c.model.xi_per_s = 0.5;
+    assert_int_equal(plumb_ekf_f32_init(&ef, &c), PLUMB_OK);
+    const double w1 = plumb_model_w1(&c.model);
+    test_rng rng = {52};
+    int n_range = 0, valid_after = 0;
+    for (int i = 0; i < 12000; i++) {
+        const double t = i * 1e-3;
+        const double z = 1e-3 + 0.3 * exp(-0.5 * t) * sin(w1 * t) + SIGMA0 * test_gauss(&rng);
+        const ekf_out o = step_var(0, z, 0.0);
+        assert_false(o.h.parked);
+        assert_int_equal(o.h.range_exits, 0);
+        n_range += (o.flags & PLUMB_EST_RANGE) != 0;
+        if (t > 2.0 * log(0.3 / 0.15) && (o.flags & PLUMB_EST_VALID)) valid_after++;
+    }
+    print_message("stable: %d samples with RANGE, %d valid after the oscillation decayed\n", n_range, valid_after);
+    assert_true(n_range > 100);
+    assert_true(valid_after > 1000);
 }
 
 /* A NaN (or inf) input is never published as valid, nor is anything that
@@ -720,7 +782,8 @@ int main(void)
         cmocka_unit_test(large_step_mid_block_never_valid_while_biased),
         cmocka_unit_test(no_false_alarm_in_2e5_samples),
         cmocka_unit_test(divergence_detected_reset_and_recovered),
-        cmocka_unit_test(range_flag_for_the_unstable_equilibrium),
+        cmocka_unit_test(range_parks_the_unstable_equilibrium),
+        cmocka_unit_test(range_flag_stable_runs_on),
         cmocka_unit_test(nan_input_never_valid),
         cmocka_unit_test(q31_saturated_inputs_flagged),
         cmocka_unit_test(covariance_check_healthy_runs_and_each_break),

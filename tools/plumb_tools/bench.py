@@ -28,9 +28,9 @@ from scipy import stats
 
 from .hostsim import ROOT, find_hostsim, run_offline
 from .model import (SignalParams, crb_alpha_r, crb_alpha_r_4p, crb_alpha_r_4p_span,
-                    effective_sigma, from_amplitudes, generate, lsq_coefficients, w1_of)
+                    effective_sigma, from_amplitudes, generate, lsq_coefficients, oscillation, w1_of)
 from .recording import Recording, read_estimates, write_recording
-from .refs import EKF_QW_FRAC, ekf64, kf64, lsq64, nlms64
+from .refs import EKF_QW_FRAC, ekf_block_len, ekf_default_config, ekf64, kf64, lsq64, nlms64
 
 RATE = 1000.0
 F0 = 2.0          # Hz: K = 500 samples is one period
@@ -352,6 +352,21 @@ class Track:
     target: float | None = None   # for ekf and ekf-q31
     step: bool = False
     extra: tuple = ()             # extra rows (the q_w trade-off)
+    duration_s: float = TRACK_S
+    checkpoints: tuple = CHECKPOINTS_S   # evaluation times, s
+    verdict_from: float = VERDICT_FROM_S  # growing memory: judged from this time on
+    window: int = TRACK_K         # lsq, adaline
+    rows: tuple = TRACK_ROWS
+
+    @property
+    def unstable(self) -> bool:
+        return self.params.get("equilibrium", "stable") == "unstable"
+
+
+UNSTABLE_S = 1.5                  # track-unstable: the state leaves alpha_v_max at about 1 s
+UNSTABLE_CHECKPOINTS_S = (0.4, 0.6, 0.8)   # inside the interval, after the ekf's warm-up
+UNSTABLE_K = 250                  # lsq window, as the classic `unstable` scenario
+ADC_CLIP_CODE = 2 ** 23 - 1       # the app rejects codes at the rails (>= this, <= -2^23)
 
 
 TRACKS = [
@@ -367,6 +382,13 @@ TRACKS = [
           {"xi": 0.2, "nonlinear": True, "amp": 0.05}, {"xi": 0.2}, target=1.4, extra=QW_ROWS),
     Track("track-step", "alpha_r step of 20x the all-samples bound, at 10 s + U(0, 1 period)",
           step=True, target=1.4),
+    Track("track-unstable", "unstable equilibrium (hyperbolic), true w 2 % above nominal, A = 1e-6 rad, "
+          f"{UNSTABLE_S:g} s records (the state leaves alpha_v_max = 0.2 rad at about 1 s); "
+          f"lsq K = {UNSTABLE_K}",
+          {"equilibrium": "unstable", "amp": 1e-6, "omega_offset_pct": 2.0},
+          {"equilibrium": "unstable"}, duration_s=UNSTABLE_S, checkpoints=UNSTABLE_CHECKPOINTS_S,
+          verdict_from=UNSTABLE_CHECKPOINTS_S[0], window=UNSTABLE_K,
+          rows=("ekf", "ekf-q31", "kf", "lsq")),
 ]
 STEP_BASE_S = 10.0
 CAL_NAME = "adaline-cal"
@@ -380,31 +402,33 @@ EKF_STATS = re.compile(r"^\s*(ekf|ekf-q31): steps (\d+) divergences (\d+) w_hz (
                        r"nis (\S+) acquired ([01])", re.M)
 
 
-def track_cmd(name):
+def track_cmd(name, window=TRACK_K):
     """(hostsim estimator, options) of a tracking row."""
     if name.startswith("ekf-qw"):
         return "ekf", {"q_w": QW_DEFAULT * (10 if "*" in name else 0.1)}
     return {"ekf": ("ekf", {}), "ekf-q31": ("ekf-q31", {"lsb_rad": TRACK_LSB}),
             "kf": ("kf", {}), "kf-q0": ("kf", {"q_r": 0, "q_v": 0}),
-            "lsq": ("lsq", {"window": TRACK_K}), "adaline": ("adaline", {"window": TRACK_K}),
-            "adaline-trained": ("adaline", {"window": TRACK_K, "train": True}),
+            "lsq": ("lsq", {"window": window}), "adaline": ("adaline", {"window": window}),
+            "adaline-trained": ("adaline", {"window": window, "train": True}),
             "kf-q31": ("kf-q31", {"lsb_rad": TRACK_LSB}),
-            "lsq-q31": ("lsq-q31", {"window": TRACK_K, "lsb_rad": TRACK_LSB})}[name]
+            "lsq-q31": ("lsq-q31", {"window": window, "lsb_rad": TRACK_LSB})}[name]
 
 
-def memory_of(name):
+def memory_of(name, window=TRACK_K):
     """Samples an estimate of this row rests on (None: all since the start or restart)."""
     if name in GROWING or name.startswith("ekf"):
         return None
-    return KF_MEMORY if name in ("kf", "kf-q31") else TRACK_K
+    return KF_MEMORY if name in ("kf", "kf-q31") else window
 
 
-def bound_kind(name, step=False):
+def bound_kind(name, step=False, window=TRACK_K, n=None):
     if name in GROWING or name.startswith("ekf"):
         return "all samples since the step" if step else "all samples seen"
     if name in ("kf", "kf-q31"):
+        if n is not None and n <= KF_MEMORY:
+            return f"all samples seen (its memory, {KF_MEMORY} samples, is longer than the record)"
         return f"its memory, {KF_MEMORY} samples"
-    return f"window K = {TRACK_K}"
+    return f"window K = {window}"
 
 
 def probe(hostsim, work, names, log=print):
@@ -424,8 +448,8 @@ def probe(hostsim, work, names, log=print):
     return ok
 
 
-def run_track(hostsim, path, name, sigma, est_opts):
-    est, opts = track_cmd(name)
+def run_track(hostsim, path, name, sigma, est_opts, window=TRACK_K):
+    est, opts = track_cmd(name, window)
     out = path + "." + re.sub(r"[^A-Za-z0-9.-]", "_", name) + ".out"
     err = run_offline(hostsim, path, out, est, F0, sigma, stats=True, **{**opts, **est_opts})
     e = read_estimates(out)
@@ -435,12 +459,15 @@ def run_track(hostsim, path, name, sigma, est_opts):
     if m:
         st = {"steps": int(m.group(2)), "divergences": int(m.group(3)), "w_hz": float(m.group(4)),
               "sd_w_hz": float(m.group(5)), "nis": float(m.group(6)), "acquired": int(m.group(7))}
+        m2 = re.search(r"range_exits (\d+) parked ([01])", err[m.start():].splitlines()[0])
+        if m2:   # simulators that print them
+            st["range_exits"], st["parked"] = int(m2.group(1)), int(m2.group(2))
     m = re.search(r"adaline: (\d+) NLMS updates", err)
     return e, st, (int(m.group(1)) if m else None)
 
 
 def track_params(tr: Track):
-    return replace(BASE, duration_s=TRACK_S + (1.0 if tr.step else 0.0), **tr.params)
+    return replace(BASE, duration_s=tr.duration_s + (1.0 if tr.step else 0.0), **tr.params)
 
 
 def true_w(p: SignalParams, t_mid: float):
@@ -449,15 +476,16 @@ def true_w(p: SignalParams, t_mid: float):
 
 
 def bound_span(p: SignalParams, sigma, first, last):
-    """Four-parameter bound of alpha_r from samples first..last (inclusive)."""
+    """Four-parameter bound of alpha_r from samples first..last (inclusive),
+    the recording's equilibrium, at its true amplitudes."""
     t = np.arange(first, last + 1) / RATE
     phi = np.deg2rad(p.phase_deg)
-    return crb_alpha_r_4p_span(sigma, t, true_w(p, 0.5 * (t[0] + t[-1])), np.sin(phi), np.cos(phi),
-                               p.xi)
+    return crb_alpha_r_4p_span(sigma, t, true_w(p, 0.5 * (t[0] + t[-1])), p.amp * np.sin(phi),
+                               p.amp * np.cos(phi), p.xi, p.equilibrium)
 
 
-def first_sample(name, i_eval, i_start):
-    mem = memory_of(name)
+def first_sample(name, i_eval, i_start, window=TRACK_K):
+    mem = memory_of(name, window)
     return i_start if mem is None else max(i_start, i_eval + 1 - mem)
 
 
@@ -470,43 +498,143 @@ def fixed_input(angle):
     return np.floor(angle / TRACK_LSB + 0.5) * TRACK_LSB
 
 
-def track_numerics(name, est, angle, sc_xi, sigma, p, first_eval):
+def at_rails(angle):
+    """Samples whose 24-bit ADC code is at the rails (the converter clipped):
+    the app rejects them before the estimator (no estimate, valid 0) and
+    restarts it on the next good sample (app.h, docs/faults.md)."""
+    code = np.floor(angle / TRACK_LSB + 0.5)
+    return (code >= ADC_CLIP_CODE) | (code <= -ADC_CLIP_CODE - 1)
+
+
+def on_good(fn, x, good):
+    """fn (a float64 twin: samples -> per-sample alpha_r, valid, extras) run
+    on every maximal run of good samples, as the app feeds the estimator
+    (a restart after rejected samples); NaN and not valid elsewhere. Returns
+    (alpha_r, valid, the results of the runs)."""
+    n = len(x)
+    ra, rv, runs = np.full(n, np.nan), np.zeros(n, dtype=bool), []
+    i = 0
+    while i < n:
+        if not good[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and good[j]:
+            j += 1
+        a, v, res = fn(x[i:j])
+        ra[i:j], rv[i:j] = a, v
+        runs.append((i, res))
+        i = j
+    return ra, rv, runs
+
+
+def parked_at(est):
+    """The sample the ekf parked on (unstable equilibrium, ekf.h "Range"),
+    read off plumb-hostsim's output, which has no RANGE column: from that
+    sample on the outputs (alpha_r, alpha_c, alpha_s) are held, bit for bit,
+    and valid is 0, to the end of the record. None if the output still moves
+    at its last sample."""
+    cols = np.column_stack([est["alpha_r"], est["alpha_c"], est["alpha_s"]])
+    moved = np.nonzero(np.any(cols[1:] != cols[:-1], axis=1))[0]  # NaN != NaN: moved
+    i = int(moved[-1]) + 1 if len(moved) else 0
+    if i >= len(cols) - 1 or np.any(est["valid"][i:] > 0):
+        return None
+    return i
+
+
+def track_numerics(name, est, angle, sc_xi, sigma, p, first_eval, last_eval=None, eq="stable",
+                   window=TRACK_K, upto=None):
     """RMS and max of alpha_r(firmware) - alpha_r(float64 twin) over the samples
-    both mark valid from the first evaluation on, in bounds of the strictest
-    bound the row is judged against (at the end of the record)."""
+    both mark valid from the first evaluation on (and up to sample `upto`:
+    the unstable record's last sample inside the linear model's interval, as
+    kf and lsq have no range check), in bounds of the strictest bound the
+    row is judged against (at the end of the record, or at last_eval, the
+    last evaluation time, where the record runs past the model's interval).
+    The twin of a fixed-point row gets the same ADC codes, and only the
+    samples the app feeds the estimator (codes at the rails rejected, a
+    restart after them)."""
     w = 2 * np.pi * F0
     n = len(angle)
-    if name == "ekf":
-        ref = ekf64(angle.astype(np.float32).astype(np.float64), 1 / RATE, w, sigma, xi=sc_xi)
-        rv, ra = ref["valid"], ref["alpha_r"]
-    elif name == "ekf-q31":
-        ref = ekf64(fixed_input(angle), 1 / RATE, w, sigma, xi=sc_xi)
-        rv, ra = ref["valid"], ref["alpha_r"]
+    dt = 1 / RATE
+    fixed = name.endswith("-q31")
+    x = fixed_input(angle) if fixed else angle.astype(np.float32).astype(np.float64)
+    good = ~at_rails(angle) if fixed else np.ones(n, dtype=bool)
+    if name in ("ekf", "ekf-q31"):
+        def fn(seg):
+            r = ekf64(seg, dt, w, sigma, xi=sc_xi, eq=eq)
+            return r["alpha_r"], r["valid"], r
     elif name in ("kf", "kf-q31"):
         qv = sigma * sigma * (2.0 / KF_MEMORY) ** 2
         p0 = 1e4 * sigma * sigma
-        x = fixed_input(angle) if name == "kf-q31" else angle.astype(np.float32).astype(np.float64)
-        ra = kf64(x, 1 / RATE, w, sigma, (qv, qv, qv), (p0, p0, p0), xi=sc_xi)
-        rv = np.ones(n, dtype=bool)
+
+        def fn(seg):
+            return kf64(seg, dt, w, sigma, (qv, qv, qv), (p0, p0, p0), xi=sc_xi, eq=eq), True, None
     elif name == "lsq-q31":
-        ra = lsq64(fixed_input(angle), TRACK_K, 1 / RATE, w, sc_xi)[:, 0]
-        rv = np.isfinite(ra)
+        def fn(seg):
+            a = lsq64(seg, window, dt, w, sc_xi, eq)[:, 0]
+            return a, np.isfinite(a), None
     else:
         return None
-    sel = (est["valid"] > 0) & rv & np.isfinite(ra)
+    ra, rv, runs = on_good(fn, x, good)
+    sel = (est["valid"] > 0) & rv & np.isfinite(ra) & np.isfinite(est["alpha_r"])
     sel[:first_eval] = False
+    if upto is not None:
+        sel[upto + 1:] = False
     if not sel.any():
         return None
     d = est["alpha_r"][sel] - ra[sel]
-    b = bound_span(p, sigma, first_sample(name, n - 1, 0), n - 1)
+    i_b = n - 1 if last_eval is None else last_eval
+    b = bound_span(p, sigma, first_sample(name, i_b, 0, window), i_b)
     late = sel.copy()
     late[:n // 2] = False          # the second half alone: away from the start-up
     dl = est["alpha_r"][late] - ra[late]
-    return {"num_rms": float(np.sqrt(np.mean(d * d))), "num_max": float(np.max(np.abs(d))),
-            "num_ratio": float(np.sqrt(np.mean(d * d)) / b), "num_bound": b,
-            "num_ratio_late": float(np.sqrt(np.mean(dl * dl)) / b) if late.any() else None,
-            "num_samples": int(sel.sum()),
-            "ref_steps": ref["steps"] if name.startswith("ekf") else None}
+    out = {"num_rms": float(np.sqrt(np.mean(d * d))), "num_max": float(np.max(np.abs(d))),
+           "num_ratio": float(np.sqrt(np.mean(d * d)) / b), "num_bound": b,
+           "num_ratio_late": float(np.sqrt(np.mean(dl * dl)) / b) if late.any() else None,
+           "num_samples": int(sel.sum()),
+           "ref_steps": sum(r["steps"] for _, r in runs) if name.startswith("ekf") else None}
+    if name.startswith("ekf") and eq == "unstable":
+        # where the twin parked (ekf.h "Range") against the firmware, and where it
+        # stopped getting samples (codes at the rails)
+        out["ref_range_at"] = next((i0 + r["range_at"][0] for i0, r in runs if r["range_at"]), None)
+        out["fw_range_at"] = parked_at(est)
+        out["rails_at"] = int(np.argmax(~good)) if not good.all() else None
+        out["valid_mismatch"] = int(np.sum((est["valid"] > 0) != rv))
+    return out
+
+
+def alpha_v_true(p: SignalParams, t):
+    """The oscillation alpha_v(t) of a recording, noise-free (model.oscillation)."""
+    return oscillation(p, np.asarray(t, dtype=float))[0]
+
+
+def range_summary(res):
+    """Unstable equilibrium, one ekf row: where the output first had RANGE
+    (parked), where the input first hit the ADC rails, and whether valid
+    stayed 0 from then on, over the runs."""
+    out = {}
+    pk = [v["range_at"] for v in res if v.get("range_at") is not None]
+    out["range_frac"] = len(pk) / len(res)
+    if pk:
+        i = float(np.median(pk))
+        out["range_at_s_median"] = i / RATE
+        out["range_at_s_min"], out["range_at_s_max"] = min(pk) / RATE, max(pk) / RATE
+        out["range_alpha_v_median"] = float(np.median([v["range_alpha_v"] for v in res
+                                                       if v.get("range_alpha_v") is not None]))
+    lost = [v["lost_at"] for v in res if v.get("lost_at") is not None]
+    out["valid_off_after_frac"] = float(np.mean([v["valid_off_after"] for v in res]))
+    if lost:
+        out["lost_at_s_median"] = float(np.median(lost)) / RATE
+    rails = [v["rails_at"] for v in res if v.get("rails_at") is not None]
+    if rails:
+        out["rails_at_s_median"] = float(np.median(rails)) / RATE
+        out["rails_alpha_v_median"] = float(np.median([v["rails_alpha_v"] for v in res
+                                                       if v.get("rails_alpha_v") is not None]))
+        out["rails_frac"] = len(rails) / len(res)
+    lv = [v["last_valid"] for v in res if v.get("last_valid") is not None]
+    if lv:
+        out["last_valid_s_median"] = float(np.median(lv)) / RATE
+    return out
 
 
 def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
@@ -514,16 +642,19 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
     p0 = track_params(tr)
     sigma = effective_sigma(p0)
     n = int(round(p0.duration_s * RATE))
-    names = [r for r in TRACK_ROWS if r in avail] + [r for r in tr.extra if "ekf" in avail]
+    K_ = tr.window
+    eq = p0.equilibrium
+    names = [r for r in tr.rows if r in avail] + [r for r in tr.extra if "ekf" in avail]
     if tr.step:
         step = step_size(p0, sigma)
         labels = [f"+{k} T" for k in STEP_EVAL_PERIODS]
     else:
         step = 0.0
-        evals = [int(round(c * RATE)) - 1 for c in CHECKPOINTS_S]
-        labels = [f"{c:g} s" for c in CHECKPOINTS_S]
+        evals = [int(round(c * RATE)) - 1 for c in tr.checkpoints]
+        labels = [f"{c:g} s" for c in tr.checkpoints]
         # the bound does not depend on the seed here: once per row
-        bounds = {r: [bound_span(p0, sigma, first_sample(r, i, 0), i) for i in evals] for r in names}
+        bounds = {r: [bound_span(p0, sigma, first_sample(r, i, 0, K_), i) for i in evals]
+                  for r in names}
 
     def one_seed(seed):
         p = replace(p0, seed=7000 + seed)
@@ -536,18 +667,24 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
         write_recording(path, Recording(t, angle, truth))
         res = {}
         for r in names:
-            res[r] = run_track(hostsim, path, r, sigma, tr.est_opts)
+            res[r] = run_track(hostsim, path, r, sigma, tr.est_opts, K_)
         if seed == 0:
             for r in NUM_ROWS:
                 if r in avail:
-                    res[r] = run_track(hostsim, path, r, sigma, tr.est_opts)
+                    res[r] = run_track(hostsim, path, r, sigma, tr.est_opts, K_)
         os.unlink(path)
         ev = [i_step + k * PERIOD for k in STEP_EVAL_PERIODS] if tr.step else evals
         out = {}
+        if tr.unstable:
+            av = alpha_v_true(p, t)
+            rails = at_rails(angle)
+            i_rails = int(np.argmax(rails)) if rails.any() else None
+            outside = np.abs(av) > ekf_default_config(2 * np.pi * F0, 1 / RATE, sigma)["alpha_v_max"]
+            i_inside = (int(np.argmax(outside)) if outside.any() else n) - 1
         for r, (est, st, _) in res.items():
             err = est["alpha_r"] - truth[:, 0]
             if r in names:
-                b = ([bound_span(p, sigma, first_sample(r, i, i_step), i) for i in ev] if tr.step
+                b = ([bound_span(p, sigma, first_sample(r, i, i_step, K_), i) for i in ev] if tr.step
                      else bounds[r])
                 z = [err[i] / bb for i, bb in zip(ev, b)]
                 delay = None
@@ -559,16 +696,42 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
                 out[r] = {"z": z, "valid": [int(est["valid"][i] > 0) for i in ev], "stats": st,
                           "bounds": b, "delay": delay,
                           "first_valid_s": float(fv[0]) / RATE if len(fv) else None}
+                if tr.unstable and r.startswith("ekf"):
+                    # RANGE (parked) read off the output; a fixed-point row stops at the rails first
+                    pk = parked_at(est)
+                    fixed = r.endswith("-q31")
+                    lost = pk if pk is not None else (i_rails if fixed else None)
+                    out[r].update(
+                        range_at=pk, range_alpha_v=abs(float(av[pk])) if pk is not None else None,
+                        rails_at=i_rails if fixed else None,
+                        rails_alpha_v=abs(float(av[i_rails])) if fixed and i_rails is not None else None,
+                        lost_at=lost, last_valid=int(fv[-1]) if len(fv) else None,
+                        valid_off_after=bool(lost is not None and not np.any(est["valid"][lost:] > 0)),
+                        processed=(pk + 1 if pk is not None else (i_rails if fixed and i_rails else n)))
             if seed == 0:
                 num = track_numerics(r, est, angle, tr.est_opts.get("xi", 0.0), sigma, p,
-                                     i_step if tr.step else ev[0])
+                                     i_step if tr.step else ev[0],
+                                     ev[-1] if tr.unstable else None, eq, K_,
+                                     i_inside if tr.unstable else None)
                 if num:
                     out.setdefault(r, {})["num"] = num
+                if tr.unstable and r == "ekf":
+                    bt = np.arange(ekf_block_len(2 * np.pi * F0, 1 / RATE, eq) + 1,
+                                   min(n, ev[-1] + 200), 10)
+                    out["_series"] = {
+                        "t": t, "alpha_v": av, "err": {q: res[q][0]["alpha_r"] - truth[:, 0]
+                                                       for q in ("ekf", "ekf-q31") if q in res},
+                        "valid": {q: res[q][0]["valid"] > 0 for q in ("ekf", "ekf-q31") if q in res},
+                        "bound_t": bt / RATE,
+                        "bound": [bound_span(p, sigma, 0, i) for i in bt], "evals": ev}
         return out
 
     acc = {r: [] for r in list(names) + list(NUM_ROWS)}
+    series = None
     with ThreadPoolExecutor(max_workers=2) as pool:
         for out in pool.map(one_seed, range(nseeds)):
+            if "_series" in out:
+                series = out.pop("_series")
             for r, v in out.items():
                 acc[r].append(v)
 
@@ -577,7 +740,7 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
     for r in names + [r for r in NUM_ROWS if r in avail]:
         res = acc[r]
         row = {"scenario": tr.name, "what": tr.what, "estimator": r, "family": "track",
-               "bound_kind": bound_kind(r, tr.step), "eval_labels": labels,
+               "bound_kind": bound_kind(r, tr.step, K_, n), "eval_labels": labels,
                "target": tr.target if r in ("ekf", "ekf-q31") else None}
         num = next((v["num"] for v in res if "num" in v), None)
         if num:
@@ -590,16 +753,25 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
                 lo, hi = chi2_interval(float(m), z.shape[0])
                 per.append({"at": labels[e], "eff": float(np.sqrt(m)), "lo": lo, "hi": hi,
                             "bound": float(np.mean([v["bounds"][e] for v in res]))})
-            if memory_of(r) is None:   # every evaluation time must meet the target: the worst
-                judged = [q for q, t in zip(per, labels) if tr.step or float(t[:-2]) >= VERDICT_FROM_S]
+                if tr.unstable and not tr.step:   # w known (three parameters), for comparison
+                    i = evals[e]
+                    k = i + 1 - first_sample(r, i, 0, K_)
+                    per[-1]["bound3"] = crb_alpha_r(sigma, k, 1 / RATE, true_w(p0, 0.0), p0.xi, eq)
+            if memory_of(r, K_) is None:   # every evaluation time must meet the target: the worst
+                judged = [q for q, t in zip(per, labels) if tr.step or float(t[:-2]) >= tr.verdict_from]
                 worst = max(judged, key=lambda q: q["eff"])
                 row.update(eff=worst["eff"], eff_lo=worst["lo"], eff_hi=worst["hi"], n=z.shape[0],
                            bound=worst["bound"], worst_at=worst["at"])
-            else:                # windows apart: independent, pooled
-                m = float(np.mean(z * z))
-                lo, hi = chi2_interval(m, z.size)
-                row.update(eff=float(np.sqrt(m)), eff_lo=lo, eff_hi=hi, n=int(z.size),
+            else:                # pooled over the times: independent when further apart than
+                m = float(np.mean(z * z))          # the memory, else the interval of one time
+                ev_idx = ([k * PERIOD for k in STEP_EVAL_PERIODS] if tr.step else evals)
+                apart = len(ev_idx) < 2 or min(np.diff(ev_idx)) >= memory_of(r, K_)
+                lo, hi = chi2_interval(m, z.size if apart else z.shape[0])
+                row.update(eff=float(np.sqrt(m)), eff_lo=lo, eff_hi=hi,
+                           n=int(z.size if apart else z.shape[0]),
                            bound=float(np.mean([q["bound"] for q in per])))
+                if not apart:
+                    row["pooled_overlap"] = True
             row["per_eval"] = per
             row["bias"] = float(np.mean(z))
             row["valid_frac"] = float(np.mean([v["valid"] for v in res]))
@@ -608,13 +780,20 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
             row["rms"] = row["eff"] * row["bound"]
             if row["target"] is not None:
                 row["pass"] = bool(row["eff"] <= row["target"])
+            if tr.unstable and r.startswith("ekf"):
+                row["range"] = range_summary(res)
             sts = [v["stats"] for v in res if v.get("stats")]
             if sts:
                 row["steps_total"] = int(sum(s["steps"] for s in sts))
                 row["divergences_total"] = int(sum(s["divergences"] for s in sts))
                 row["acquired_frac"] = float(np.mean([s["acquired"] for s in sts]))
-                alarms[r] = {"alarms": row["steps_total"], "samples": n * len(sts),
+                # samples the filter ran on (unstable: up to its park, or to the rails)
+                ns = sum(v.get("processed", n) for v in res if v.get("stats"))
+                alarms[r] = {"alarms": row["steps_total"], "samples": int(ns),
                              "runs": len(sts), "divergences": row["divergences_total"]}
+                if "range_exits" in sts[0] and row.get("range") is not None:
+                    row["range"]["range_exits_per_run"] = sum(s["range_exits"] for s in sts) / len(sts)
+                    row["range"]["parked_at_end_frac"] = float(np.mean([s["parked"] for s in sts]))
                 if tr.step:
                     d = [v["delay"] for v in res if v.get("delay") is not None]
                     row["detected_frac"] = len(d) / len(res)
@@ -636,9 +815,37 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
                 + (f" target {row['target']:.2f} {'PASS' if row['pass'] else 'MISS'}"
                    if row["target"] else "")
                 + "  (" + ", ".join(f"{q['at']}: {q['eff']:.3f}" for q in row["per_eval"]) + ")")
+        if row.get("range"):
+            log(f"  {tr.name:18s} {r:10s} " + range_text(r, row["range"]))
         if num:
             log(f"  {tr.name:18s} {r:10s} numerical error {num['num_ratio']:.2e} of the bound")
+    if series is not None and rows:
+        rows[0]["_series"] = series
     return rows, (alarms if not tr.step else {}), step
+
+
+def range_text(name, g):
+    """One sentence on the range exit of an ekf row (unstable equilibrium)."""
+    parts = []
+    if g.get("range_at_s_median") is not None:
+        parts.append(f"RANGE (parked) first at {g['range_at_s_median']:.3f} s (median; "
+                     f"{g['range_at_s_min']:.3f} to {g['range_at_s_max']:.3f} s) in "
+                     f"{100 * g['range_frac']:.0f} % of runs, |true alpha_v| there "
+                     f"{g['range_alpha_v_median']:.3g} rad")
+    else:
+        parts.append("no RANGE (not parked) in any run")
+    if g.get("rails_at_s_median") is not None:
+        parts.append(f"input at the 24-bit ADC rails from {g['rails_at_s_median']:.3f} s (median, "
+                     f"|true alpha_v| {g['rails_alpha_v_median']:.3g} rad): those samples are "
+                     "rejected by the app (no estimate, valid 0)")
+    if g.get("last_valid_s_median") is not None:
+        parts.append(f"last valid sample {g['last_valid_s_median']:.3f} s (median)")
+    parts.append(f"valid 0 from then to the end of the record in {100 * g['valid_off_after_frac']:.0f} % "
+                 "of runs")
+    if g.get("range_exits_per_run") is not None:
+        parts.append(f"plumb-hostsim --stats: range_exits {g['range_exits_per_run']:.2f} per run, "
+                     f"parked at the end in {100 * g['parked_at_end_frac']:.0f} % of runs")
+    return "; ".join(parts) + "."
 
 
 def poisson_interval(k, level=0.95):
@@ -817,6 +1024,44 @@ def markdown(rows, tp, meta):
     return "\n".join(lines) + "\n"
 
 
+def unstable_text(rows):
+    """The method of track-unstable, for the output."""
+    tr = next(t for t in TRACKS if t.name == "track-unstable")
+    b = ekf_block_len(2 * np.pi * F0, 1 / RATE, "unstable")
+    fv = next((r.get("first_valid_s_median") for r in rows
+               if r["scenario"] == tr.name and r["estimator"] == "ekf"), None)
+    vmax = ekf_default_config(2 * np.pi * F0, 1 / RATE, SIGMA)["alpha_v_max"]
+    return (f"**track-unstable**: {tr.duration_s:g} s records (unstable equilibrium, hyperbolic "
+            "solution), true w 2 % above the nominal the estimators are given, A = "
+            f"{tr.params['amp']:g} rad; all rows told `--equilibrium unstable`; lsq K = {tr.window}; "
+            "kf in its unstable form with its default memory (longer than the record: all samples "
+            "seen). The state stays inside the linear model's interval (alpha_v_max = "
+            f"{vmax:g} rad) for about 1 s only, so the error is measured at t = "
+            + ", ".join(f"{c:g}" for c in tr.checkpoints) + " s, every one judged (no target: the "
+            f"issue gives none). The ekf first holds w for one warm-up block ({b} samples, one "
+            "e-folding time 1/w0 instead of a period) and acquires, so it is valid from "
+            f"{fmt(fv, '.2f')} s (median). Bound: the four-parameter bound of the hyperbolic model (columns 1, "
+            "ch(w1 t) e^(-xi t), sh(w1 t) e^(-xi t) and d alpha / d w, at the true w and "
+            "amplitudes) of the samples the row rests on. The record runs past the interval: "
+            "the ekf then parks (RANGE, valid 0, alpha_r held; ekf.h \"Range\"), read off "
+            "plumb-hostsim's output (held outputs, valid 0 to the end); the fixed-point row's "
+            "24-bit codes (LSB 1e-8 rad) reach the rails at about 0.084 rad first, and the app "
+            "rejects those samples (no estimate, valid 0)." + w_known_text(rows))
+
+
+def w_known_text(rows):
+    """Why an efficiency can be below 1 early in track-unstable."""
+    r = next((r for r in rows if r["scenario"] == "track-unstable" and r["estimator"] == "ekf"
+              and r.get("per_eval")), None)
+    if r is None or "bound3" not in r["per_eval"][0]:
+        return ""
+    ratios = ", ".join(f"{q['bound3'] / q['bound']:.2f} at {q['at']}" for q in r["per_eval"])
+    return (" While the oscillation is still small (about 10 sigma at 0.4 s) the 2 % error of w "
+            "costs less than the noise, so a row that keeps w near w0 can come below the bound "
+            "with w unknown, down to the bound with w known (three parameters; all samples seen: "
+            f"{ratios} of the w-unknown one).")
+
+
 def markdown_track(rows, fa, cal, meta):
     """The tracking section (issue 10): efficiency against the target per row,
     false alarms, numerical error against the float64 twins, calibration."""
@@ -824,7 +1069,8 @@ def markdown_track(rows, fa, cal, meta):
         return ""
     lines = [
         "## Frequency tracking (issue 10)", "",
-        f"{TRACK_S:g} s records ({TRACK_S + 1:g} s for the step), {meta.get('track_seeds')} seeds "
+        f"{TRACK_S:g} s records ({TRACK_S + 1:g} s for the step; track-unstable: see below), "
+        f"{meta.get('track_seeds')} seeds "
         f"per scenario; lsq and adaline K = {TRACK_K} (two periods); kf default: q_r = q_v = "
         f"sigma^2 (2/M)^2, M = {KF_MEMORY // PERIOD} periods = {KF_MEMORY} samples; ekf, ekf-q31: "
         "plumb_ekf_config_default. Bound: the Cramer-Rao bound of alpha_r with w unknown "
@@ -836,7 +1082,8 @@ def markdown_track(rows, fa, cal, meta):
         "the runs / bound. Growing memory: the worst of the times from "
         f"{VERDICT_FROM_S:g} s (20 periods) on; the figures at 2.5 s and 5 s (5 and 10 periods, "
         "still acquiring w) are shown but not judged; windowed: pooled over all times "
-        "(independent). 95 % chi-square interval. PASS: efficiency <= target (the issue's "
+        "(independent; where the memory is longer than the spacing of the times, the interval "
+        "is that of one time). 95 % chi-square interval. PASS: efficiency <= target (the issue's "
         "targets, given for ekf; ekf-q31 is held to the same); * marks a time above the target.",
         "",
         "| scenario | estimator | bound: samples | efficiency at each time | efficiency [95 %] | "
@@ -859,6 +1106,12 @@ def markdown_track(rows, fa, cal, meta):
     notes = sorted({f"{r['estimator']}: {r['note']}" for r in rows if r.get("note")})
     if notes:
         lines += ["", "Notes: " + "; ".join(notes) + "."]
+    un = [r for r in rows if r.get("range")]
+    if un:
+        lines += ["", unstable_text(rows)]
+        for r in un:
+            lines.append(f"Range exit ({r['scenario']}), {r['estimator']}: "
+                         + range_text(r["estimator"], r["range"]))
     st = [r for r in rows if r["scenario"] == "track-step" and r.get("detected_frac") is not None]
     for r in st:
         lines.append(f"Step ({meta.get('step_rad', 0):.3g} rad), {r['estimator']}: alarms per run "
@@ -881,7 +1134,12 @@ def markdown_track(rows, fa, cal, meta):
                   "samples; fixed point: the same ADC codes, LSB 1e-8 rad) over the samples both mark "
                   "valid from the first evaluation time on; RMS over the bound the row is judged "
                   "against at the end of the record (the strictest). Twins: refs.ekf64 (ekf, "
-                  "ekf-q31), refs.kf64 (kf, kf-q31), refs.lsq64 (lsq-q31).", "",
+                  "ekf-q31), refs.kf64 (kf, kf-q31), refs.lsq64 (lsq-q31), each told the "
+                  "scenario's equilibrium. track-unstable: up to the last sample inside the linear "
+                  "model's interval (|true alpha_v| <= alpha_v_max: kf and lsq have no range "
+                  "check, and float32 cannot hold alpha_r beside an alpha_v of tens of rad), over "
+                  "the bound at the last judged time; a fixed-point twin gets the samples the app "
+                  "feeds the estimator (codes at the rails rejected).", "",
                   "| scenario | estimator | RMS diff / bound | second half only | max diff, rad | "
                   "target | | alarms (twin) |",
                   "|---|---|---|---|---|---|---|---|"]
@@ -891,6 +1149,16 @@ def markdown_track(rows, fa, cal, meta):
                          f"{fmt(r.get('num_ratio_late'), '.2e')} | "
                          f"{r['num_max']:.2e} | <= {NUM_TARGET} | {ok} | "
                          f"{'-' if r.get('ref_steps') is None else r['ref_steps']} |")
+        for r in num:
+            if r.get("ref_range_at") is not None or r.get("fw_range_at") is not None:
+                lines.append("")
+                lines.append(f"{r['scenario']}, {r['estimator']} (first seed): parked (RANGE) at sample "
+                             f"{fmt(r.get('fw_range_at'), 'd')}, its twin at "
+                             f"{fmt(r.get('ref_range_at'), 'd')}; valid differs on "
+                             f"{r.get('valid_mismatch')} samples"
+                             + (f"; input at the ADC rails from sample {r['rails_at']} (the twin "
+                                "gets the samples before)" if r.get("rails_at") is not None else "")
+                             + ".")
     if cal:
         lines += ["", "### ADALINE calibration (trained once, weights frozen)", "",
                   f"The instrument's w is {CAL_W_PCT:g} % above the nominal the estimators are given. "
@@ -920,15 +1188,49 @@ def markdown_track(rows, fa, cal, meta):
     return "\n".join(lines) + "\n"
 
 
-def plot(path, rows, title=None):
+def plot_series(ax, series, rows):
+    """track-unstable, first seed over time (log scale): |true alpha_v|, the
+    ekf's |alpha_r error| while it runs, the all-samples bound, the interval
+    alpha_v_max and the ADC rails, the judged times and the range exit."""
+    t = series["t"]
+    ax.semilogy(t, np.abs(series["alpha_v"]), "k", lw=1, label="|true alpha_v|")
+    for q, col in (("ekf", "C5"), ("ekf-q31", "C6")):
+        if q in series["err"]:
+            e = np.abs(series["err"][q])
+            ok = series["valid"][q]
+            ax.semilogy(t[ok], e[ok], ".", ms=1.5, color=col, label=f"|alpha_r error| {q} (valid)")
+    ax.semilogy(series["bound_t"], series["bound"], "C3", lw=1.5, label="bound, all samples seen")
+    vmax = ekf_default_config(2 * np.pi * F0, 1 / RATE, SIGMA)["alpha_v_max"]
+    ax.axhline(vmax, color="C1", ls="--", lw=1, label=f"alpha_v_max {vmax:g} rad")
+    ax.axhline(ADC_CLIP_CODE * TRACK_LSB, color="C6", ls=":", lw=1, label="ADC rails (24 bit, LSB 1e-8)")
+    for i in series.get("evals", []):
+        ax.axvline(t[i], color="0.6", lw=0.8)
+    for r in rows:
+        g = r.get("range") or {}
+        if r["estimator"] == "ekf" and g.get("range_at_s_median") is not None:
+            ax.axvline(g["range_at_s_median"], color="C5", ls="--", lw=1,
+                       label=f"ekf parks (RANGE), median {g['range_at_s_median']:.3f} s")
+        if r["estimator"] == "ekf-q31" and g.get("rails_at_s_median") is not None:
+            ax.axvline(g["rails_at_s_median"], color="C6", ls="--", lw=1,
+                       label=f"ekf-q31 input at the rails, median {g['rails_at_s_median']:.3f} s")
+    ax.set_ylim(1e-9, 1.0)
+    ax.set_xlabel("t, s (grey: the judged times)")
+    ax.set_ylabel("rad")
+    ax.set_title("first run over time: the record leaves the linear model's interval")
+    ax.legend(fontsize=6, loc="upper left", ncol=2)
+
+
+def plot(path, rows, title=None, series=None):
     """Efficiency (with its interval and target, when one is set) and the
-    numerical error of every row, one bar each."""
+    numerical error of every row, one bar each; with `series` (track-unstable)
+    a third panel over time (plot_series)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     rows = [r for r in rows if r.get("eff") is not None or r.get("num_ratio") is not None]
     nan = float("nan")
-    fig, ax = plt.subplots(2, 1, figsize=(12 if len(rows) > 12 else 8, 8))
+    fig, ax = plt.subplots(3 if series else 2, 1,
+                           figsize=(12 if len(rows) > 12 else 8, 12 if series else 8))
     labels = [f"{r['scenario']}\n{r['estimator']}" + (f" {r['drift_pct']:g} %" if "drift_pct" in r else "")
               for r in rows]
     x = np.arange(len(rows))
@@ -947,7 +1249,9 @@ def plot(path, rows, title=None):
     ax[0].set_yscale("log")
     ax[0].set_ylabel("efficiency (RMS / CRB)")
     ax[0].set_xticks(x, labels, rotation=90, fontsize=6)
-    ax[0].set_title(title or "alpha_r efficiency against the Cramer-Rao bound (1 = the limit)")
+    import textwrap
+    ax[0].set_title(textwrap.fill(title or "alpha_r efficiency against the Cramer-Rao bound (1 = the limit)",
+                                  110), fontsize=9)
     num = np.array([r.get("num_ratio") or np.nan for r in rows])
     ax[1].bar(x, num, color=colors)
     ax[1].axhline(NUM_TARGET, color="r", lw=0.8, ls="--", label="target 0.1")
@@ -956,6 +1260,8 @@ def plot(path, rows, title=None):
     ax[1].set_ylabel("numerical error / bound")
     ax[1].set_xticks(x, labels, rotation=90, fontsize=6)
     ax[1].legend()
+    if series:
+        plot_series(ax[2], series, rows)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -967,13 +1273,15 @@ def main(argv=None) -> int:
         description="Accuracy benchmark: efficiency of every estimator against the "
                     "Cramer-Rao bound in every scenario, float32 numerical error, settling "
                     "time, throughput against scipy.signal.lfilter, and the frequency-tracking "
-                    "scenarios (ekf: w off, drifting, damped + sin, a step, false alarms, "
+                    "scenarios (ekf: w off, drifting, damped + sin, a step, the unstable equilibrium "
+                    "up to its range exit, false alarms, "
                     "fixed point against its float64 twin, ADALINE calibration). Writes "
                     "bench.md, bench.json, bench.png (and bench-<scenario>.png per tracking "
                     "scenario) to --out and prints the tables.",
         epilog="examples:\n  plumb-bench                       # full run (tens of minutes)\n"
                "  plumb-bench --quick --no-throughput   # smoke run\n"
-               "  plumb-bench --scenarios track-w2,track-step --track-seeds 50",
+               "  plumb-bench --scenarios track-w2,track-step --track-seeds 50\n"
+               "  plumb-bench --scenarios track-unstable --no-throughput   # a few seconds",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default=os.path.join(ROOT, "build", "bench"), help="output folder")
     ap.add_argument("--hostsim", help="plumb-hostsim binary (default: the Release build)")
@@ -1042,6 +1350,7 @@ def main(argv=None) -> int:
             print(f"plumb-bench: {e}", file=sys.stderr)
             return 1
     elapsed = time.perf_counter() - t_start
+    series = {r["scenario"]: r.pop("_series") for r in trows if "_series" in r}
     fa = false_alarms(alarms)
     meta = {"when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "rate": RATE,
             "hostsim": hostsim, "quick": a.quick, "track_seeds": track_seeds,
@@ -1062,7 +1371,8 @@ def main(argv=None) -> int:
         sel = [r for r in trows if r["scenario"] == tr.name]
         if sel:
             plot(os.path.join(a.out, f"bench-{tr.name}.png"), sel,
-                 f"{tr.name}: {tr.what} (efficiency against the bound of the samples used)")
+                 f"{tr.name}: {tr.what} (efficiency against the bound of the samples used)",
+                 series.get(tr.name))
             pngs.append(f"bench-{tr.name}.png")
     if crows:
         plot(os.path.join(a.out, f"bench-{CAL_NAME}.png"), crows,

@@ -187,24 +187,48 @@ def crb_alpha_r_4p(sigma, k, dt, w, ac, as_, t_end=0.0):
     return float(sigma * np.sqrt(np.linalg.inv(j.T @ j)[0, 0]))
 
 
-def crb_alpha_r_4p_span(sigma, t, w, ac, as_, xi=0.0):
+def crb_alpha_r_4p_span(sigma, t, w, ac, as_, xi=0.0, equilibrium="stable"):
     """Bound (std) of alpha_r with w unknown (four-parameter model) from the
     samples at times t (any span: all samples seen, a window, the samples
-    since a step), stable equilibrium, damping xi known:
+    since a step), damping xi known, at the true amplitudes (ac, as_
+    referenced to t = 0):
 
-        alpha(t) = r + e^{-xi t} (ac cos(w1 t) + as sin(w1 t)),  w1 = sqrt(w^2 - xi^2)
+        stable:   alpha(t) = r + e^{-xi t} (ac cos(w1 t) + as sin(w1 t)),  w1 = sqrt(w^2 - xi^2)
+        unstable: alpha(t) = r + e^{-xi t} (ac ch(w1 t) + as sh(w1 t)),    w1 = sqrt(w^2 + xi^2)
 
-    Fisher information of (r, ac, as, w); the w column is
-    e^{-xi t} t (w / w1) (-ac sin(w1 t) + as cos(w1 t)). For xi = 0 and a
-    window this is crb_alpha_r_4p. The bound does not depend on the
-    amplitude's size (scaling the w column leaves [I^-1]_rr unchanged) nor
-    on where t = 0 is put for the same signal (that adds multiples of the
-    cos, sin columns to the w column); it depends a little on the phase.
+    Fisher information of (r, ac, as, w); the w column is the model's
+    derivative, e^{-xi t} t (w / w1) (-ac sin(w1 t) + as cos(w1 t)) (stable)
+    or e^{-xi t} t (w / w1) (ac sh(w1 t) + as ch(w1 t)) (unstable). For
+    xi = 0 and a window this is crb_alpha_r_4p. The bound does not depend on
+    the amplitude's size (scaling the w column leaves [I^-1]_rr unchanged)
+    nor on where t = 0 is put for the same signal (that adds multiples of the
+    two oscillation columns to the w column, for ch/sh as for cos/sin); it
+    depends on the phase (a little for the stable equilibrium; for the
+    unstable one on how the growing and the decaying parts e^{+-w1 t} share
+    the amplitude).
     """
     t = np.asarray(t, dtype=float)
-    w1 = float(np.sqrt(w * w - xi * xi))
+    if equilibrium == "stable":
+        w1 = float(np.sqrt(w * w - xi * xi))
+        d = np.exp(-xi * t)
+        c, s = d * np.cos(w1 * t), d * np.sin(w1 * t)
+        dw = t * (w / w1) * (-ac * s + as_ * c)
+        j = np.column_stack([np.ones_like(t), c, s, dw])
+        return float(sigma * np.sqrt(np.linalg.inv(j.T @ j)[0, 0]))
+    if equilibrium != "unstable":
+        raise ValueError("equilibrium must be stable or unstable")
+    w1 = float(np.sqrt(w * w + xi * xi))
     d = np.exp(-xi * t)
-    c, s = d * np.cos(w1 * t), d * np.sin(w1 * t)
-    dw = t * (w / w1) * (-ac * s + as_ * c)
+    c, s = d * np.cosh(w1 * t), d * np.sinh(w1 * t)
+    dw = t * (w / w1) * (ac * s + as_ * c)
     j = np.column_stack([np.ones_like(t), c, s, dw])
-    return float(sigma * np.sqrt(np.linalg.inv(j.T @ j)[0, 0]))
+    return float(sigma * np.sqrt(_inv_rr(j)))
+
+
+def _inv_rr(j):
+    """[(J^T J)^-1]_00 through the SVD of J with its columns scaled to unit
+    norm: the ch, sh columns grow as e^{w t} and are nearly parallel late in
+    a span, so J^T J itself would lose the digits that matter."""
+    norm = np.linalg.norm(j, axis=0)
+    _, sv, vt = np.linalg.svd(j / norm, full_matrices=False)
+    return float(np.sum((vt[:, 0] / sv) ** 2) / norm[0] ** 2)

@@ -74,12 +74,19 @@ def read_recording(path: str) -> Recording:
 
 
 EST_FIXED_COLUMNS = EST_COLUMNS + ("alpha_r_lsb", "alpha_c_lsb", "alpha_s_lsb", "saturated")
+# The status bits (PLUMB_EST_*, firmware/include/plumb/types.h), the last
+# column since plumb-hostsim 1.6; files without it are still read.
+EST_FLAGS = {"valid": 1, "training": 2, "trained": 4, "no_target": 8, "saturated": 16,
+             "diverged": 32, "out_of_range": 64, "step": 128, "rejected": 256, "sensor_fault": 512}
+EST_LAYOUTS = (EST_COLUMNS, EST_FIXED_COLUMNS, EST_COLUMNS + ("flags",),
+               EST_FIXED_COLUMNS + ("flags",))
 
 
 def read_estimates(path: str) -> dict[str, np.ndarray]:
     """An estimates CSV (float32 estimators, or fixed point with the exact
-    *_lsb columns) as {column: array}."""
+    *_lsb columns; with or without the last `flags` column) as
+    {column: array}."""
     header, data = _read_table(path)
-    if tuple(header) not in (EST_COLUMNS, EST_FIXED_COLUMNS):
+    if tuple(header) not in EST_LAYOUTS:
         raise ValueError(f"{path}: unexpected header {header}")
     return {h: data[:, i] for i, h in enumerate(header)}

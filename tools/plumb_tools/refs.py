@@ -108,16 +108,41 @@ def ekf_default_config(w0: float, dt: float, sigma: float) -> dict:
             "alpha_v_max": 0.2, "valid_std": sigma}
 
 
-def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **cfg):
-    """The extended Kalman filter of ekf.h in float64, stable equilibrium:
+def ekf_block_len(w0: float, dt: float, equilibrium: str = "stable") -> int:
+    """Samples per block of the detector (ekf_core.c block_len): one nominal
+    period round(2 pi / (w0 dt)), unstable one e-folding time round(1 / (w0 dt)),
+    at least 32."""
+    turn = 2.0 * math.pi if equilibrium == "stable" else 1.0
+    return max(32, int(turn / (w0 * dt) + 0.5))
+
+
+def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0,
+          eq: str = "stable", **cfg):
+    """The extended Kalman filter of ekf.h in float64, either equilibrium:
     state [alpha_r, u, v, w]; the warm-up (w held for one block), the
     re-open once w has converged, the step detector, the NIS health monitor
     and the range check. Keyword arguments override ekf_default_config
     (q_w in (rad/s)^2 per sample, as in the C config).
 
+    Stable: w1 = sqrt(w^2 - xi^2), the rotation d [[cos, sin], [-sin, cos]]
+    of w1 dt, the Jacobian's w column g (v+, -u+), blocks of one period.
+    Unstable (eq="unstable"): w1 = sqrt(w^2 + xi^2), the boost
+    d [[ch, sh], [sh, ch]], the w column g (v+, u+) (g = dt w / w1), blocks
+    of one e-folding time round(1 / (w0 dt)) (ekf_block_len).
+
+    Range (ekf.h "Range"): |u| > alpha_v_max after the update clears valid.
+    Stable: the filter runs on. Unstable: it parks on that sample, keeping
+    that sample's alpha_r (park_r); from the next sample on it only outputs
+    park_r, not valid, until a sample z with |z - park_r| <= alpha_v_max,
+    which starts a new run from scratch (x0, P0, warm-up, acquisition, as at
+    the start) and is that run's first sample. The twin sees what the
+    estimator sees: plumb-hostsim's app rejects ADC codes at the rails before
+    the estimator (a fixed-point row's input beyond the converter), so the
+    caller feeds it the samples the estimator got (see bench.track_numerics).
+
     Independent of the firmware's numerics: the transition is built from
-    cos/sin of w1 dt directly (no Phi0 R(delta) factoring, no Taylor
-    series), the covariance is the plain matrix product F P F^T + Q and the
+    cos/sin (cosh/sinh) of w1 dt directly (no Phi0 R(delta) factoring, no
+    Taylor series), the covariance is the plain matrix product F P F^T + Q and the
     Joseph form, alpha_r is one float64 (no compensated pair, no y_ref), the
     window sums are plain sums of the stored blocks (no cumulative sums).
     The decisions and their timing follow ekf.h and firmware/src/ekf_core.c:
@@ -127,12 +152,17 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **
     (the partial block since the block end included).
 
     Returns a dict: alpha_r, valid (per sample), steps, divergences, w (final),
-    step_at (sample indices of the restarts), acquired_at (of the re-opens).
+    step_at (sample indices of the restarts), acquired_at (of the re-opens),
+    range_at (unstable: the samples it parked on), reentered_at (the samples
+    that started a new run after a park), parked (at the end).
     """
+    if eq not in ("stable", "unstable"):
+        raise ValueError("eq must be stable or unstable")
+    stable = eq == "stable"
     c = {**ekf_default_config(w0, dt, sigma), **cfg}
     L = sigma * sigma
     n = len(x)
-    B = max(8, int(2.0 * math.pi / (w0 * dt) + 0.5))   # one nominal period
+    B = ekf_block_len(w0, dt, eq)      # one nominal period (unstable: one e-folding time)
     T = B * dt
     reopen_var = (c["reopen_frac"] * sigma / T) ** 2    # P_ww (u^2 + v^2) T^2 <= (frac sigma)^2
     thr2B = c["step_threshold"] ** 2 * B
@@ -143,7 +173,10 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **
 
     out = np.empty(n)
     valid = np.zeros(n, dtype=bool)
-    res = {"steps": 0, "divergences": 0, "step_at": [], "acquired_at": []}
+    res = {"steps": 0, "divergences": 0, "step_at": [], "acquired_at": [], "range_at": [],
+           "reentered_at": []}
+    vmax = c["alpha_v_max"]
+    park_r = None                      # unstable, parked: the alpha_r it holds
     st = {}
 
     def start():
@@ -192,17 +225,28 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **
     start()
     for i in range(n):
         z = float(x[i])
+        if park_r is not None:             # parked: hold, until z is back in the interval
+            if not abs(z - park_r) <= vmax:
+                out[i] = park_r
+                continue
+            park_r = None                  # a new run from scratch, this sample its first
+            start()
+            res["reentered_at"].append(i)
         r, u, v, w = st["x"]
         P = st["P"]
         warm = st["warm"] > 0
-        w1 = math.sqrt(w * w - xi * xi)
-        cs, sn = math.cos(w1 * dt), math.sin(w1 * dt)
+        if stable:
+            w1 = math.sqrt(w * w - xi * xi)
+            cs, sn, sg = math.cos(w1 * dt), math.sin(w1 * dt), -1.0
+        else:
+            w1 = math.sqrt(w * w + xi * xi)
+            cs, sn, sg = math.cosh(w1 * dt), math.sinh(w1 * dt), 1.0
         up = d * (cs * u + sn * v)
-        vp = d * (-sn * u + cs * v)
+        vp = d * (sg * sn * u + cs * v)
         g = 0.0 if warm else dt * w / w1      # no w column while w is held
         F = np.array([[1.0, 0.0, 0.0, 0.0],
                       [0.0, d * cs, d * sn, g * vp],
-                      [0.0, -d * sn, d * cs, -g * up],
+                      [0.0, sg * d * sn, d * cs, sg * g * up],
                       [0.0, 0.0, 0.0, 1.0]])
         P = F @ P @ F.T + np.diag([c["q_r"], c["q_v"], c["q_v"], 0.0 if warm else c["q_w"]])
         ph = P @ H
@@ -269,7 +313,12 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0, **
                     res["steps"] += 1
                     res["step_at"].append(i)
                     st.update(since=0)
+        in_range = abs(xs[1]) <= vmax
         valid[i] = (st["acquired"] and st["since"] >= B + EKF_VALID_AFTER
-                    and P[0, 0] <= c["valid_std"] ** 2 and abs(xs[1]) <= c["alpha_v_max"])
+                    and P[0, 0] <= c["valid_std"] ** 2 and in_range)
         out[i] = xs[0]
-    return {"alpha_r": out, "valid": valid, "w": float(st["x"][3]), **res}
+        if not in_range and not stable:   # parks: from the next sample on, holds this alpha_r
+            park_r = float(xs[0])
+            res["range_at"].append(i)
+    return {"alpha_r": out, "valid": valid, "w": float(st["x"][3]), "parked": park_r is not None,
+            **res}

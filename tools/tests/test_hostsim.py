@@ -69,7 +69,7 @@ def test_bench_smoke(tmp_path):
 
 
 EKF_LINE = (r"^  (ekf|ekf-q31): steps (\d+) divergences (\d+) w_hz (\S+) sd_w_hz (\S+) nis (\S+) "
-            r"acquired ([01])$")
+            r"acquired ([01]) range_exits (\d+) parked ([01])$")
 
 
 @needs

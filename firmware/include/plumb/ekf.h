@@ -74,7 +74,20 @@
  *
  * Range. |u| > alpha_v_max (the linear model's interval: for the unstable
  * equilibrium the state leaves it exponentially) sets PLUMB_EST_RANGE and
- * clears valid; the filter keeps running.
+ * clears valid. Stable equilibrium: the filter keeps running (the
+ * oscillation comes back into the interval as it decays). Unstable
+ * equilibrium: the state does not come back, and a filter run on beyond
+ * the model would only raise false steps, divergences and non-finite
+ * resets, so it parks (`range_exits` counted, health `parked`): from the
+ * next sample on it holds its state and outputs it with RANGE alone
+ * (valid 0; innovation = z - alpha_r held, innov_var = sigma_0^2),
+ * without prediction, update, detector or NIS, until a measurement is
+ * back within alpha_v_max of the alpha_r it holds (the element re-caged
+ * or re-centred). That sample starts a new run, as `_reset` does (x0, P0,
+ * warm-up, acquisition; the amplitudes' time origin at that sample), and
+ * is the new run's first. ekf-q31 parks on a clipped input code too (the
+ * state is then beyond the converter, whatever alpha_v_max says) and
+ * re-enters only on an unclipped one.
  *
  * Cost (Cortex-M4F): about 150 float multiply-adds, one sqrt, two
  * divisions per sample; no libm in _step. plumb-isr-bench has the figures.
@@ -148,7 +161,9 @@ typedef struct {
     uint32_t steps;        /**< step alarms since init */
     uint32_t divergences;  /**< divergence (and non-finite) resets since init */
     uint32_t since_restart;/**< samples since the last start, re-open or step */
+    uint32_t range_exits;  /**< unstable equilibrium: times the state left the range (parked) */
     uint8_t acquired;      /**< alpha_r re-opened after w converged */
+    uint8_t parked;        /**< unstable equilibrium: out of range now, waiting to re-enter */
 } plumb_ekf_health;
 
 /* Private: the parts the float and fixed variants share (all float32). */
@@ -177,8 +192,9 @@ typedef struct {
     float cur_e, cur_y;
     float pww_last;          /**< before acquisition: P_ww a period ago (3 % rule) */
     uint32_t since, steps, divergences, warm, arm;
+    uint32_t range_exits;    /**< unstable: times the state left the range */
     float sg, sg2, sg6;      /**< -1 stable, +1 unstable; sg/2, sg/6 */
-    uint8_t stable, acquired, detect;
+    uint8_t stable, acquired, detect, parked;
 } plumb_ekf_core;
 
 typedef struct {
