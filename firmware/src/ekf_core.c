@@ -165,6 +165,10 @@ void plumb_ekf_core_init(plumb_ekf_core *c, const plumb_ekf_config *cfg, double 
         c->reopen_var = (float)(cfg->reopen_frac * cfg->reopen_frac * cfg->sigma0 * cfg->sigma0 / u2 /
                                 (T * T));
         c->leak_var = 9.0f * c->reopen_var;
+        const double f = cfg->reopen_frac > 1.0 ? cfg->reopen_frac : 1.0;
+        c->settle_var = m->equilibrium == PLUMB_EQ_STABLE
+                            ? c->reopen_var
+                            : (float)(f * f * cfg->sigma0 * cfg->sigma0 / u2 / (T * T));
     }
     c->thr2 = (float)(cfg->step_threshold * cfg->step_threshold);
     c->thrB = c->thr2 * (float)block_len(m);
@@ -305,13 +309,18 @@ int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2)
      * period by less than reopen_frac sigma_0: forget the leak */
     bool settled = false;
     if (c->warm == 0u) {
-        settled = c->P[9] * amp2 <= c->reopen_var;
+        settled = c->P[9] * amp2 <= c->settle_var;
         /* or var(w) has stopped falling (large amplitudes: q_w holds it
-         * above the first rule): within 3 % over a period */
+         * above the first rule): within 3 % over a period. Unstable: the
+         * amplitude grows e-fold per block and var(w) falls as 1/amp^2
+         * for ever, so the product P_ww amp^2 (what the first rule bounds)
+         * is what stops falling: at about 8 sigma_0^2 / (4 w^3 dt), above
+         * the first rule for any amplitude past a few sigma_0 */
         if (++c->in_block >= c->block_len) {
             c->in_block = 0;
-            if (c->pww_last > 0.0f && c->P[9] >= 0.97f * c->pww_last) { settled = true; }
-            c->pww_last = c->P[9];
+            const float m = c->stable != 0u ? c->P[9] : c->P[9] * amp2;
+            if (c->pww_last > 0.0f && m >= 0.97f * c->pww_last) { settled = true; }
+            c->pww_last = m;
         }
     }
     if (!settled) { return EKF_NONE; }

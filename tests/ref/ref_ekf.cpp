@@ -73,7 +73,7 @@ uint32_t block_len(const plumb_ekf_config &c) {
 struct RefEkf {
     plumb_ekf_config c;
     bool st;
-    double dt, xi, w0, w10, L, dec, reopen_var;
+    double dt, xi, w0, w10, L, dec, reopen_var, settle_var;
     uint32_t B;
     Vec4 x;
     Mat4 P;
@@ -112,6 +112,8 @@ struct RefEkf {
         B = block_len(c);
         const double T = B * dt;
         reopen_var = c.reopen_frac * c.reopen_frac * L / (T * T);
+        // unstable: P_ww (u^2 + v^2) has a floor above the 0.1 sigma_0 rule (ekf.h)
+        settle_var = st ? reopen_var : std::fmax(c.reopen_frac, 1.0) * std::fmax(c.reopen_frac, 1.0) * L / (T * T);
         phase = w10 * (c.model.t0_s - dt); // advanced before each output
         restart_filter();
     }
@@ -212,11 +214,13 @@ struct RefEkf {
         if (!acquired) {
             bool settled = false;
             if (!warm) {
-                settled = P(3, 3) * (x(1) * x(1) + x(2) * x(2)) <= reopen_var;
+                settled = P(3, 3) * (x(1) * x(1) + x(2) * x(2)) <= settle_var;
                 if (++conv_cnt >= B) { // the 3 % rule, once a period
                     conv_cnt = 0;
-                    if (conv_ref > 0.0 && P(3, 3) >= 0.97 * conv_ref) settled = true;
-                    conv_ref = P(3, 3);
+                    // (unstable: on P_ww (u^2 + v^2), which has a floor)
+                    const double mv = st ? P(3, 3) : P(3, 3) * (x(1) * x(1) + x(2) * x(2));
+                    if (conv_ref > 0.0 && mv >= 0.97 * conv_ref) settled = true;
+                    conv_ref = mv;
                 }
             }
             if (settled) {

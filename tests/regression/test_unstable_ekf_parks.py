@@ -74,3 +74,30 @@ def test_unstable_ekf_parks_out_of_range(tmp_path, estimator, lsb):
     v = np.flatnonzero(e["valid"][:first] > 0)
     assert len(v) > 400
     assert np.max(np.abs(e["alpha_r"][v[-100:]] - r.truth[v[-100:], 0])) < 2e-5
+
+
+# Found by the benchmark of the same item: from an initial oscillation of
+# about 3e-5 rad up (3 sigma_0), the unstable ekf was never valid inside
+# the interval. How it showed: `acquired 0` and no valid row before RANGE
+# (A = 1e-4: the state leaves 0.2 rad at 0.62 s). Why: the acquisition
+# rules wait for P_ww (u^2 + v^2) T^2 <= (0.1 sigma_0)^2 or for var(w) to
+# stop falling, but with the amplitude growing e-fold per block var(w)
+# falls as 1/amplitude^2 for ever and the product has a floor above
+# 0.1 sigma_0. Fix (ekf.h "Start-up"): unstable, the first rule at
+# max(reopen_frac, 1) sigma_0 and the 3 % rule on the product.
+@pytest.mark.skipif(HOSTSIM is None, reason="plumb-hostsim not built")
+@pytest.mark.parametrize("estimator", ["ekf", "ekf-q31"])
+def test_unstable_ekf_acquires_a_larger_oscillation(tmp_path, estimator):
+    rec = tmp_path / "u.csv"
+    assert gen.main(["unstable", "-o", str(rec), "--duration-s", "1", "--amp", "1e-4",
+                     "--omega-offset-pct", "2", "--seed", "3"]) == 0
+    out = tmp_path / "e.csv"
+    err = run_offline(HOSTSIM, str(rec), str(out), estimator, 2.0, 1e-5, stats=True,
+                      equilibrium="unstable", lsb_rad=1e-7)
+    assert re.search(rf"^  {estimator}: .* acquired 1 range_exits 1 parked 1$", err, re.M), err
+    e, r = read_estimates(str(out)), read_recording(str(rec))
+    flags = e["flags"].astype(np.int64)
+    first = int(np.flatnonzero(flags & RANGE)[0])
+    v = np.flatnonzero(e["valid"][:first] > 0)
+    assert len(v) > 80, (len(v), first)
+    assert np.sqrt(np.mean((e["alpha_r"][v] - r.truth[v, 0]) ** 2)) < 1e-5

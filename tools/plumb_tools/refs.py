@@ -165,6 +165,8 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0,
     B = ekf_block_len(w0, dt, eq)      # one nominal period (unstable: one e-folding time)
     T = B * dt
     reopen_var = (c["reopen_frac"] * sigma / T) ** 2    # P_ww (u^2 + v^2) T^2 <= (frac sigma)^2
+    # unstable: P_ww (u^2 + v^2) has a floor above the 0.1 sigma rule (ekf.h)
+    settle_var = reopen_var if stable else (max(c["reopen_frac"], 1.0) * sigma / T) ** 2
     thr2B = c["step_threshold"] ** 2 * B
     nis_a = 1.0 / c["nis_window"]
     H = np.array([1.0, 1.0, 0.0, 0.0])
@@ -279,13 +281,14 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0,
         if not st["acquired"]:
             settled = False
             if not st["warm"]:
-                settled = P[3, 3] * (xs[1] ** 2 + xs[2] ** 2) <= reopen_var
+                settled = P[3, 3] * (xs[1] ** 2 + xs[2] ** 2) <= settle_var
                 st["in_block"] += 1
                 if st["in_block"] >= B:      # or var(w) fell by less than 3 % in a period
-                    st["in_block"] = 0
-                    if st["pww_last"] > 0.0 and P[3, 3] >= 0.97 * st["pww_last"]:
+                    st["in_block"] = 0       # (unstable: P_ww (u^2 + v^2), ekf_core.c)
+                    m = P[3, 3] if stable else P[3, 3] * (xs[1] ** 2 + xs[2] ** 2)
+                    if st["pww_last"] > 0.0 and m >= 0.97 * st["pww_last"]:
                         settled = True
-                    st["pww_last"] = P[3, 3]
+                    st["pww_last"] = m
             if settled:                      # forget the leak of the w error, if w moved
                 if (xs[3] - w0) ** 2 * (xs[1] ** 2 + xs[2] ** 2) > 9.0 * reopen_var:
                     P[0, 0] = c["p0"][0]

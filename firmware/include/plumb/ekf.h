@@ -40,6 +40,13 @@
  * sigma_0)^2), or P_ww fell by less than 3 % over the last period (large
  * amplitudes, where q_w holds P_ww above the first rule). The estimate is
  * valid one period (+ PLUMB_EKF_VALID_AFTER samples) after that.
+ * Unstable equilibrium: the amplitude grows e-fold per block and var(w)
+ * falls as 1 / amplitude^2, so P_ww (u^2 + v^2) has a floor of a few
+ * hundredths of sigma_0^2 / T^2, above the first rule's (reopen_frac
+ * sigma_0)^2 for the default 0.1; there the first rule is at most one
+ * sigma_0 (P_ww (u^2 + v^2) T^2 <= max(reopen_frac, 1)^2 sigma_0^2) and
+ * the 3 % rule looks at P_ww (u^2 + v^2). Otherwise an oscillation that
+ * starts above a few sigma_0 leaves the interval before it is acquired.
  *
  * Steps. The normalised innovations e = nu / sqrt(S) are summed over
  * blocks of one period (B = round(2 pi / (w0 dt)) samples, at least 32;
@@ -177,7 +184,8 @@ typedef struct {
     float crm1, sr;          /**< undamped R(theta0) - I for the phase reference */
     float C, S, C0, S0;      /**< cos/sin (ch/sh) of w1 t_n; at sample 0 */
     float dw;                /**< w - w0, rad/s */
-    float reopen_var;        /**< acquired when P_ww (u^2 + v^2) <= this */
+    float reopen_var;        /**< acquired when P_ww (u^2 + v^2) <= this ... */
+    float settle_var;        /**< ... (unstable: this, see ekf.h "Start-up") */
     float leak_var;          /**< re-open alpha_r when dw^2 (u^2 + v^2) > this */
     float thr2, thrB;        /**< step_threshold^2; times B */
     float nis, nis_a, nis_lim;
