@@ -388,7 +388,7 @@ TRACKS = [
           {"equilibrium": "unstable", "amp": 1e-6, "omega_offset_pct": 2.0},
           {"equilibrium": "unstable"}, duration_s=UNSTABLE_S, checkpoints=UNSTABLE_CHECKPOINTS_S,
           verdict_from=UNSTABLE_CHECKPOINTS_S[0], window=UNSTABLE_K,
-          rows=("ekf", "ekf-q31", "kf", "lsq")),
+          rows=("ekf", "ekf-q31", "kf", "lsq"), target=1.2),  # the issue's w-off target
 ]
 STEP_BASE_S = 10.0
 CAL_NAME = "adaline-cal"
@@ -1037,8 +1037,8 @@ def unstable_text(rows):
             "kf in its unstable form with its default memory (longer than the record: all samples "
             "seen). The state stays inside the linear model's interval (alpha_v_max = "
             f"{vmax:g} rad) for about 1 s only, so the error is measured at t = "
-            + ", ".join(f"{c:g}" for c in tr.checkpoints) + " s, every one judged (no target: the "
-            f"issue gives none). The ekf first holds w for one warm-up block ({b} samples, one "
+            + ", ".join(f"{c:g}" for c in tr.checkpoints) + " s, every one judged (target "
+            f"{tr.target:g}: the issue gives none here, so its target for w off). The ekf first holds w for one warm-up block ({b} samples, one "
             "e-folding time 1/w0 instead of a period) and acquires, so it is valid from "
             f"{fmt(fv, '.2f')} s (median). Bound: the four-parameter bound of the hyperbolic model (columns 1, "
             "ch(w1 t) e^(-xi t), sh(w1 t) e^(-xi t) and d alpha / d w, at the true w and "
