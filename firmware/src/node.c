@@ -865,7 +865,8 @@ static void send_status(plumb_node *n)
     const hal_counters *h = &n->cnt.hal;
     struct plumb_can_status_t s = {.page = n->status_page};
     plumb_ekf_health eh = {0};
-    const bool ekf = n->status_page == 0u || n->status_page == 12u || n->status_page == 13u
+    const bool ekf = n->status_page == 0u || n->status_page == 12u || n->status_page == 13u ||
+                             n->status_page == 23u
                          ? plumb_app_ekf_health(n->app, &eh) == 0
                          : false;
     switch (n->status_page) {
@@ -953,6 +954,10 @@ static void send_status(plumb_node *n)
         s.nonfinite_estimates = sat16(a->nonfinite);
         s.cov_resets = sat16(a->cov_resets);
         s.weights_resets = sat8(a->weights_resets);
+        break;
+    case 23: /* the running ekf's range (unstable equilibrium: parked out of it) */
+        s.range_exits = ekf ? eh.range_exits : 0u;
+        s.ekf_parked = (ekf && eh.parked != 0u) ? 1u : 0u;
         break;
     default: {
         uint8_t state;

@@ -145,6 +145,13 @@ plumb_status plumb_params_validate(const plumb_params *p, double dt_s)
     for (unsigned i = 0; i < (unsigned)PLUMB_P_COUNT; i++) {
         if (plumb_param_check(i, p->v[i]) != PLUMB_OK) { return PLUMB_ERR_VALUE; }
     }
+    /* retune follows the companion's w with the stable model only: asked
+     * with the unstable equilibrium it would be ignored, so it is refused
+     * (in either order of the two SET_PARAMs, and in a stored set) */
+    if (p->v[PLUMB_P_RETUNE] == (double)PLUMB_V_OFF_ON_ON &&
+        p->v[PLUMB_P_EQUILIBRIUM] == (double)PLUMB_V_EQUILIBRIUM_UNSTABLE) {
+        return PLUMB_ERR_RETUNE;
+    }
     plumb_app_config cfg;
     plumb_params_to_config(p, dt_s, 0.0, &cfg);
     return plumb_app_config_check(&cfg);

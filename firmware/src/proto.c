@@ -39,6 +39,9 @@ void plumb_proto_encode_record(const plumb_record *r, uint32_t node, plumb_can_f
         .no_target = (fl & PLUMB_EST_NOTARGET) ? 1u : 0u,
         .rejected = (fl & PLUMB_EST_REJECTED) ? 1u : 0u,
         .sensor_fault = (fl & PLUMB_EST_SENSOR_FAULT) ? 1u : 0u,
+        .out_of_range = (fl & PLUMB_EST_RANGE) ? 1u : 0u,
+        .step = (fl & PLUMB_EST_STEP) ? 1u : 0u,
+        .diverged = (fl & PLUMB_EST_DIVERGED) ? 1u : 0u,
         .innovation = r->est.innovation};
     frame(&out[2], PLUMB_ID_ESTIMATE_INFO, node,
           plumb_can_estimate_info_pack(out[2].data, &info, 8));

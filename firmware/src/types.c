@@ -34,6 +34,7 @@ const char *plumb_status_str(plumb_status s)
     case PLUMB_ERR_FIXED: return "a constant does not fit its fixed-point format";
     case PLUMB_ERR_BUSY: return "a reconfiguration is already in progress";
     case PLUMB_ERR_COST: return "the estimator would not fit in half the sample period";
+    case PLUMB_ERR_RETUNE: return "retune needs the stable equilibrium";
     }
     return "unknown status";
 }

@@ -44,6 +44,7 @@
 #include <unistd.h>
 
 #include "hal_linux.h"
+#include "node_test.h"
 #include "node_unlock.h"
 #include "plumb/gen/plumb_can.h"
 #include "plumb/node.h"
@@ -55,40 +56,14 @@ static plumb_node node;
 #define WARM 1500u   /* samples before the command: every window full */
 #define AFTER 2500u  /* samples after it */
 
-static void drain(void)
-{
-    hal_can_frame f;
-    while (hal_linux_can_take(&f)) {}
-}
+static void drain(void) { plumb_test_drain(); }
 
 /* Send a command, run main-loop passes (no sample meanwhile) until its
  * RESPONSE; returns it. */
 static struct plumb_can_response_t cmd(uint8_t op, uint8_t index, float value)
 {
     static uint8_t seq;
-    seq++;
-    const struct plumb_can_command_t c = {.cmd_seq = seq, .opcode = op, .index = index, .value = value};
-    plumb_can_frame in = {.id = plumb_proto_id(PLUMB_ID_COMMAND, 0)}, out;
-    in.dlc = (uint8_t)plumb_can_command_pack(in.data, &c, 8);
-    if (plumb_node_on_frame(&node, &in, &out) == 0) {
-        int got = 0;
-        for (unsigned polls = 0; !got; polls++) {
-            assert_true(polls < 1000000u);
-            node.next_status_ms = node.next_heartbeat_ms = 0x7FFFFFFFu; /* not due */
-            plumb_node_poll(&node, 0);
-            hal_can_frame f;
-            while (!got && hal_linux_can_take(&f))
-                if (f.id == PLUMB_ID_RESPONSE) {
-                    out = f;
-                    got = 1;
-                }
-        }
-    }
-    drain();
-    struct plumb_can_response_t r;
-    assert_int_equal(plumb_can_response_unpack(&r, out.data, out.dlc), 0);
-    assert_int_equal(r.cmd_seq, seq);
-    return r;
+    return plumb_test_cmd(&node, ++seq, op, index, value);
 }
 
 static float angle_at(uint32_t i)
@@ -126,32 +101,13 @@ static int record_finite(const plumb_record *r)
            isfinite(r->est.innovation) && isfinite(r->est.innov_var) && isfinite(r->accel_mps2);
 }
 
-/* The saved-configuration layout of node.c (magic "PLMB", count, the
- * parameters, FNV-1a of everything before the sum): a file with a valid
- * checksum, as the loader takes it. */
-typedef struct {
-    uint32_t magic, count;
-    double v[PLUMB_P_COUNT];
-    uint32_t sum;
-} saved_config;
-
+/* A saved configuration with a valid checksum, as the loader takes it
+ * (node_test.h). */
 static char cfg_path[] = "/tmp/plumb-regress-refused-XXXXXX";
 
 static void write_config(const plumb_params *p)
 {
-    saved_config c;
-    memset(&c, 0, sizeof c);
-    c.magic = 0x424d4c50u;
-    c.count = PLUMB_P_COUNT;
-    memcpy(c.v, p->v, sizeof c.v);
-    const uint8_t *b = (const uint8_t *)&c;
-    uint32_t h = 2166136261u;
-    for (size_t i = 0; i < offsetof(saved_config, sum); i++) h = (h ^ b[i]) * 16777619u;
-    c.sum = h;
-    FILE *f = fopen(cfg_path, "wb");
-    assert_non_null(f);
-    assert_int_equal(fwrite(&c, sizeof c, 1, f), 1);
-    assert_int_equal(fclose(f), 0);
+    plumb_test_write_stored(cfg_path, p);
     plumb_params back;
     assert_int_equal(plumb_node_stored_params(&back), 0); /* the checksum is good */
 }

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include "hal_linux.h"
+#include "node_test.h"
 #include "node_unlock.h"
 #include "plumb/cost.h"
 #include "plumb/gen/plumb_can.h"
@@ -229,6 +230,46 @@ static void node_frames_are_packed_by_the_protocol_code(void **st)
     assert_int_equal(f.id, PLUMB_ID_RESPONSE + 1);
     assert_int_equal(plumb_can_response_unpack(&r2, f.data, f.dlc), 0);
     assert_true(r2.result == 5u && r2.reason == 4u && r2.value == 2.5f);
+}
+
+/* ESTIMATE_INFO carries the ekf's flags (protocol 1.6): out_of_range for
+ * PLUMB_EST_RANGE, step for PLUMB_EST_STEP, diverged for
+ * PLUMB_EST_DIVERGED, each exactly when the estimate has it, whatever
+ * else is set. */
+static void estimate_info_carries_the_ekf_flags(void **st)
+{
+    (void)st;
+    static const uint32_t others[] = {0u, PLUMB_EST_VALID, PLUMB_EST_VALID | PLUMB_EST_SATURATED,
+                                      PLUMB_EST_TRAINING | PLUMB_EST_TRAINED | PLUMB_EST_NOTARGET |
+                                          PLUMB_EST_REJECTED | PLUMB_EST_SENSOR_FAULT};
+    for (size_t o = 0; o < sizeof others / sizeof others[0]; o++) {
+        for (uint32_t bits = 0; bits < 8u; bits++) {
+            const uint32_t ekf = ((bits & 1u) ? (uint32_t)PLUMB_EST_RANGE : 0u) |
+                                 ((bits & 2u) ? (uint32_t)PLUMB_EST_STEP : 0u) |
+                                 ((bits & 4u) ? (uint32_t)PLUMB_EST_DIVERGED : 0u);
+            plumb_record r;
+            memset(&r, 0, sizeof r);
+            r.seq = 1234u + bits;
+            r.estimator = PLUMB_ESTIMATOR_EKF_Q31;
+            r.est.flags = others[o] | ekf;
+            plumb_can_frame f[3];
+            plumb_proto_encode_record(&r, 2u, f);
+            assert_int_equal(f[2].id, PLUMB_ID_ESTIMATE_INFO + 2);
+            struct plumb_can_estimate_info_t info;
+            assert_int_equal(plumb_can_estimate_info_unpack(&info, f[2].data, f[2].dlc), 0);
+            assert_int_equal(info.out_of_range, (bits & 1u) ? 1 : 0);
+            assert_int_equal(info.step, (bits & 2u) ? 1 : 0);
+            assert_int_equal(info.diverged, (bits & 4u) ? 1 : 0);
+            /* the others as before */
+            assert_int_equal(info.seq, r.seq);
+            assert_int_equal(info.valid, (others[o] & PLUMB_EST_VALID) ? 1 : 0);
+            assert_int_equal(info.rejected, (others[o] & PLUMB_EST_REJECTED) ? 1 : 0);
+            assert_int_equal(info.sensor_fault, (others[o] & PLUMB_EST_SENSOR_FAULT) ? 1 : 0);
+            /* bits 26, 27, 28 of the frame and nothing else new */
+            assert_int_equal((f[2].data[3] >> 2) & 7u, bits);
+            assert_int_equal(f[2].data[3] & 0xE0u, 0);
+        }
+    }
 }
 
 /* One immediate command to node `nr` (any number): the RESPONSE, or id 0 when none. */
@@ -511,6 +552,202 @@ static void status_pages_carry_the_ekf(void **st)
     while (node.status_page != 13) (void)status_page(3000u);
     s = status_page(3000u);
     assert_int_equal(s.ekf_divergences, h.divergences);
+}
+
+/* The unstable equilibrium's ekf leaves the linear model's interval (the
+ * state grows exponentially) and parks: its ESTIMATE_INFO carries
+ * out_of_range exactly on the samples whose estimate has PLUMB_EST_RANGE
+ * (a twin app fed the same samples says which), step and diverged as the
+ * estimate has them; STATUS page 23 carries range_exits and ekf_parked
+ * (0 for another estimator). */
+static plumb_app twin;
+
+static float growing_angle(uint32_t i, test_rng *g)
+{
+    /* alpha_r 1e-3 rad, the unstable mode from 1e-6 rad growing as e^(w t), w = 2 pi 2 Hz */
+    const double t = i * 1e-3;
+    return (float)(1e-3 + 1e-6 * exp(TWO_PI * 2.0 * t) + 1e-5 * test_gauss(g));
+}
+
+static void ekf_range_reaches_the_bus(void **st)
+{
+    (void)st;
+    drain();
+    node.status_page = 23;
+    struct plumb_can_status_t s = status_page(1000u);
+    assert_int_equal(s.page, 23);
+    assert_int_equal(s.range_exits, 0);
+    assert_int_equal(s.ekf_parked, 0);
+    assert_int_equal(cmd(1, PLUMB_OP_SET_PARAM, PLUMB_P_EQUILIBRIUM, 1.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(2, PLUMB_OP_SELECT_ESTIMATOR, 0, (float)PLUMB_ESTIMATOR_EKF).result,
+                     PLUMB_RESULT_OK);
+    plumb_app_config tc;
+    memset(&tc, 0, sizeof tc);
+    plumb_params_to_config(&node.params, 1e-3, 0.0, &tc);
+    assert_int_equal(tc.estimator, PLUMB_ESTIMATOR_EKF);
+    memset(&twin, 0, sizeof twin);
+    assert_int_equal(plumb_app_init(&twin, &tc), PLUMB_OK);
+    drain();
+    test_rng g = {0x1234567887654321ull};
+    unsigned infos = 0, out = 0, first_out = 0;
+    for (uint32_t i = 0; i < 1600u; i++) {
+        const hal_sample smp = {.angle_rad = growing_angle(i, &g), .seq = i};
+        plumb_app_process(&twin, &smp);
+        plumb_record r;
+        assert_int_equal(plumb_app_pop(&twin, &r), 0);
+        hal_linux_sensor_deliver(&smp);
+        node.next_status_ms = node.next_heartbeat_ms = 0x7FFFFFFFu;
+        plumb_node_poll(&node, 0);
+        hal_can_frame f;
+        while (hal_linux_can_take(&f)) {
+            if (f.id != PLUMB_ID_ESTIMATE_INFO + 3) continue;
+            struct plumb_can_estimate_info_t info;
+            assert_int_equal(plumb_can_estimate_info_unpack(&info, f.data, f.dlc), 0);
+            assert_int_equal(info.seq, (uint16_t)i);
+            assert_int_equal(info.estimator, PLUMB_ESTIMATOR_EKF);
+            assert_int_equal(info.out_of_range, (r.est.flags & PLUMB_EST_RANGE) ? 1 : 0);
+            assert_int_equal(info.step, (r.est.flags & PLUMB_EST_STEP) ? 1 : 0);
+            assert_int_equal(info.diverged, (r.est.flags & PLUMB_EST_DIVERGED) ? 1 : 0);
+            assert_int_equal(info.valid, (r.est.flags & PLUMB_EST_VALID) ? 1 : 0);
+            if (info.out_of_range) {
+                assert_false(info.valid);
+                if (out++ == 0) first_out = i;
+            }
+            infos++;
+        }
+    }
+    assert_int_equal(infos, 1600u);
+    /* in range for most of a second, then out of it to the end (parked) */
+    assert_true(first_out > 500u && out == 1600u - first_out);
+    plumb_ekf_health h;
+    assert_int_equal(plumb_app_ekf_health(&app, &h), 0);
+    assert_int_equal(h.parked, 1);
+    assert_true(h.range_exits >= 1u);
+    node.status_page = 23;
+    s = status_page(2000u);
+    assert_int_equal(s.page, 23);
+    assert_int_equal(s.range_exits, h.range_exits);
+    assert_int_equal(s.ekf_parked, 1);
+    /* another estimator: 0 */
+    assert_int_equal(cmd(3, PLUMB_OP_SELECT_ESTIMATOR, 0, (float)PLUMB_ESTIMATOR_LSQ).result,
+                     PLUMB_RESULT_OK);
+    drain();
+    node.status_page = 23;
+    s = status_page(3000u);
+    assert_int_equal(s.range_exits, 0);
+    assert_int_equal(s.ekf_parked, 0);
+}
+
+static void write_stored(const char *path, const plumb_params *p)
+{
+    plumb_test_write_stored(path, p);
+}
+
+/* What a refusal must leave as it was. */
+typedef struct {
+    plumb_app_config cfg;
+    plumb_app_slot slot;
+    const plumb_app_slot *active;
+    plumb_params params;
+} node_state;
+
+static node_state *snap(node_state *s)
+{
+    memcpy(&s->cfg, &app.cfg, sizeof s->cfg);
+    memcpy(&s->slot, app.active, sizeof s->slot);
+    s->active = app.active;
+    memcpy(&s->params, &node.params, sizeof s->params);
+    return s;
+}
+
+static void same_state(const node_state *a, const node_state *b)
+{
+    assert_memory_equal(&a->cfg, &b->cfg, sizeof a->cfg);
+    assert_memory_equal(&a->slot, &b->slot, sizeof a->slot);
+    assert_ptr_equal(a->active, b->active);
+    assert_memory_equal(&a->params, &b->params, sizeof a->params);
+}
+
+/* A refused command: REJECTED, reason RETUNE (plumb_status
+ * PLUMB_ERR_RETUNE negated), the value in force answered, nothing changed. */
+static void refused_retune(uint8_t seq, uint8_t op, uint8_t index, float value, float in_force)
+{
+    static node_state before, after;
+    snap(&before);
+    const struct plumb_can_response_t r = cmd(seq, op, index, value);
+    assert_int_equal(r.result, PLUMB_RESULT_REJECTED);
+    assert_int_equal(r.reason, PLUMB_REASON_RETUNE);
+    assert_int_equal(r.reason, (uint8_t)-(int)PLUMB_ERR_RETUNE);
+    if (op == PLUMB_OP_SET_PARAM) assert_true(r.value == in_force);
+    same_state(&before, snap(&after));
+}
+
+/* retune follows the companion's w with the stable equilibrium only: asked
+ * with the unstable one it is refused (REJECTED, reason RETUNE), in either
+ * order, by SET_PARAM and LOAD_CONFIG, and at start; a refusal changes
+ * nothing. */
+static void retune_needs_the_stable_equilibrium(void **st)
+{
+    (void)st;
+    for (int i = 0; i < 700; i++) { /* a window full: the running state is worth keeping */
+        const hal_sample s = {.code = 1000 + (i % 7), .is_code = 1, .seq = (uint32_t)i};
+        hal_linux_sensor_deliver(&s);
+    }
+    drain();
+    /* retune first, then the unstable equilibrium */
+    assert_int_equal(cmd(1, PLUMB_OP_SET_PARAM, PLUMB_P_RETUNE, 1.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(app.cfg.retune, 1);
+    assert_true(app.active->comp & PLUMB_APP_COMP_RETUNE);
+    refused_retune(2, PLUMB_OP_SET_PARAM, PLUMB_P_EQUILIBRIUM, 1.0f, 0.0f);
+    assert_true(cmd(3, PLUMB_OP_GET_PARAM, PLUMB_P_EQUILIBRIUM, 0.0f).value == 0.0f);
+    assert_int_equal(app.cfg.lsq.model.equilibrium, PLUMB_EQ_STABLE);
+    /* the unstable equilibrium first, then retune */
+    assert_int_equal(cmd(4, PLUMB_OP_SET_PARAM, PLUMB_P_RETUNE, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(cmd(5, PLUMB_OP_SET_PARAM, PLUMB_P_EQUILIBRIUM, 1.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(app.cfg.lsq.model.equilibrium, PLUMB_EQ_UNSTABLE);
+    for (int i = 0; i < 700; i++) {
+        const hal_sample s = {.code = 1000 + (i % 5), .is_code = 1, .seq = (uint32_t)i};
+        hal_linux_sensor_deliver(&s);
+    }
+    drain();
+    refused_retune(6, PLUMB_OP_SET_PARAM, PLUMB_P_RETUNE, 1.0f, 0.0f);
+    assert_true(cmd(7, PLUMB_OP_GET_PARAM, PLUMB_P_RETUNE, 0.0f).value == 0.0f);
+    assert_int_equal(app.cfg.retune, 0);
+    /* step_restart, the companion's other use, is not retune: taken */
+    assert_int_equal(cmd(8, PLUMB_OP_SET_PARAM, PLUMB_P_STEP_RESTART, 1.0f).result, PLUMB_RESULT_OK);
+    /* a stored set with both: LOAD_CONFIG refused the same way */
+    char path[] = "/tmp/plumb-test-retune-XXXXXX";
+    const int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    hal_linux_config_path(path);
+    plumb_params both = node.params;
+    both.v[PLUMB_P_RETUNE] = 1.0;
+    both.v[PLUMB_P_WINDOW] = 300.0; /* and another change, not applied either */
+    write_stored(path, &both);
+    refused_retune(9, PLUMB_OP_LOAD_CONFIG, 0, 0.0f, 0.0f);
+    assert_int_equal(app.cfg.lsq.window, 500);
+    /* the same set with the stable equilibrium loads */
+    both.v[PLUMB_P_EQUILIBRIUM] = 0.0;
+    write_stored(path, &both);
+    assert_int_equal(cmd(10, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(app.cfg.lsq.window, 300);
+    assert_int_equal(app.cfg.retune, 1);
+    unlink(path);
+    hal_linux_config_path(NULL);
+    /* at start: such a set is refused (the board then takes the defaults) */
+    both.v[PLUMB_P_EQUILIBRIUM] = 1.0;
+    static plumb_app other_app;
+    static plumb_node other;
+    assert_int_equal(plumb_node_init(&other, &other_app, &both, 1e-3, 0), PLUMB_ERR_RETUNE);
+    assert_int_equal(plumb_params_validate(&both, 1e-3), PLUMB_ERR_RETUNE);
+    both.v[PLUMB_P_RETUNE] = 0.0;
+    assert_int_equal(plumb_params_validate(&both, 1e-3), PLUMB_OK);
+    /* a kf (no companion) refuses the pair too: the configuration is one */
+    both.v[PLUMB_P_RETUNE] = 1.0;
+    both.v[PLUMB_P_ESTIMATOR] = PLUMB_ESTIMATOR_EKF;
+    assert_int_equal(plumb_params_validate(&both, 1e-3), PLUMB_ERR_RETUNE);
+    drain();
 }
 
 /* The Kalman filter's default memory is 16 periods whatever the window
@@ -1510,6 +1747,9 @@ int main(void)
         cmocka_unit_test_setup(refusals_carry_their_reason, setup),
         cmocka_unit_test_setup(node_number_is_a_saved_parameter, setup),
         cmocka_unit_test(node_frames_are_packed_by_the_protocol_code),
+        cmocka_unit_test(estimate_info_carries_the_ekf_flags),
+        cmocka_unit_test_setup(ekf_range_reaches_the_bus, setup),
+        cmocka_unit_test_setup(retune_needs_the_stable_equilibrium, setup),
         cmocka_unit_test_setup(ekf_params_round_trip, setup),
         cmocka_unit_test(kf_default_memory_is_16_periods),
         cmocka_unit_test_setup(status_pages_carry_the_ekf, setup),

@@ -130,10 +130,12 @@ EPILOG = """verbs:
                            (plumb_tools/health.py): no HEARTBEAT within 1.5 heartbeat
                            periods (1.5 s) is "node lost"; samples_received 0 in its
                            STATUS page 1 (waited for up to one cycle of the pages,
-                           2.6 s, unless estimates show samples flow) is "no
-                           samples"; mode FAULT "sensor fault"; each alarm on
-                           stderr, exit 7 (a stalled count needs two page-1 reports:
-                           plumb-monitor)
+                           2.7 s, unless estimates show samples flow) is "no
+                           samples"; mode FAULT "sensor fault"; an ekf estimate
+                           beyond the linear model's interval (the last
+                           ESTIMATE_INFO's out_of_range, protocol 1.6) "out of
+                           range"; each alarm on stderr, exit 7 (a stalled count
+                           needs two page-1 reports: plumb-monitor)
   version                  firmware and protocol version (checked against the DBC)
   scan [SECONDS]           the nodes on the bus (GET_VERSION to nodes 0..15, then 1.2 s or
                            SECONDS of listening): each with its firmware and protocol
@@ -195,7 +197,7 @@ RESPONSE within --timeout; garbled SLCAN lines are skipped and counted, on
 stderr); 4 protocol mismatch (the firmware's protocol major version differs
 from the DBC's, or its GET_VERSION answer is no version); 5, 6 train status
 --wait (above); 7 ping answered but with an alarm (node lost, no samples,
-sensor fault, a reset by watchdog/fault: above); 9 a refusal with a result the DBC does not name (the number
+sensor fault, out of range, a reset by watchdog/fault: above); 9 a refusal with a result the DBC does not name (the number
 is in the message); 10 + the RESPONSE result on a refusal: 11 UNKNOWN_OPCODE,
 12 BAD_INDEX, 13 OUT_OF_RANGE, 14 BAD_DLC, 15 REJECTED, 16 STORAGE_ERROR,
 17 LOCKED (no --key), 18 RATE_LIMITED (UNLOCK refused for a while after wrong
@@ -622,7 +624,8 @@ PING_LISTEN_PERIODS = 1.5  # ping: heartbeat periods of traffic checked after th
 def _ping_alarms(a, node: Node) -> int:
     """After a ping's answer: up to PING_LISTEN_PERIODS heartbeat periods of
     the node's frames through health.py (ending early once a HEARTBEAT and
-    samples were seen); each alarm on stderr, EXIT_ALARM if any. Times are
+    samples were seen, and an estimate's ESTIMATE_INFO unless none flow);
+    each alarm on stderr, EXIT_ALARM if any. Times are
     when frames arrive here (monotonic), whatever clock the bus stamps."""
     from .busio import Decoded
     from .health import HEARTBEAT_PERIOD_S, STATUS_PAGES, STATUS_PERIOD_S, Health
@@ -630,7 +633,7 @@ def _ping_alarms(a, node: Node) -> int:
     start = time.monotonic()
     h = Health(since=start)
     # a node heard but with nothing said of samples yet: on to its STATUS page 1
-    # (once per cycle of the pages, 2.3 s), which says how many it received
+    # (once per cycle of the pages, 2.4 s), which says how many it received
     longest = max(window, STATUS_PAGES * STATUS_PERIOD_S + 0.3)
     while (left := start + (longest if h.heard_heartbeat() else window) - time.monotonic()) > 0:
         m = node.bus.recv(min(left, 0.1))
@@ -640,7 +643,7 @@ def _ping_alarms(a, node: Node) -> int:
         if d is None:
             continue
         h.feed(Decoded(d.name, d.signals, time.monotonic()))
-        if h.heard_heartbeat() and h.samples_known():
+        if h.heard_heartbeat() and h.samples_known() and h.estimate_known():
             break
     alarms = h.alarms(time.monotonic(), lost_periods=PING_LISTEN_PERIODS)
     for al in alarms:

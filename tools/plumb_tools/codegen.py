@@ -335,7 +335,7 @@ def param_tables() -> str:
             valid = f"{p.range_words()}: {p.valid}" if not p.valid.startswith(p.range_words()[:1]) \
                 else p.valid
         lines.append(f"| {p.index} | {p.name} | {md(p.unit) or '-'} | {md(valid)} | {md(p.applies)} |")
-    lines += ["", "Refusal reasons (RESPONSE `reason`, protocol 1.5):", "",
+    lines += ["", "Refusal reasons (RESPONSE `reason`, protocol 1.5 on; 28 RETUNE 1.6 on):", "",
               "| reason | name | meaning |", "|---|---|---|"]
     for k, (name, words) in sorted(paramspec.reasons(db).items()):
         lines.append(f"| {k} | {name} | {md(words)} |")

@@ -8,10 +8,15 @@ Alarms (docs/formats.md, "Health alarms"):
               firmware/src/node.c HEARTBEAT_PERIOD_MS), counted from the
               last one, or from `since` (when listening began) when none came
   no samples  STATUS page 1 samples_received is 0, or did not grow between
-              its last two reports (one cycle of the STATUS pages: 23 pages,
-              one every 100 ms, 2.3 s)
+              its last two reports (one cycle of the STATUS pages: 24 pages,
+              one every 100 ms, 2.4 s)
   sensor fault  mode FAULT (STATUS page 0, HEARTBEAT state): the sensor
               checks raised the fault (docs/faults.md)
+  out of range  the ekf's estimate is beyond the linear model's interval
+              (protocol 1.6): the last ESTIMATE_INFO's out_of_range, or STATUS
+              page 23's ekf_parked when that came later (unstable
+              equilibrium: the state left the interval, the filter parks
+              until the measurement comes back)
   reset by watchdog / fault / brownout  the node's RESET_REPORT (sent at
               start): the cause, the count, and for a fault the pc and the
               CFSR bits by name
@@ -28,7 +33,7 @@ from .busio import cfsr_words
 
 HEARTBEAT_PERIOD_S = 1.0   # firmware/src/node.c HEARTBEAT_PERIOD_MS 1000
 STATUS_PERIOD_S = 0.1      # firmware/src/node.c STATUS_PERIOD_MS 100: one page each
-STATUS_PAGES = 23          # firmware/include/plumb/node.h PLUMB_NODE_STATUS_PAGES
+STATUS_PAGES = 24          # firmware/include/plumb/node.h PLUMB_NODE_STATUS_PAGES
 LOST_PERIODS = 3.0         # node lost: no HEARTBEAT for this many periods or more
 MODE_FAULT = 3             # STATUS mode, HEARTBEAT state (the DBC's choices)
 # RESET_REPORT cause: the DBC's choices, '_' as ' '
@@ -39,7 +44,7 @@ ALARM_CAUSES = {3, 4, 5}   # watchdog, fault, brownout: a reset that is an alarm
 
 @dataclass
 class Alarm:
-    kind: str   # node_lost, no_samples, sensor_fault, fault_reset
+    kind: str   # node_lost, no_samples, sensor_fault, out_of_range, fault_reset
     text: str   # in words, without the node
 
     @property
@@ -74,6 +79,9 @@ class Health:
     mode: int | None = None
     reset: dict = field(default_factory=dict)      # RESET_REPORT signals (both pages)
     estimates: int = 0
+    infos: int = 0                                 # ESTIMATE_INFO frames (an estimate's last)
+    info: dict = field(default_factory=dict)       # the last ESTIMATE_INFO's ekf bits, and its t
+    ekf_range: dict = field(default_factory=dict)  # the last STATUS page 23, and its t
 
     def feed(self, d) -> None:
         """One decoded frame of this node (busio.Decoded)."""
@@ -92,19 +100,54 @@ class Health:
                 self.mode = int(sig["mode"])
             elif page == 1 and _num(sig.get("samples_received")) is not None:
                 self.received = (self.received + [(t, int(sig["samples_received"]))])[-3:]
+            elif page == 23 and _num(sig.get("ekf_parked")) is not None:
+                self.ekf_range = {"t": t, "parked": int(sig["ekf_parked"]),
+                                  "exits": _num(sig.get("range_exits"))}
         elif d.name == "RESET_REPORT":
             if _num(sig.get("page")) == 0:
                 self.reset = {}
             self.reset.update({k: v for k, v in sig.items() if k != "page"})
         elif d.name == "ESTIMATE":
             self.estimates += 1
+        elif d.name == "ESTIMATE_INFO":
+            self.infos += 1
+            # a 1.5 node sends no such bits: None, not an alarm
+            self.info = {"t": t, **{k: _num(sig.get(k)) for k in ("out_of_range", "step", "diverged")}}
 
     def heard_heartbeat(self) -> bool:
         return self.last_heartbeat is not None
 
     def samples_known(self) -> bool:
-        """Whether the frames say anything about samples yet (a page 1, or an estimate)."""
-        return bool(self.received) or self.estimates > 0
+        """Whether the frames say anything about samples yet (a page 1, or an
+        estimate: its ESTIMATE_INFO, the last of its three frames, so that
+        what it says of the estimate is in too)."""
+        return bool(self.received) or self.infos > 0
+
+    def estimate_known(self) -> bool:
+        """An ESTIMATE_INFO heard (what it says of the estimate: out of
+        range, protocol 1.6), or STATUS page 1 says no samples came (so no
+        estimate will)."""
+        return self.infos > 0 or (bool(self.received) and self.received[-1][1] == 0)
+
+    def out_of_range(self) -> bool | None:
+        """The ekf out of the linear model's interval now: the newer of the
+        last ESTIMATE_INFO's out_of_range and STATUS page 23's ekf_parked;
+        None when neither said (another protocol version, no telemetry)."""
+        said = [(x["t"], bool(v)) for x, v in ((self.info, self.info.get("out_of_range")),
+                                              (self.ekf_range, self.ekf_range.get("parked")))
+                if x and v is not None]
+        return max(said, key=lambda s: s[0])[1] if said else None
+
+    def range_words(self) -> str:
+        """Why the estimate is out of range, in words (for the alarm)."""
+        text = "the ekf's state is beyond the linear model's interval (not valid)"
+        if self.ekf_range.get("parked"):
+            text = ("unstable equilibrium: the ekf's state left the linear model's interval; "
+                    "parked, not valid, until the measurement comes back")
+        exits = self.ekf_range.get("exits")
+        if exits is not None and exits > 0:
+            text += f" ({int(exits)} range exit{'s' if exits != 1 else ''})"
+        return text
 
     def alarms(self, now: float, lost_periods: float = LOST_PERIODS) -> list[Alarm]:
         out = []
@@ -134,6 +177,8 @@ class Health:
         if self.mode == MODE_FAULT:
             out.append(Alarm("sensor_fault", "sensor fault: mode FAULT (rejected samples in a row, "
                                              "docs/faults.md)"))
+        if self.out_of_range():
+            out.append(Alarm("out_of_range", "out of range: " + self.range_words()))
         cause = _num(self.reset.get("cause"))
         if cause is not None and int(cause) in ALARM_CAUSES:
             out.append(Alarm("fault_reset", "reset by " + reset_words(self.reset)))

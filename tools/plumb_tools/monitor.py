@@ -1,11 +1,14 @@
 """plumb-monitor: a live terminal view of plumb nodes on a bus, an SLCAN
 link or a CAN log (every format python-can reads).
 
-Shows per node the alarms (node lost, no samples, sensor fault, a reset by
-watchdog or fault: plumb_tools/health.py), the latest alpha_r,
-acceleration, oscillation amplitude and phase, estimator and mode, health
-flags in words, the running ekf's w estimate, NIS, step alarms and
-divergence resets (STATUS pages 12, 13), counters and frames/s per message,
+Shows per node the alarms (node lost, no samples, sensor fault, an ekf
+out of range, a reset by watchdog or fault: plumb_tools/health.py), the
+latest alpha_r, acceleration, oscillation amplitude and phase, estimator
+and mode, the estimate's state in words (valid, training, ...; for an ekf
+out of range, a step restart, a divergence reset: ESTIMATE_INFO, protocol
+1.6), health flags in words, the running ekf's w estimate, NIS, step
+alarms, divergence resets, range exits and whether it is parked (STATUS
+pages 12, 13, 23), counters and frames/s per message,
 the last reset's cause in words (RESET_REPORT: the CFSR bits by name), ISR
 load, the age of the last frame, and a sparkline of the acceleration. Keys:
 p pause, r reset counters, n next node, q quit. Frames that are not plumb
@@ -39,6 +42,9 @@ EPILOG = f"""alarms (first rows of a node's view; also in its health row):
                {STATUS_PAGES} STATUS pages ({STATUS_PAGES * STATUS_PERIOD_S:g} s)
   sensor fault mode FAULT;  reset by watchdog / fault / brownout: the RESET_REPORT, with
                the fault's pc and CFSR bits by name
+  out of range the ekf's estimate is beyond the linear model's interval (ESTIMATE_INFO
+               out_of_range, STATUS page 23 ekf_parked; unstable equilibrium: the state
+               left it, the filter parks until the measurement comes back)
 A --log is judged at its last frame's time.
 
 --node N shows node N only (or says that it is silent, and which nodes
@@ -170,7 +176,8 @@ class MonitorState:
             v.values.update(sig)
             v.proto = (int(sig["proto_major"]), int(sig["proto_minor"]))
         else:
-            v.values.update({f"{m.name}.{k}" if k in ("seq", "value", "index") else k: val
+            # ESTIMATE_INFO's diverged (this sample) is not STATUS page 0's (since the last page 0)
+            v.values.update({f"{m.name}.{k}" if k in ("seq", "value", "index", "diverged") else k: val
                              for k, val in sig.items()})
         if m.name == "ESTIMATE":
             v.accel.append(float(sig["accel"]))
@@ -230,6 +237,7 @@ class MonitorState:
                         f"{math.degrees(math.atan2(as_, ac)):.1f} deg (t = 0)"))
         if "innovation" in v.values:
             flags = [w for w in ("valid", "training", "trained", "no_target") if g(w)]
+            flags += self.estimate_state(v.values)
             out.append(("estimate", f"seq {_int(g('ESTIMATE_INFO.seq', 0))}, "
                         f"{', '.join(flags) or 'not valid yet'}, innovation {g('innovation'):.3g} rad"))
         ekf = self.ekf_text(v.values)
@@ -256,6 +264,23 @@ class MonitorState:
         return out
 
     @staticmethod
+    def estimate_state(values: dict) -> list[str]:
+        """The ekf's bits of the last ESTIMATE_INFO in words (protocol 1.6;
+        none from an older node): out of range (with STATUS page 23's
+        ekf_parked: the unstable equilibrium's state left the interval),
+        a step restart, a divergence reset."""
+        out = []
+        if values.get("out_of_range"):
+            out.append("OUT OF RANGE (unstable equilibrium: state left the linear interval)"
+                       if values.get("ekf_parked") else
+                       "OUT OF RANGE (|alpha_v| beyond the linear model's interval)")
+        if values.get("step"):
+            out.append("step restart")
+        if values.get("ESTIMATE_INFO.diverged"):
+            out.append("diverged: reset")
+        return out
+
+    @staticmethod
     def ekf_text(values: dict) -> str | None:
         """The ekf's figures (STATUS pages 12, 13), None when the running
         estimator is no ekf (its floats then come as NaN) or none came yet."""
@@ -271,6 +296,10 @@ class MonitorState:
             parts.append(f"{_int(values['ekf_steps'])} step alarms")
         if "ekf_divergences" in values:
             parts.append(f"{_int(values['ekf_divergences'])} divergence resets")
+        if "range_exits" in values:
+            parts.append(f"{_int(values['range_exits'])} range exits")
+        if values.get("ekf_parked"):
+            parts.append("parked (out of range)")
         return ", ".join(parts)
 
     def text(self, now: float, nodes: list[int] | None = None, width: int = HEADLESS_WIDTH) -> str:
@@ -294,6 +323,8 @@ def _short(alarm) -> str:
         return alarm.text.split(",")[0].split(";")[0]  # "reset by watchdog"
     if alarm.kind == "sensor_fault":
         return "sensor fault (mode FAULT)"
+    if alarm.kind == "out_of_range":
+        return "OUT OF RANGE"
     return alarm.kind.replace("_", " ")
 
 

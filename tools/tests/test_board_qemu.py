@@ -84,7 +84,8 @@ def configure(bus, estimator, window, **more):
 
 def replay(bus, codes, targets=None, window=16):
     """Send every sample (after its three TRAINING_TARGET frames when
-    targets are given), collect (alpha_r, alpha_c, alpha_s, valid) per seq."""
+    targets are given), collect (alpha_r, alpha_c, alpha_s, valid, the
+    decoded ESTIMATE_INFO) per seq."""
     import can
     out = {}
     pending = {}
@@ -107,7 +108,8 @@ def replay(bus, codes, targets=None, window=16):
             pending.update(DB.decode_message(base, m.data))
         elif base == ID["ESTIMATE_INFO"]:
             info = DB.decode_message(base, m.data, decode_choices=False)
-            out[info["seq"]] = (pending["alpha_r"], pending["alpha_c"], pending["alpha_s"], info["valid"])
+            out[info["seq"]] = (pending["alpha_r"], pending["alpha_c"], pending["alpha_s"], info["valid"],
+                                info)
             pending = {}
     return out
 
@@ -179,6 +181,74 @@ def test_board_matches_offline(board, tmp_path, estimator):
         # stated tolerance: 1e-6 of full scale (8 LSB) for float32
         assert worst <= 1e-6, f"{estimator}: worst |board - offline| = {worst:.3g} of full scale"
         print(f"{estimator}: worst |board - offline| = {worst:.3g} of full scale")
+
+
+PLUMB_EST_VALID, PLUMB_EST_RANGE, PLUMB_EST_REJECTED = 1 << 0, 1 << 6, 1 << 8  # types.h
+# codes for the unstable case: full scale 2^23 LSB = 0.5 rad, beyond the ekf's
+# alpha_v_max (0.2 rad), so the state leaves the range before the codes clip
+# (at 2^-26, or the default 1e-8 rad: 0.084 rad, they clip first and the
+# clipped codes are rejected, never reaching the filter)
+LSB_UNSTABLE = 2.0**-24
+
+
+def test_board_ekf_q31_unstable_out_of_range_matches_offline(board, tmp_path):
+    """ekf-q31 with the unstable equilibrium (SET_PARAM equilibrium =
+    unstable) on an unstable recording (plumb-gen unstable --amp 1e-6
+    --omega-offset-pct 2 --duration-s 1.6, at the board's rate) whose state
+    leaves the linear model's interval before the end: the board's
+    ESTIMATE_INFO out_of_range is set on exactly the samples where
+    plumb-hostsim offline's estimate has PLUMB_EST_RANGE (its flags
+    column), its estimates and valid bit for bit as offline's (protocol
+    1.6)."""
+    from plumb_tools.gen import scenario_params
+    from plumb_tools.model import generate
+    rate_hz = board.sample_rate_hz()
+    t, angle, truth = generate(scenario_params("unstable", amp=1e-6, omega_offset_pct=2.0,
+                                               duration_s=1.6, rate_hz=rate_hz))
+    codes = np.clip(np.floor(angle / LSB_UNSTABLE + 0.5), -2**23, 2**23 - 1).astype(np.int64)
+    rec, est = tmp_path / "unstable.csv", tmp_path / "est.csv"
+    with open(rec, "w") as f:
+        f.write("t_s,code,true_alpha_r,true_alpha_c,true_alpha_s\n")
+        for ti, c, tr in zip(t, codes, truth):
+            f.write(f"{ti:.9f},{c},{tr[0]:.9g},{tr[1]:.9g},{tr[2]:.9g}\n")
+    run_offline(find_hostsim(), str(rec), str(est), "ekf-q31", OMEGA_HZ, SIGMA,
+                equilibrium="unstable", lsb_rad=LSB_UNSTABLE, rate_hz=rate_hz)
+    ref = read_estimates(str(est))
+    assert "flags" in ref, "plumb-hostsim offline wrote no flags column"
+    flags = ref["flags"].astype(np.int64)
+    n = len(codes)
+    want = (flags & PLUMB_EST_RANGE) != 0
+    # the scenario: in range at first, out of it before the end, while the
+    # codes still fit (the rails come after and are rejected)
+    first = int(np.argmax(want))
+    assert want.any() and first > n // 2, "the state never left the range"
+    assert not (flags[:first] & PLUMB_EST_REJECTED).any()
+    unlock(board.bus)
+    try:
+        for name, value in (("lsb_rad", LSB_UNSTABLE), ("sigma", SIGMA), ("omega_hz", OMEGA_HZ),
+                            ("equilibrium", 1.0)):
+            res, now = command(board.bus, "SET_PARAM", PARAMS.index(name), value)
+            assert res == 0 and now == value, (name, res, now)
+        res, _ = command(board.bus, "SELECT_ESTIMATOR", 0, ESTIMATORS.index("ekf-q31"))
+        assert res == 0
+        got = replay(board.bus, codes)
+    finally:  # the module's board: the stable equilibrium back for the other tests
+        unlock(board.bus)
+        assert command(board.bus, "SET_PARAM", PARAMS.index("equilibrium"), 0.0)[0] == 0
+    assert sorted(got) == list(range(n))
+    out_of_range = np.array([got[i][4]["out_of_range"] for i in range(n)]) != 0
+    diff = np.flatnonzero(out_of_range != want)
+    assert diff.size == 0, (f"sample {diff[0]}: board out_of_range {int(out_of_range[diff[0]])}, "
+                            f"offline flags {flags[diff[0]]:#x}")
+    assert (np.array([got[i][3] for i in range(n)]) == ref["valid"]).all()
+    assert (np.array([got[i][4]["valid"] for i in range(n)]) == (flags & PLUMB_EST_VALID != 0)).all()
+    b = np.array([got[i][:3] for i in range(n)], dtype=np.float32)
+    r = np.stack([ref["alpha_r"], ref["alpha_c"], ref["alpha_s"]], axis=1).astype(np.float32)
+    same = (b == r) | (np.isnan(b) & np.isnan(r))  # rejected samples: NaN on both sides
+    bad = np.flatnonzero(~same.all(axis=1))
+    assert bad.size == 0, f"first difference at sample {bad[0]}: board {b[bad[0]]}, offline {r[bad[0]]}"
+    print(f"ekf-q31 unstable: out of range on samples {first}..{np.flatnonzero(want)[-1]} "
+          f"({int(want.sum())} of {n}), board = offline bit for bit")
 
 
 def test_isr_bench_prints_every_estimator():

@@ -119,7 +119,7 @@ class TrainingNode(threading.Thread):
             self.bus.send(can.Message(arbitration_id=0x220, data=self.info.encode(
                 {"seq": i & 0xFFFF, "estimator": 2, "valid": 1, "training": int(self.mode == 2),
                  "trained": self.trained, "no_target": 0, "rejected": 0, "sensor_fault": 0,
-                 "innovation": 0.0}), is_extended_id=False))
+                 "out_of_range": 0, "step": 0, "diverged": 0, "innovation": 0.0}), is_extended_id=False))
 
     def close(self):
         self.stop.set()

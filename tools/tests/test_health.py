@@ -70,6 +70,30 @@ def test_fault_mode_and_fault_reset_in_words():
     assert health.alarms(ok, now=0.2) == []
 
 
+def test_out_of_range_is_an_alarm():
+    """Protocol 1.6: the last ESTIMATE_INFO's out_of_range (or STATUS page
+    23's ekf_parked, when it came later) is an alarm while it lasts; step
+    and diverged are not; a 1.5 node's ESTIMATE_INFO (no such bit) is none."""
+    hb = [D("HEARTBEAT", 0.0, state=1)]
+    out = hb + [D("ESTIMATE_INFO", 0.1, seq=1, valid=0, out_of_range=1, step=0, diverged=0)]
+    al = health.alarms(out, now=0.2)
+    assert kinds(al) == ["out_of_range"]
+    assert str(al[0]) == "out of range: the ekf's state is beyond the linear model's interval (not valid)"
+    parked = out + [D("STATUS", 0.15, page=23, range_exits=2, ekf_parked=1)]
+    assert str(health.alarms(parked, now=0.2)[0]) == (
+        "out of range: unstable equilibrium: the ekf's state left the linear model's interval; "
+        "parked, not valid, until the measurement comes back (2 range exits)")
+    back = parked + [D("ESTIMATE_INFO", 0.3, seq=2, valid=1, out_of_range=0, step=0, diverged=0)]
+    assert health.alarms(back, now=0.4) == []  # the newer one: in range again
+    # no telemetry (a large divider): page 23 alone says it
+    assert kinds(health.alarms(hb + [D("STATUS", 0.1, page=23, range_exits=1, ekf_parked=1)],
+                               now=0.2)) == ["out_of_range"]
+    assert health.alarms(hb + [D("STATUS", 0.1, page=23, range_exits=1, ekf_parked=0)], now=0.2) == []
+    assert health.alarms(hb + [D("ESTIMATE_INFO", 0.1, seq=1, valid=0, out_of_range=0, step=1,
+                                 diverged=1)], now=0.2) == []
+    assert health.alarms(hb + [D("ESTIMATE_INFO", 0.1, seq=1, valid=0)], now=0.2) == []  # 1.5
+
+
 def test_nan_never_crashes():
     frames = [D("HEARTBEAT", 0.0, state=NAN), D("STATUS", 0.1, page=1, samples_received=NAN),
               D("STATUS", 0.2, page=0, mode=NAN), D("RESET_REPORT", 0.3, page=0, cause=NAN, count=NAN, pc=NAN),
@@ -83,13 +107,16 @@ def test_nan_never_crashes():
 class Telemetry(threading.Thread):
     """What a node sends by itself, every 50 ms: HEARTBEAT (unless
     heartbeat=False), STATUS page 1 with samples_received (growing, or
-    `received` fixed), ESTIMATE (unless received == 0)."""
+    `received` fixed), ESTIMATE and its ESTIMATE_INFO (unless received ==
+    0; out_of_range as given)."""
 
-    def __init__(self, channel, node=0, heartbeat=True, received=None, real_cadence=False):
+    def __init__(self, channel, node=0, heartbeat=True, received=None, real_cadence=False,
+                 out_of_range=0):
         super().__init__(daemon=True)
         self.bus = can.Bus(interface="virtual", channel=channel)
         self.node, self.heartbeat, self.received = node, heartbeat, received
-        # the firmware's: HEARTBEAT every 1 s, STATUS page 1 once per 23 pages (2.3 s)
+        self.out_of_range = out_of_range
+        # the firmware's: HEARTBEAT every 1 s, STATUS page 1 once per 24 pages (2.4 s)
         self.real = real_cadence
         self.stop = threading.Event()
         self.start()
@@ -109,10 +136,13 @@ class Telemetry(threading.Thread):
             if self.heartbeat and (not self.real or n % 20 == 1):
                 self.send("HEARTBEAT", uptime_ms=50 * n, state=1, counter=n & 0xFF)
             received = self.received if self.received is not None else 1000 + 50 * n
-            if not self.real or n % 46 == 40:  # page 1 late in the cycle: after 2 s
+            if not self.real or n % 48 == 40:  # page 1 late in the cycle: after 2 s
                 self.send("STATUS", page=1, samples_received=received)
             if received:
                 self.send("ESTIMATE", alpha_r=1e-3, accel=1e-2)
+                self.send("OSC_STATE", alpha_c=0.0, alpha_s=0.0)
+                self.send("ESTIMATE_INFO", seq=n & 0xFFFF, estimator=7, valid=int(not self.out_of_range),
+                          out_of_range=self.out_of_range)
 
     def close(self):
         self.stop.set()
@@ -167,8 +197,22 @@ def test_ping_without_samples(channel, capsys):
     assert err == "node 0: alarm: no samples: samples_received 0 (STATUS page 1: none since the node started)\n"
 
 
+def test_ping_reports_an_estimate_out_of_range(channel, capsys):
+    """Protocol 1.6: the ekf's ESTIMATE_INFO says out_of_range: alarm, exit 7."""
+    node, tel = FakeNode(channel), Telemetry(channel, out_of_range=1)
+    try:
+        rc, out, err = ping(capsys, channel)
+    finally:
+        tel.close()
+        node.close()
+    assert out == "node 0: ok: ping 5 -> 5\n"
+    assert rc == cmd.EXIT_ALARM
+    assert err == ("node 0: alarm: out of range: the ekf's state is beyond the linear model's "
+                   "interval (not valid)\n")
+
+
 def test_ping_waits_for_page_1_at_the_firmwares_cadence(channel, capsys):
-    """Review: STATUS page 1 comes once per 2.3 s; ping heard the heartbeat
+    """Review: STATUS page 1 comes once per 2.4 s; ping heard the heartbeat
     and waits for it (beyond the 1.5 s of the heartbeat check)."""
     node, tel = FakeNode(channel), Telemetry(channel, received=0, real_cadence=True)
     try:
@@ -184,3 +228,4 @@ def test_ping_alarm_exit_is_documented(capsys):
         cmd.main(["--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "7 ping answered but with an alarm (node lost, no samples" in text
+    assert "sensor fault, out of range, a reset" in text

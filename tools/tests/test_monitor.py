@@ -230,6 +230,49 @@ def test_fault_reset_and_sensor_fault_in_words(tmp_path):
     assert "cfsr 0x00000082 (DACCVIOL MMARVALID)" in out
 
 
+def test_ekf_out_of_range_step_diverged_in_words(tmp_path):
+    """Protocol 1.6: ESTIMATE_INFO's out_of_range, step and diverged bits in
+    words on the estimate row; out of range is an alarm (with STATUS page
+    23's ekf_parked: the unstable equilibrium's state left the interval,
+    and its range exits on the ekf row); ESTIMATE_INFO's diverged (this
+    sample) is not page 0's diverged flag (the health row)."""
+    log = tmp_path / "range.log"
+    base = [(0.0, heartbeat()),
+            (0.1, enc("STATUS", 0, page=0, mode=1, estimator=7, telemetry_divider=1)),
+            (0.2, enc("STATUS", 0, page=12, ekf_nis=1.0, ekf_steps=0)),
+            (0.3, enc("STATUS", 0, page=13, ekf_w_hz=2.0, ekf_divergences=0))]
+
+    def est(t, **bits):
+        return [(t, enc("ESTIMATE", 0, alpha_r=1e-3, accel=1e-2)),
+                (t + 0.001, enc("OSC_STATE", 0, alpha_c=0.2, alpha_s=0.0)),
+                (t + 0.002, enc("ESTIMATE_INFO", 0, seq=5, estimator=7, innovation=0.0, **bits))]
+    log_of(log, base + [(0.4, enc("STATUS", 0, page=23, range_exits=1, ekf_parked=1))]
+           + est(0.5, out_of_range=1))
+    rc, out, _ = headless("--log", str(log))
+    assert rc == 0
+    assert ("ALARM  out of range: unstable equilibrium: the ekf's state left the linear model's "
+            "interval; parked, not valid, until the measurement comes back (1 range exit)") in out
+    assert "estimate  seq 5, OUT OF RANGE (unstable equilibrium: state left the linear interval)," in out
+    assert "health  OUT OF RANGE" in out
+    assert "ekf  w 2 Hz, NIS 1, 0 step alarms, 0 divergence resets, 1 range exits, parked (out of range)" in out
+    # not parked (STATUS page 23 says so, or has not come): the bit alone
+    log_of(log, base + est(0.5, out_of_range=1))
+    rc, out, _ = headless("--log", str(log))
+    assert "estimate  seq 5, OUT OF RANGE (|alpha_v| beyond the linear model's interval)," in out
+    assert "ALARM  out of range: the ekf's state is beyond the linear model's interval (not valid)" in out
+    # back in range (a later ESTIMATE_INFO without the bit): no alarm
+    log_of(log, base + [(0.4, enc("STATUS", 0, page=23, range_exits=1, ekf_parked=1))]
+           + est(0.5, out_of_range=1) + est(0.6, valid=1))
+    rc, out, _ = headless("--log", str(log))
+    assert "OUT OF RANGE" not in out and "ALARM" not in out and "health  ok" in out
+    assert "estimate  seq 5, valid," in out
+    # a step restart, a divergence reset: words, no alarm, not page 0's flag
+    log_of(log, base + est(0.5, step=1, diverged=1))
+    rc, out, _ = headless("--log", str(log))
+    assert "estimate  seq 5, step restart, diverged: reset," in out
+    assert "ALARM" not in out and "health  ok" in out
+
+
 def test_node_option_shows_that_node(tmp_path):
     log = tmp_path / "two.log"
     log_of(log, [(0.0, heartbeat(0)), (0.1, enc("ESTIMATE", 0, alpha_r=1e-3, accel=1e-2)),

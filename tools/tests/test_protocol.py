@@ -203,3 +203,35 @@ def test_status_pages_are_described():
     assert ekf["ekf_nis"].is_float and ekf["ekf_w_hz"].is_float and ekf["ekf_w_hz"].unit == "Hz"
     assert ekf["ekf_steps"].length == 24 and ekf["ekf_divergences"].length == 24
     assert st.get_signal_by_name("diverged").comment
+
+
+def test_ekf_state_bits_and_range_page():
+    """Protocol 1.6: ESTIMATE_INFO's one-bit out_of_range, step, diverged at
+    bits 26, 27, 28 (PLUMB_EST_RANGE, _STEP, _DIVERGED; proto.c packs
+    them), STATUS page 23 (range_exits, ekf_parked), the reason 28 RETUNE,
+    each described; the page cycle and health.py's page count follow."""
+    from plumb_tools import health, paramspec
+    assert DB.version == "plumb protocol 1.6"
+    info = DB.get_message_by_name("ESTIMATE_INFO")
+    for name, bit in (("out_of_range", 26), ("step", 27), ("diverged", 28)):
+        s = info.get_signal_by_name(name)
+        assert (s.start, s.length, s.is_signed) == (bit, 1, False), name
+        assert s.comment and s.comment.startswith("Protocol 1.6 on."), name
+    # the frame's bits: only that one set
+    base = {s.name: 0 for s in info.signals}
+    for name, bit in (("out_of_range", 26), ("step", 27), ("diverged", 28)):
+        data = info.encode({**base, name: 1})
+        assert int.from_bytes(data, "little") == 1 << bit, name
+    proto_c = open(os.path.join(ROOT, "firmware", "src", "proto.c")).read()
+    for field, flag in (("out_of_range", "RANGE"), ("step", "STEP"), ("diverged", "DIVERGED")):
+        assert f".{field} = (fl & PLUMB_EST_{flag}) ? 1u : 0u" in proto_c, field
+    st = DB.get_message_by_name("STATUS")
+    assert _choices("STATUS", "page")[23] == "ekf_range"
+    exits, parked = st.get_signal_by_name("range_exits"), st.get_signal_by_name("ekf_parked")
+    assert exits.multiplexer_ids == [23] and parked.multiplexer_ids == [23]
+    assert (exits.length, parked.length) == (32, 1) and exits.comment and parked.comment
+    assert "page 0 to 23" in DB.get_message_by_name("STATUS").comment
+    assert health.STATUS_PAGES == len(_choices("STATUS", "page")) == 24
+    assert paramspec.reasons(DB)[28] == ("RETUNE", "retune needs the stable equilibrium")
+    ps = paramspec.by_name(DB)
+    assert "RETUNE" in ps["retune"].valid and "RETUNE" in ps["equilibrium"].valid

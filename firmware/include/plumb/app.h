@@ -33,7 +33,8 @@
  * variants) the app can run one plumb_ekf_f32 on the same samples (the
  * angle in rad), before the active estimator, for three uses: retuning
  * (cfg.retune: the window estimator follows the companion's w, see
- * plumb_app_poll), window restart on steps (cfg.step_restart: an alarm of
+ * plumb_app_poll; stable equilibrium only: the node's parameters refuse
+ * retune with the unstable one, plumb_params_validate), window restart on steps (cfg.step_restart: an alarm of
  * the companion, PLUMB_EST_STEP, empties the active window) and ADALINE
  * training with the companion as teacher (plumb_app_train_start mode 1).
  * It runs only while one of them wants it (the slot's `comp` bits); it is

@@ -133,9 +133,9 @@ typedef struct {
  *  100 ms: 0 state and flags, 1..11 counters, 12 the ekf's NIS and step
  *  alarms, 13 its w estimate and divergence resets, 14..17 training
  *  progress, 18, 19 the weights' version, state and CRC, 20 the
- *  maintenance mode, 21, 22 the fault counters (docs/protocol.md,
- *  docs/faults.md). */
-#define PLUMB_NODE_STATUS_PAGES 23u
+ *  maintenance mode, 21, 22 the fault counters, 23 the ekf's range exits
+ *  and whether it is parked (docs/protocol.md, docs/faults.md). */
+#define PLUMB_NODE_STATUS_PAGES 24u
 
 /** Default design work per plumb_node_poll (plumb_app_configure_step units:
  *  one basis evaluation, a few thousand Cortex-M4 instructions each). */

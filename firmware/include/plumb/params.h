@@ -68,7 +68,11 @@ void plumb_params_to_config(const plumb_params *p, double dt_s, double t0_s,
                             plumb_app_config *cfg);
 
 /** Validate the whole configuration these parameters give without touching
- *  any instance and without designing (plumb_app_config_check); the
+ *  any instance and without designing: every value in its range
+ *  (PLUMB_ERR_VALUE), retune only with the stable equilibrium
+ *  (PLUMB_ERR_RETUNE: the companion's w is not followed with the unstable
+ *  one, so asking for it is refused, not ignored), then
+ *  plumb_app_config_check; the
  *  design's own checks (a window too short to separate the oscillation)
  *  come from the reconfiguration job, before anything changes. */
 plumb_status plumb_params_validate(const plumb_params *p, double dt_s);

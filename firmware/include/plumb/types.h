@@ -64,7 +64,8 @@ typedef enum {
     PLUMB_ERR_LSB = -24,        /**< ADC lsb not finite or <= 0 */
     PLUMB_ERR_FIXED = -25,      /**< a constant does not fit its fixed-point format */
     PLUMB_ERR_BUSY = -26,       /**< a reconfiguration is already in progress */
-    PLUMB_ERR_COST = -27        /**< the configuration would not fit the sample period */
+    PLUMB_ERR_COST = -27,       /**< the configuration would not fit the sample period */
+    PLUMB_ERR_RETUNE = -28      /**< retune asked with the unstable equilibrium */
 } plumb_status;
 
 /** Human-readable name of a status ("ok", "dt not finite or <= 0", ...). */

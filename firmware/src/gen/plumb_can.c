@@ -2959,6 +2959,9 @@ int plumb_can_estimate_info_pack(
     dst_p[2] |= pack_left_shift_u8(src_p->no_target, 7u, 0x80u);
     dst_p[3] |= pack_left_shift_u8(src_p->rejected, 0u, 0x01u);
     dst_p[3] |= pack_left_shift_u8(src_p->sensor_fault, 1u, 0x02u);
+    dst_p[3] |= pack_left_shift_u8(src_p->out_of_range, 2u, 0x04u);
+    dst_p[3] |= pack_left_shift_u8(src_p->step, 3u, 0x08u);
+    dst_p[3] |= pack_left_shift_u8(src_p->diverged, 4u, 0x10u);
     memcpy(&innovation, &src_p->innovation, sizeof(innovation));
     dst_p[4] |= pack_left_shift_u32(innovation, 0u, 0xffu);
     dst_p[5] |= pack_right_shift_u32(innovation, 8u, 0xffu);
@@ -2988,6 +2991,9 @@ int plumb_can_estimate_info_unpack(
     dst_p->no_target = unpack_right_shift_u8(src_p[2], 7u, 0x80u);
     dst_p->rejected = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
     dst_p->sensor_fault = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
+    dst_p->out_of_range = unpack_right_shift_u8(src_p[3], 2u, 0x04u);
+    dst_p->step = unpack_right_shift_u8(src_p[3], 3u, 0x08u);
+    dst_p->diverged = unpack_right_shift_u8(src_p[3], 4u, 0x10u);
     innovation = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
     innovation |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
     innovation |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
@@ -3164,6 +3170,66 @@ bool plumb_can_estimate_info_sensor_fault_is_in_range(uint8_t value)
 }
 
 bool plumb_can_estimate_info_sensor_fault_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t plumb_can_estimate_info_out_of_range_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_estimate_info_out_of_range_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_estimate_info_out_of_range_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_estimate_info_out_of_range_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t plumb_can_estimate_info_step_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_estimate_info_step_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_estimate_info_step_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_estimate_info_step_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+uint8_t plumb_can_estimate_info_diverged_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_estimate_info_diverged_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_estimate_info_diverged_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_estimate_info_diverged_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
 }
@@ -3415,6 +3481,14 @@ int plumb_can_status_pack(
         dst_p[7] |= pack_left_shift_u8(src_p->weights_resets, 0u, 0xffu);
         break;
 
+    case 23:
+        dst_p[1] |= pack_left_shift_u32(src_p->range_exits, 0u, 0xffu);
+        dst_p[2] |= pack_right_shift_u32(src_p->range_exits, 8u, 0xffu);
+        dst_p[3] |= pack_right_shift_u32(src_p->range_exits, 16u, 0xffu);
+        dst_p[4] |= pack_right_shift_u32(src_p->range_exits, 24u, 0xffu);
+        dst_p[5] |= pack_left_shift_u8(src_p->ekf_parked, 0u, 0x01u);
+        break;
+
     default:
         break;
     }
@@ -3647,6 +3721,14 @@ int plumb_can_status_unpack(
         dst_p->weights_resets = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
         break;
 
+    case 23:
+        dst_p->range_exits = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+        dst_p->range_exits |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+        dst_p->range_exits |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+        dst_p->range_exits |= unpack_left_shift_u32(src_p[4], 24u, 0xffu);
+        dst_p->ekf_parked = unpack_right_shift_u8(src_p[5], 0u, 0x01u);
+        break;
+
     default:
         break;
     }
@@ -3675,12 +3757,12 @@ double plumb_can_status_page_decode(uint8_t value)
 
 bool plumb_can_status_page_is_in_range(uint8_t value)
 {
-    return (value <= 22u);
+    return (value <= 23u);
 }
 
 bool plumb_can_status_page_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 22.0));
+    return ((value >= 0.0) && (value <= 23.0));
 }
 
 uint8_t plumb_can_status_mode_encode(double value)
@@ -4171,6 +4253,28 @@ bool plumb_can_status_rejected_nonfinite_is_in_range(uint16_t value)
 bool plumb_can_status_rejected_nonfinite_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint32_t plumb_can_status_range_exits_encode(double value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_range_exits_decode(uint32_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_range_exits_is_in_range(uint32_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool plumb_can_status_range_exits_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
 uint8_t plumb_can_status_estimator_encode(double value)
@@ -4699,6 +4803,26 @@ bool plumb_can_status_cov_resets_is_in_range(uint16_t value)
 bool plumb_can_status_cov_resets_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint8_t plumb_can_status_ekf_parked_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(value));
+}
+
+double plumb_can_status_ekf_parked_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool plumb_can_status_ekf_parked_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool plumb_can_status_ekf_parked_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 uint16_t plumb_can_status_isr_load_encode(double value)

@@ -38,6 +38,7 @@ _Static_assert((int)PLUMB_ERR_LSB == -(int)PLUMB_REASON_LSB, "reason LSB: the DB
 _Static_assert((int)PLUMB_ERR_FIXED == -(int)PLUMB_REASON_FIXED, "reason FIXED: the DBC's number is plumb_status PLUMB_ERR_FIXED negated");
 _Static_assert((int)PLUMB_ERR_BUSY == -(int)PLUMB_REASON_BUSY, "reason BUSY: the DBC's number is plumb_status PLUMB_ERR_BUSY negated");
 _Static_assert((int)PLUMB_ERR_COST == -(int)PLUMB_REASON_COST, "reason COST: the DBC's number is plumb_status PLUMB_ERR_COST negated");
+_Static_assert((int)PLUMB_ERR_RETUNE == -(int)PLUMB_REASON_RETUNE, "reason RETUNE: the DBC's number is plumb_status PLUMB_ERR_RETUNE negated");
 
 /* ESTIMATE_INFO.estimator */
 _Static_assert((int)PLUMB_ESTIMATOR_KF == 0, "ESTIMATE_INFO.estimator kf is 0 in the DBC");

@@ -13,7 +13,7 @@ typedef struct {
     const char *name; unsigned frame_id; unsigned length; size_t size;
     int (*pack)(uint8_t *dst, const void *src, size_t size);
     int (*unpack)(void *dst, const uint8_t *src, size_t size);
-    pt_field fields[55];  /* NULL-terminated */
+    pt_field fields[57];  /* NULL-terminated */
 } pt_message;
 
 static int pt_pack_sensor_sample(uint8_t *d, const void *s, size_t z)
@@ -102,6 +102,9 @@ static const pt_message PT_MESSAGES[] = {
         {"no_target", offsetof(struct plumb_can_estimate_info_t, no_target), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->no_target)},
         {"rejected", offsetof(struct plumb_can_estimate_info_t, rejected), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->rejected)},
         {"sensor_fault", offsetof(struct plumb_can_estimate_info_t, sensor_fault), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->sensor_fault)},
+        {"out_of_range", offsetof(struct plumb_can_estimate_info_t, out_of_range), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->out_of_range)},
+        {"step", offsetof(struct plumb_can_estimate_info_t, step), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->step)},
+        {"diverged", offsetof(struct plumb_can_estimate_info_t, diverged), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->diverged)},
         {"innovation", offsetof(struct plumb_can_estimate_info_t, innovation), PT_TYPE(((struct plumb_can_estimate_info_t *)0)->innovation)},
     }},
     {"STATUS", 0x300u, 8u, sizeof(struct plumb_can_status_t), pt_pack_status, pt_unpack_status, {
@@ -129,6 +132,7 @@ static const pt_message PT_MESSAGES[] = {
         {"unlock_state", offsetof(struct plumb_can_status_t, unlock_state), PT_TYPE(((struct plumb_can_status_t *)0)->unlock_state)},
         {"rejected_rails", offsetof(struct plumb_can_status_t, rejected_rails), PT_TYPE(((struct plumb_can_status_t *)0)->rejected_rails)},
         {"rejected_nonfinite", offsetof(struct plumb_can_status_t, rejected_nonfinite), PT_TYPE(((struct plumb_can_status_t *)0)->rejected_nonfinite)},
+        {"range_exits", offsetof(struct plumb_can_status_t, range_exits), PT_TYPE(((struct plumb_can_status_t *)0)->range_exits)},
         {"estimator", offsetof(struct plumb_can_status_t, estimator), PT_TYPE(((struct plumb_can_status_t *)0)->estimator)},
         {"unlocks", offsetof(struct plumb_can_status_t, unlocks), PT_TYPE(((struct plumb_can_status_t *)0)->unlocks)},
         {"clock_fault", offsetof(struct plumb_can_status_t, clock_fault), PT_TYPE(((struct plumb_can_status_t *)0)->clock_fault)},
@@ -155,6 +159,7 @@ static const pt_message PT_MESSAGES[] = {
         {"train_state", offsetof(struct plumb_can_status_t, train_state), PT_TYPE(((struct plumb_can_status_t *)0)->train_state)},
         {"weights_state", offsetof(struct plumb_can_status_t, weights_state), PT_TYPE(((struct plumb_can_status_t *)0)->weights_state)},
         {"cov_resets", offsetof(struct plumb_can_status_t, cov_resets), PT_TYPE(((struct plumb_can_status_t *)0)->cov_resets)},
+        {"ekf_parked", offsetof(struct plumb_can_status_t, ekf_parked), PT_TYPE(((struct plumb_can_status_t *)0)->ekf_parked)},
         {"isr_load", offsetof(struct plumb_can_status_t, isr_load), PT_TYPE(((struct plumb_can_status_t *)0)->isr_load)},
         {"locked_refusals", offsetof(struct plumb_can_status_t, locked_refusals), PT_TYPE(((struct plumb_can_status_t *)0)->locked_refusals)},
         {"sensor_faults", offsetof(struct plumb_can_status_t, sensor_faults), PT_TYPE(((struct plumb_can_status_t *)0)->sensor_faults)},

@@ -202,6 +202,7 @@ extern "C" {
 #define PLUMB_CAN_RESPONSE_REASON_FIXED_CHOICE (25u)
 #define PLUMB_CAN_RESPONSE_REASON_BUSY_CHOICE (26u)
 #define PLUMB_CAN_RESPONSE_REASON_COST_CHOICE (27u)
+#define PLUMB_CAN_RESPONSE_REASON_RETUNE_CHOICE (28u)
 #define PLUMB_CAN_RESPONSE_REASON_NOT_ADALINE_CHOICE (64u)
 #define PLUMB_CAN_RESPONSE_REASON_TRAINING_CHOICE (65u)
 #define PLUMB_CAN_RESPONSE_REASON_NO_CONFIG_CHOICE (66u)
@@ -246,6 +247,7 @@ extern "C" {
 #define PLUMB_CAN_STATUS_PAGE_SECURITY_CHOICE (20u)
 #define PLUMB_CAN_STATUS_PAGE_SENSOR_FAULTS_CHOICE (21u)
 #define PLUMB_CAN_STATUS_PAGE_ESTIMATOR_FAULTS_CHOICE (22u)
+#define PLUMB_CAN_STATUS_PAGE_EKF_RANGE_CHOICE (23u)
 
 #define PLUMB_CAN_STATUS_MODE_IDLE_CHOICE (0u)
 #define PLUMB_CAN_STATUS_MODE_RUN_CHOICE (1u)
@@ -335,6 +337,9 @@ extern "C" {
 #define PLUMB_CAN_ESTIMATE_INFO_NO_TARGET_NAME "no_target"
 #define PLUMB_CAN_ESTIMATE_INFO_REJECTED_NAME "rejected"
 #define PLUMB_CAN_ESTIMATE_INFO_SENSOR_FAULT_NAME "sensor_fault"
+#define PLUMB_CAN_ESTIMATE_INFO_OUT_OF_RANGE_NAME "out_of_range"
+#define PLUMB_CAN_ESTIMATE_INFO_STEP_NAME "step"
+#define PLUMB_CAN_ESTIMATE_INFO_DIVERGED_NAME "diverged"
 #define PLUMB_CAN_ESTIMATE_INFO_INNOVATION_NAME "innovation"
 #define PLUMB_CAN_STATUS_PAGE_NAME "page"
 #define PLUMB_CAN_STATUS_MODE_NAME "mode"
@@ -360,6 +365,7 @@ extern "C" {
 #define PLUMB_CAN_STATUS_UNLOCK_STATE_NAME "unlock_state"
 #define PLUMB_CAN_STATUS_REJECTED_RAILS_NAME "rejected_rails"
 #define PLUMB_CAN_STATUS_REJECTED_NONFINITE_NAME "rejected_nonfinite"
+#define PLUMB_CAN_STATUS_RANGE_EXITS_NAME "range_exits"
 #define PLUMB_CAN_STATUS_ESTIMATOR_NAME "estimator"
 #define PLUMB_CAN_STATUS_UNLOCKS_NAME "unlocks"
 #define PLUMB_CAN_STATUS_CLOCK_FAULT_NAME "clock_fault"
@@ -386,6 +392,7 @@ extern "C" {
 #define PLUMB_CAN_STATUS_TRAIN_STATE_NAME "train_state"
 #define PLUMB_CAN_STATUS_WEIGHTS_STATE_NAME "weights_state"
 #define PLUMB_CAN_STATUS_COV_RESETS_NAME "cov_resets"
+#define PLUMB_CAN_STATUS_EKF_PARKED_NAME "ekf_parked"
 #define PLUMB_CAN_STATUS_ISR_LOAD_NAME "isr_load"
 #define PLUMB_CAN_STATUS_LOCKED_REFUSALS_NAME "locked_refusals"
 #define PLUMB_CAN_STATUS_SENSOR_FAULTS_NAME "sensor_faults"
@@ -520,7 +527,7 @@ struct plumb_can_response_t {
     uint8_t index;
 
     /**
-     * A refusal (result 1..255, protocol 1.5 on; 1.4 echoed the index here): why, 0 none given; 1..27 the firmware's plumb_status codes negated (types.h), 64.. the node's own; in words: the value table reason_text.
+     * A refusal (result 1..255, protocol 1.5 on; 1.4 echoed the index here): why, 0 none given; 1..28 the firmware's plumb_status codes negated (types.h), 64.. the node's own; in words: the value table reason_text.
      *
      * Range: 0..255 (0..255 -)
      * Scale: 1
@@ -689,6 +696,33 @@ struct plumb_can_estimate_info_t {
     uint8_t sensor_fault;
 
     /**
+     * Protocol 1.6 on. ekf, ekf-q31: the oscillation |alpha_v| is beyond the linear model's interval (alpha_v_max) at this sample, valid 0. Unstable equilibrium: the state left the interval (it grows exponentially) and the filter is parked, holding its last state, until a measurement is back within the interval (STATUS page 23: range_exits, ekf_parked); stable: the filter runs on while the oscillation decays. 0 for the other estimators.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t out_of_range;
+
+    /**
+     * Protocol 1.6 on. ekf, ekf-q31: a step of alpha_r was detected and the filter restarted at this sample (counted in STATUS ekf_steps). 0 for the other estimators.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t step;
+
+    /**
+     * Protocol 1.6 on. ekf, ekf-q31: the filter was reset to its prior at this sample, for sustained NIS above its limit or a non-finite state (counted in STATUS ekf_divergences). 0 for the other estimators.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t diverged;
+
+    /**
      * Kalman filter innovation z - C x(k|k-1); 0 for the others.
      *
      * Range: -3.4e+38..3.4e+38 (-3.4e+38..3.4e+38 rad)
@@ -701,13 +735,13 @@ struct plumb_can_estimate_info_t {
 /**
  * Signals in message STATUS.
  *
- * Status (board to host), multiplexed: one page per frame, page 0 to 22 in turn, one frame every 100 ms.
+ * Status (board to host), multiplexed: one page per frame, page 0 to 23 in turn, one frame every 100 ms.
  *
  * All signal values are as on the CAN bus.
  */
 struct plumb_can_status_t {
     /**
-     * Range: 0..22 (0..22 -)
+     * Range: 0..23 (0..23 -)
      * Scale: 1
      * Offset: 0
      */
@@ -919,6 +953,15 @@ struct plumb_can_status_t {
      * Offset: 0
      */
     uint16_t rejected_nonfinite;
+
+    /**
+     * Protocol 1.6 on. Times the running ekf's state left the linear model's interval with the unstable equilibrium (each time it parked) since it was configured; 0 for the other estimators.
+     *
+     * Range: 0..4294967295 (0..4294967295 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t range_exits;
 
     /**
      * Range: 0..7 (0..7 -)
@@ -1137,6 +1180,15 @@ struct plumb_can_status_t {
      * Offset: 0
      */
     uint16_t cov_resets;
+
+    /**
+     * Protocol 1.6 on. The running ekf is parked now: unstable equilibrium, its state out of the linear model's interval, estimates held with ESTIMATE_INFO out_of_range (valid 0) until a measurement is back within it; 0 for the other estimators.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ekf_parked;
 
     /**
      * Share of the sample period spent in the ISR, mean since start.
@@ -2672,6 +2724,126 @@ bool plumb_can_estimate_info_sensor_fault_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
+uint8_t plumb_can_estimate_info_out_of_range_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_estimate_info_out_of_range_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_out_of_range_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_out_of_range_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_estimate_info_step_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_estimate_info_step_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_step_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_step_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_estimate_info_diverged_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_estimate_info_diverged_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_diverged_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_estimate_info_diverged_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
 float plumb_can_estimate_info_innovation_encode(double value);
 
 /**
@@ -3701,6 +3873,46 @@ bool plumb_can_status_rejected_nonfinite_is_in_range(uint16_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_rejected_nonfinite_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t plumb_can_status_range_exits_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_range_exits_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_range_exits_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_range_exits_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -4741,6 +4953,46 @@ bool plumb_can_status_cov_resets_is_in_range(uint16_t value);
  * @return true if in range, false otherwise.
  */
 bool plumb_can_status_cov_resets_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t plumb_can_status_ekf_parked_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double plumb_can_status_ekf_parked_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_parked_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool plumb_can_status_ekf_parked_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.

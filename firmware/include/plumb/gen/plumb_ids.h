@@ -4,7 +4,7 @@
 
 /** The protocol version: the DBC's VERSION (GET_VERSION, FW_VERSION, HEARTBEAT). */
 #define PLUMB_PROTO_MAJOR 1u
-#define PLUMB_PROTO_MINOR 5u
+#define PLUMB_PROTO_MINOR 6u
 
 /** Base identifiers (node 0): the DBC's frames. */
 enum {
@@ -84,6 +84,7 @@ enum {
     PLUMB_REASON_FIXED = 25,
     PLUMB_REASON_BUSY = 26,
     PLUMB_REASON_COST = 27,
+    PLUMB_REASON_RETUNE = 28,
     PLUMB_REASON_NOT_ADALINE = 64,
     PLUMB_REASON_TRAINING = 65,
     PLUMB_REASON_NO_CONFIG = 66,
