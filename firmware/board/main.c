@@ -73,11 +73,12 @@ int main(void)
     const uint32_t nr = (saved_nr >= 0.0 && saved_nr <= (double)PLUMB_NODE_MAX) ? (uint32_t)saved_nr
                                                                                  : PLUMB_BOARD_NODE;
     plumb_status st = plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), nr);
-    if (stored && st != PLUMB_OK) { /* refused (another rate?): the defaults */
-        console_printf("saved configuration refused: %s; defaults\n", plumb_status_str(st));
+    if (stored && st != PLUMB_OK) { /* refused (another rate?): the defaults, */
+        console_printf("saved configuration refused: %s; defaults (node %u kept)\n",
+                       plumb_status_str(st), (unsigned)nr);
         plumb_params_default(&params);
-        params.v[PLUMB_P_NODE] = (double)PLUMB_BOARD_NODE;
-        st = plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), PLUMB_BOARD_NODE);
+        params.v[PLUMB_P_NODE] = (double)nr; /* but not another identity on the bus */
+        st = plumb_node_init(&node, &app, &params, plumb_board_sample_dt_s(), nr);
     } else if (stored) {
         console_printf("configuration: the saved one (node %u)\n", (unsigned)node.node);
     } else {

@@ -565,6 +565,12 @@ MAIN_LOOP static void slot_conversions(plumb_app_slot *s, const plumb_app_config
     s->lsb_rad = (float)cfg->lsb_rad;
     s->inv_lsb = (float)(1.0 / cfg->lsb_rad);
     s->lsb_q8 = (float)(cfg->lsb_rad / 256.0);
+    s->guard = (design_model(cfg)->equilibrium == PLUMB_EQ_UNSTABLE &&
+                estimators[cfg->estimator].health == NULL)
+                   ? 1u
+                   : 0u;
+    s->parked = 0u;
+    s->has_last = 0u;
 }
 
 static plumb_app_slot *active_slot(const plumb_app *app)
@@ -865,6 +871,19 @@ MAIN_LOOP int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h)
     estimators[s->id].health(&s->est, h);
     hal_isr_unlock();
     return 0;
+}
+
+MAIN_LOOP void plumb_app_range(const plumb_app *app, uint32_t *exits, uint8_t *parked)
+{
+    plumb_ekf_health h;
+    if (plumb_app_ekf_health(app, &h) == 0) {
+        *exits = h.range_exits;
+        *parked = h.parked;
+        return;
+    }
+    const plumb_app_slot *s = active_slot(app);
+    *exits = atomic_load_explicit(&app->cnt.range_exits, memory_order_relaxed);
+    *parked = (s != NULL && s->parked != 0u) ? 1u : 0u;
 }
 
 MAIN_LOOP int plumb_app_companion_health(const plumb_app *app, plumb_ekf_health *h)
@@ -1373,6 +1392,42 @@ static void no_estimate(plumb_record *r, uint32_t flags)
     r->accel_mps2 = NAN;
 }
 
+/* The range guard (s->guard: the unstable equilibrium, an estimator with
+ * no range check of its own): the angle beyond PLUMB_LINEAR_RANGE_RAD of
+ * the last valid alpha_r has left the linear model's interval. Then the
+ * estimator is parked, not stepped, its last valid record shown with
+ * RANGE alone, until an angle is back within the interval; that sample
+ * restarts it (the ekf does the same inside, ekf.h "Range"). Returns 1
+ * when *r is the held record. */
+static int range_guard(plumb_app *app, plumb_app_slot *s, const plumb_estimator_desc *e,
+                       float angle, plumb_record *r)
+{
+    if (s->has_last == 0u) { return 0; } /* no valid estimate yet: nothing to judge by */
+    const float d = angle - s->last.est.alpha_r;
+    const float ad = d < 0.0f ? -d : d;
+    const bool inside = ad <= (float)PLUMB_LINEAR_RANGE_RAD; /* false for a NaN */
+    if (inside) {
+        if (s->parked != 0u) { /* back: a new run from this sample */
+            s->parked = 0u;
+            s->has_last = 0u;
+            e->reset(&s->est);
+        }
+        return 0;
+    }
+    if (s->parked == 0u) {
+        s->parked = 1u;
+        cnt_inc(&app->cnt.range_exits);
+    }
+    r->est = s->last.est;
+    r->est.innovation = d;
+    r->est.flags = PLUMB_EST_RANGE;
+    r->fx[0] = s->last.fx[0];
+    r->fx[1] = s->last.fx[1];
+    r->fx[2] = s->last.fx[2];
+    r->accel_mps2 = s->last.accel_mps2;
+    return 1;
+}
+
 /* A good sample through the companion and the active estimator into *r;
  * after the step the covariance check (Kalman filters: a broken one resets
  * the filter) and the non-finite check (never published valid; a float
@@ -1384,6 +1439,7 @@ static void estimate(plumb_app *app, plumb_app_slot *s, const plumb_estimator_de
     const float *tp = take_target(app, in->seq, tgt) ? tgt : NULL;
     const int32_t code = in->is_code ? in->code : quantise(in->angle_rad, s->inv_lsb, INT32_MIN, INT32_MAX);
     if (s->comp != 0u) { tp = companion_step(app, s, e, angle, tp, tgt); }
+    if (s->guard != 0u && range_guard(app, s, e, angle, r) != 0) { return; }
     e->step(s, &s->est, code, angle, tp, r);
     if (e->cov_ok != NULL && e->cov_ok(&s->est) == 0) {
         r->est.flags &= ~(uint32_t)PLUMB_EST_VALID;
@@ -1421,6 +1477,10 @@ static void estimate(plumb_app *app, plumb_app_slot *s, const plumb_estimator_de
         cnt_inc(&app->cnt.nonfinite);
     } else {
         /* finite: published as the estimator flagged it */
+    }
+    if (s->guard != 0u && (r->est.flags & PLUMB_EST_VALID) != 0u) {
+        s->last = *r;
+        s->has_last = 1u;
     }
 }
 

@@ -31,7 +31,7 @@ void plumb_ekf_config_default(plumb_ekf_config *cfg, const plumb_model_config *m
     const double per = TWO_PI / (w0 * m->dt_s);
     cfg->nis_window = isfinite(per) && per > 0.0 && per < 1e8 ? (uint32_t)(16.0 * per + 0.5) : 1u;
     if (cfg->nis_window == 0u) { cfg->nis_window = 1u; }
-    cfg->alpha_v_max = 0.2;
+    cfg->alpha_v_max = PLUMB_LINEAR_RANGE_RAD;
     cfg->valid_std = sigma0;
 }
 
@@ -314,8 +314,7 @@ int plumb_ekf_core_acquire(plumb_ekf_core *c, float amp2)
          * above the first rule): within 3 % over a period. Unstable: the
          * amplitude grows e-fold per block and var(w) falls as 1/amp^2
          * for ever, so the product P_ww amp^2 (what the first rule bounds)
-         * is what stops falling: at about 8 sigma_0^2 / (4 w^3 dt), above
-         * the first rule for any amplitude past a few sigma_0 */
+         * is what stops falling (ekf.h "Start-up") */
         if (++c->in_block >= c->block_len) {
             c->in_block = 0;
             const float m = c->stable != 0u ? c->P[9] : c->P[9] * amp2;

@@ -32,10 +32,18 @@ static void state_reset(plumb_ekf_f32 *s)
     s->y_ref = s->xr_hi;
 }
 
-void plumb_ekf_f32_reset(plumb_ekf_f32 *s)
+static void full_reset(plumb_ekf_f32 *s)
 {
     state_reset(s);
     plumb_ekf_core_reset(&s->c);
+}
+
+void plumb_ekf_f32_reset(plumb_ekf_f32 *s)
+{
+    /* parked (unstable, out of range): the new run starts when the angle
+     * is back (ekf.h "Range"), not at a reset (the app's restart after
+     * rejected samples: an element beyond the converter's rails) */
+    if (s->c.parked == 0u) { full_reset(s); }
 }
 
 /* Parked (unstable, out of range): the state held and shown with RANGE. */
@@ -57,8 +65,9 @@ void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
             parked_out(s, d, out);
             return;
         }
-        plumb_ekf_f32_reset(s); /* back in the interval: a new run from here */
+        full_reset(s); /* back in the interval: a new run from here */
     }
+    const float r_hi = s->xr_hi, r_lo = s->xr_lo; /* alpha_r before this sample */
     ekf_rot r;
     ekf_rot_of(c, &r);
     ekf_phase_advance(c, &r); /* to this sample, by this step's rotation */
@@ -98,11 +107,19 @@ void plumb_ekf_f32_step(plumb_ekf_f32 *s, float z, plumb_estimate *out)
         flags = PLUMB_EST_DIVERGED;
     }
     const float au = s->u < 0.0f ? -s->u : s->u;
+    float ar_out = ar;
     if (!(au <= c->vmax)) {
         flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
-        if (c->stable == 0u) { ekf_park(c); }
+        if (c->stable == 0u) {
+            /* held: alpha_r before the sample that left (the update by a
+             * sample beyond the model, a glitch say, is not kept) */
+            ekf_park(c);
+            s->xr_hi = r_hi;
+            s->xr_lo = r_lo;
+            ar_out = r_hi + r_lo;
+        }
     }
-    out->alpha_r = ar;
+    out->alpha_r = ar_out;
     ekf_to_abs(c, s->u, s->v, &out->alpha_c, &out->alpha_s);
     out->innovation = nu;
     out->innov_var = S;

@@ -40,10 +40,16 @@ static void state_reset(plumb_ekf_q31 *s)
     s->y_ref = s->x[0];
 }
 
-void plumb_ekf_q31_reset(plumb_ekf_q31 *s)
+static void full_reset(plumb_ekf_q31 *s)
 {
     state_reset(s);
     plumb_ekf_core_reset(&s->c);
+}
+
+void plumb_ekf_q31_reset(plumb_ekf_q31 *s)
+{
+    /* parked: the new run starts when the angle is back (as ekf-f32) */
+    if (s->c.parked == 0u) { full_reset(s); }
 }
 
 /* codes (integer part, |x| < 2^28 codes) + fraction (24 bits), one
@@ -109,8 +115,9 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
             parked_out(s, d, sat, out);
             return;
         }
-        plumb_ekf_q31_reset(s); /* back in the interval: a new run from here */
+        full_reset(s); /* back in the interval: a new run from here */
     }
+    const int64_t r_prior = s->x[0]; /* alpha_r before this sample */
     ekf_rot r;
     ekf_rot_of(c, &r);
     ekf_phase_advance(c, &r); /* to this sample, by this step's rotation */
@@ -164,6 +171,7 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
     if (c->stable == 0u && ((flags & PLUMB_EST_RANGE) | clipped) != 0u) {
         flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
         ekf_park(c);
+        s->x[0] = r_prior; /* held: alpha_r before the sample that left */
     }
     out->alpha_r = to_q8(s->x[0], &sat);
     float ac, as;

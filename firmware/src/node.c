@@ -338,6 +338,11 @@ int plumb_node_stored_params(plumb_params *p)
         return -1;
     }
     (void)memcpy(p->v, c.v, sizeof p->v);
+    /* saved before protocol 1.6, which refuses the pair: retune on with
+     * the unstable equilibrium did nothing there, so it loads as off */
+    if (p->v[PLUMB_P_EQUILIBRIUM] == (double)PLUMB_V_EQUILIBRIUM_UNSTABLE) {
+        p->v[PLUMB_P_RETUNE] = (double)PLUMB_V_OFF_ON_OFF;
+    }
     return 0;
 }
 
@@ -865,8 +870,7 @@ static void send_status(plumb_node *n)
     const hal_counters *h = &n->cnt.hal;
     struct plumb_can_status_t s = {.page = n->status_page};
     plumb_ekf_health eh = {0};
-    const bool ekf = n->status_page == 0u || n->status_page == 12u || n->status_page == 13u ||
-                             n->status_page == 23u
+    const bool ekf = n->status_page == 0u || n->status_page == 12u || n->status_page == 13u
                          ? plumb_app_ekf_health(n->app, &eh) == 0
                          : false;
     switch (n->status_page) {
@@ -955,10 +959,14 @@ static void send_status(plumb_node *n)
         s.cov_resets = sat16(a->cov_resets);
         s.weights_resets = sat8(a->weights_resets);
         break;
-    case 23: /* the running ekf's range (unstable equilibrium: parked out of it) */
-        s.range_exits = ekf ? eh.range_exits : 0u;
-        s.ekf_parked = (ekf && eh.parked != 0u) ? 1u : 0u;
+    case 23: { /* the running estimator's range (unstable equilibrium: parked out of it) */
+        uint32_t exits;
+        uint8_t parked;
+        plumb_app_range(n->app, &exits, &parked);
+        s.range_exits = exits;
+        s.ekf_parked = parked != 0u ? 1u : 0u;
         break;
+    }
     default: {
         uint8_t state;
         uint32_t version, crc;

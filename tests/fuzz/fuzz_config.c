@@ -222,7 +222,14 @@ static void config_checks(const uint8_t *b, size_t n, int damaged, int g, int bo
     FUZZ_CHECK(rc == 0 || rc == -1);
     FUZZ_CHECK((rc == 0) == good, "stored_params %d for a record that is %s", rc,
                good ? "good" : "bad");
-    if (rc == 0) FUZZ_CHECK(memcmp(p.v, b + 8, sizeof p.v) == 0, "parameters not the file's");
+    if (rc == 0) {
+        /* the file's, but a pre-1.6 set's retune with the unstable
+         * equilibrium (where it did nothing) loads as off (node.c) */
+        double want[PLUMB_P_COUNT];
+        memcpy(want, b + 8, sizeof want);
+        if (want[PLUMB_P_EQUILIBRIUM] == 1.0) want[PLUMB_P_RETUNE] = 0.0;
+        FUZZ_CHECK(memcmp(p.v, want, sizeof p.v) == 0, "parameters not the file's");
+    }
     else FUZZ_CHECK(memcmp(&p, &keep, sizeof p) == 0, "a refusal wrote the parameters");
     const int valid = rc == 0 && plumb_params_validate(&p, DT_S) == PLUMB_OK;
 

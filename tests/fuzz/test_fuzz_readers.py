@@ -259,7 +259,10 @@ def csv_text(draw) -> bytes:
     lines = list(DEMO_LINES) if draw(st.booleans()) else [
         draw(st.sampled_from(["t_s,angle_rad\n", "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2\n",
                               "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,alpha_r_lsb,"
-                              "alpha_c_lsb,alpha_s_lsb,saturated\n", "angle_rad,t_s\n", "\n",
+                              "alpha_c_lsb,alpha_s_lsb,saturated\n",
+                              "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,flags\n",
+                              "t_s,valid,alpha_r,alpha_c,alpha_s,accel_mps2,alpha_r_lsb,"
+                              "alpha_c_lsb,alpha_s_lsb,saturated,flags\n", "angle_rad,t_s\n", "\n",
                               "t_s\n"]))]
     for _ in range(draw(st.integers(0, 8))):
         kind = draw(st.integers(0, 2))

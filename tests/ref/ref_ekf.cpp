@@ -155,6 +155,7 @@ struct RefEkf {
             restart_filter();
             phase = w10 * (c.model.t0_s - dt);
         }
+        const double r_prior = x(0); // held if this sample leaves the range
         // predict
         const double w = x(3), w1 = w1_of(w), th = w1 * dt, g = warm ? 0.0 : dt * w / w1;
         const double cc = st ? std::cos(th) : std::cosh(th), ss = st ? std::sin(th) : std::sinh(th);
@@ -188,7 +189,7 @@ struct RefEkf {
         }
         if (!(std::fabs(x(1)) <= c.alpha_v_max)) {
             flags = (flags & ~PLUMB_EST_VALID) | PLUMB_EST_RANGE;
-            if (!st) { parked = true; range_exits++; }
+            if (!st) { parked = true; range_exits++; x(0) = r_prior; }
         }
         ref_to_abs(st, phase, x(1), x(2), ac, as);
         n++;

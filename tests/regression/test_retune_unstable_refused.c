@@ -8,8 +8,7 @@
  * followed the companion ekf's w: the app only arms the retune for the
  * stable equilibrium (app.c, comp_bits), so nothing said that the request
  * had no effect. The same in the other order (retune = 1, then equilibrium
- * = unstable: OK, retune dropped) and for LOAD_CONFIG of a stored set with
- * both.
+ * = unstable: OK, retune dropped).
  *
  * The fix: the parameter validation (params.c, plumb_params_validate, the
  * one check of SET_PARAM, LOAD_CONFIG, SELECT_ESTIMATOR and the start)
@@ -18,7 +17,8 @@
  * equilibrium"; protocol 1.6), and the refusal changes nothing.
  *
  * This file uses the reason's number (28) and the status' words, not the
- * names generated since, so that it builds on the code before the fix and
+ * names generated since, so that it builds on the code before the fix
+ * (with the test helper node_test.h beside it, added with this test) and
  * fails there.
  */
 #include "test_common.h"
@@ -118,29 +118,11 @@ static void unstable_equilibrium_set_with_retune(void **st)
     assert_true(app.active->comp & PLUMB_APP_COMP_RETUNE); /* still armed */
 }
 
-static void stored_set_with_both(void **st)
-{
-    (void)st;
-    start(PLUMB_EQ_UNSTABLE, 0.0);
-    char path[] = "/tmp/plumb-regress-retune-XXXXXX";
-    const int fd = mkstemp(path);
-    assert_true(fd >= 0);
-    close(fd);
-    hal_linux_config_path(path);
-    plumb_params both = node.params;
-    both.v[PLUMB_P_RETUNE] = 1.0;
-    plumb_test_write_stored(path, &both);
-    refused(PLUMB_OP_LOAD_CONFIG, 0, 0.0f);
-    hal_linux_config_path(NULL);
-    unlink(path);
-}
-
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(retune_set_with_the_unstable_equilibrium),
         cmocka_unit_test(unstable_equilibrium_set_with_retune),
-        cmocka_unit_test(stored_set_with_both),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -101,3 +101,104 @@ def test_unstable_ekf_acquires_a_larger_oscillation(tmp_path, estimator):
     v = np.flatnonzero(e["valid"][:first] > 0)
     assert len(v) > 80, (len(v), first)
     assert np.sqrt(np.mean((e["alpha_r"][v] - r.truth[v, 0]) ** 2)) < 1e-5
+
+
+def _run(tmp_path, t, angle, truth, estimator="ekf", **opts):
+    from plumb_tools.recording import Recording, write_recording
+    rec, out = tmp_path / "r.csv", tmp_path / "e.csv"
+    write_recording(str(rec), Recording(t, angle, truth))
+    err = run_offline(HOSTSIM, str(rec), str(out), estimator, 2.0, 1e-5, stats=True,
+                      equilibrium="unstable", **opts)
+    m = re.search(rf"^  {estimator}: .* range_exits (\d+) parked ([01])$", err, re.M)
+    assert m, err
+    return read_estimates(str(out)), int(m.group(1)), int(m.group(2))
+
+
+# Found by review of the park: the app restarts the estimator on the first
+# good sample after rejected ones, and that restart un-parked the filter.
+# How it showed: an element that fell past the converter's rails (lsb
+# 1e-7 rad: 0.84 rad) and came to rest at 0.5 rad, then 0.3 rad: the
+# restart parked again at once with alpha_r 0.25 (0.5 split between
+# alpha_r and u), range_exits 2, and from 0.3 rad the ekf published a valid
+# alpha_r of 0.3 rad for 4806 samples. Fix: a reset keeps a parked filter
+# parked (its new run starts when the angle is back within alpha_v_max of
+# the alpha_r it holds).
+@pytest.mark.skipif(HOSTSIM is None, reason="plumb-hostsim not built")
+@pytest.mark.parametrize("estimator", ["ekf", "ekf-q31"])
+def test_rejected_samples_do_not_unpark(tmp_path, estimator):
+    rng = np.random.default_rng(7)
+    w1 = 2 * np.pi * 2.0 * 1.02
+    t = np.arange(8000) / 1000.0
+    osc = 1e-6 * np.cosh(w1 * t)
+    grow = np.flatnonzero(osc > 1.2)[0]          # past the rails for a while
+    osc[grow + 200:grow + 1700] = 0.5            # at rest on a stop
+    osc[grow + 1700:] = 0.3
+    angle = 1e-3 + osc + 1e-5 * rng.standard_normal(len(t))
+    angle[grow:grow + 200] = 1.2
+    truth = np.column_stack([np.full(len(t), 1e-3), osc, np.zeros(len(t))])
+    e, exits, parked = _run(tmp_path, t, angle, truth, estimator, lsb_rad=1e-7)
+    flags = e["flags"].astype(np.int64)
+    first = int(np.flatnonzero(flags & RANGE)[0])
+    assert (exits, parked) == (1, 1)
+    assert not np.any(e["valid"][first:])
+    good = (flags[first:] & EST_FLAGS["rejected"]) == 0
+    assert np.all(flags[first:][good] & RANGE)
+
+
+# Found by review of the park: the alpha_r held was the one after the
+# sample that left, so one glitch early in a run (0.3 rad at sample 10,
+# alpha_r and u barely separated yet) left alpha_r at -1.8 rad and the
+# filter parked for the whole run while the element sat at 1e-3 rad.
+# Fix: the held alpha_r is the one from before that sample; the next good
+# sample is back within alpha_v_max of it and starts a new run.
+@pytest.mark.skipif(HOSTSIM is None, reason="plumb-hostsim not built")
+@pytest.mark.parametrize("estimator", ["ekf", "ekf-q31"])
+def test_a_glitch_parks_for_one_sample(tmp_path, estimator):
+    rng = np.random.default_rng(8)
+    w1 = 2 * np.pi * 2.0 * 1.02
+    t = np.arange(1000) / 1000.0
+    osc = 1e-6 * np.cosh(w1 * t)
+    angle = 1e-3 + osc + 1e-5 * rng.standard_normal(len(t))
+    angle[10] = 0.3
+    truth = np.column_stack([np.full(len(t), 1e-3), osc, np.zeros(len(t))])
+    e, exits, parked = _run(tmp_path, t, angle, truth, estimator, lsb_rad=1e-7)
+    flags = e["flags"].astype(np.int64)
+    assert np.flatnonzero(flags & RANGE).tolist() == [10]
+    assert (exits, parked) == (1, 0)
+    v = np.flatnonzero(e["valid"] > 0)
+    assert len(v) > 500
+    assert np.max(np.abs(e["alpha_r"][v[-100:]] - 1e-3)) < 2e-5
+
+
+# Found by review of the same item: the status existed for the ekf alone.
+# How it showed: with --equilibrium unstable, kf, lsq and adaline (and
+# their q31 variants up to the rails) kept valid on every sample after the
+# state left 0.2 rad (517 of 517), alpha_r off by 0.10 rad (kf) and
+# 1.49 rad (lsq, adaline), no flag set. Fix: the app's range guard parks
+# every estimator without a range check of its own (app.c range_guard):
+# the angle beyond PLUMB_LINEAR_RANGE_RAD of the last valid alpha_r shows
+# that record with RANGE alone until the angle is back.
+@pytest.mark.skipif(HOSTSIM is None, reason="plumb-hostsim not built")
+@pytest.mark.parametrize("estimator", ["kf", "lsq", "adaline", "kf-q31", "lsq-q31", "adaline-q31"])
+def test_every_estimator_parks_out_of_range(tmp_path, estimator):
+    rec = tmp_path / "u.csv"
+    assert gen.main(["unstable", "-o", str(rec), "--duration-s", "1.6", "--amp", "1e-6",
+                     "--omega-offset-pct", "0", "--seed", "4"]) == 0
+    out = tmp_path / "e.csv"
+    opts = {"lsb_rad": 1e-7} if estimator.endswith("-q31") else {}
+    run_offline(HOSTSIM, str(rec), str(out), estimator, 2.0, 1e-5, equilibrium="unstable",
+                window=250, **opts)
+    e, r = read_estimates(str(out)), read_recording(str(rec))
+    flags = e["flags"].astype(np.int64)
+    first = int(np.flatnonzero(flags & RANGE)[0])
+    osc = np.abs(r.angle - r.truth[:, 0])
+    assert 0.19 < osc[first] < 0.3, osc[first]
+    after = flags[first:]
+    rejected = (after & EST_FLAGS["rejected"]) != 0
+    assert np.all((after[~rejected] & ~SAT) == RANGE)
+    assert not np.any(e["valid"][first:])
+    v = np.flatnonzero(e["valid"][:first] > 0)
+    assert len(v) > 200
+    assert np.max(np.abs(e["alpha_r"][v[-50:]] - r.truth[v[-50:], 0])) < 1e-4
+    # the held estimate is the last valid one
+    assert e["alpha_r"][first] == e["alpha_r"][v[-1]]

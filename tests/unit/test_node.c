@@ -715,7 +715,8 @@ static void retune_needs_the_stable_equilibrium(void **st)
     assert_int_equal(app.cfg.retune, 0);
     /* step_restart, the companion's other use, is not retune: taken */
     assert_int_equal(cmd(8, PLUMB_OP_SET_PARAM, PLUMB_P_STEP_RESTART, 1.0f).result, PLUMB_RESULT_OK);
-    /* a stored set with both: LOAD_CONFIG refused the same way */
+    /* a stored set with both (saved before 1.6, where retune did nothing
+     * with the unstable equilibrium): loads, retune off */
     char path[] = "/tmp/plumb-test-retune-XXXXXX";
     const int fd = mkstemp(path);
     assert_true(fd >= 0);
@@ -723,19 +724,25 @@ static void retune_needs_the_stable_equilibrium(void **st)
     hal_linux_config_path(path);
     plumb_params both = node.params;
     both.v[PLUMB_P_RETUNE] = 1.0;
-    both.v[PLUMB_P_WINDOW] = 300.0; /* and another change, not applied either */
+    both.v[PLUMB_P_WINDOW] = 300.0; /* and another change, applied */
     write_stored(path, &both);
-    refused_retune(9, PLUMB_OP_LOAD_CONFIG, 0, 0.0f, 0.0f);
-    assert_int_equal(app.cfg.lsq.window, 500);
-    /* the same set with the stable equilibrium loads */
+    assert_int_equal(cmd(9, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
+    assert_int_equal(app.cfg.lsq.window, 300);
+    assert_int_equal(app.cfg.retune, 0);
+    assert_true(node.params.v[PLUMB_P_RETUNE] == 0.0);
+    plumb_params back;
+    assert_int_equal(plumb_node_stored_params(&back), 0);
+    assert_true(back.v[PLUMB_P_RETUNE] == 0.0 && back.v[PLUMB_P_WINDOW] == 300.0);
+    both.v[PLUMB_P_WINDOW] = 400.0;
+    /* the same set with the stable equilibrium loads as it is */
     both.v[PLUMB_P_EQUILIBRIUM] = 0.0;
     write_stored(path, &both);
     assert_int_equal(cmd(10, PLUMB_OP_LOAD_CONFIG, 0, 0.0f).result, PLUMB_RESULT_OK);
-    assert_int_equal(app.cfg.lsq.window, 300);
+    assert_int_equal(app.cfg.lsq.window, 400);
     assert_int_equal(app.cfg.retune, 1);
     unlink(path);
     hal_linux_config_path(NULL);
-    /* at start: such a set is refused (the board then takes the defaults) */
+    /* given to the start directly (not from the store): refused */
     both.v[PLUMB_P_EQUILIBRIUM] = 1.0;
     static plumb_app other_app;
     static plumb_node other;

@@ -29,7 +29,7 @@ from scipy import stats
 from .hostsim import ROOT, find_hostsim, run_offline
 from .model import (SignalParams, crb_alpha_r, crb_alpha_r_4p, crb_alpha_r_4p_span,
                     effective_sigma, from_amplitudes, generate, lsq_coefficients, oscillation, w1_of)
-from .recording import Recording, read_estimates, write_recording
+from .recording import EST_FLAGS, Recording, read_estimates, write_recording
 from .refs import EKF_QW_FRAC, ekf_block_len, ekf_default_config, ekf64, kf64, lsq64, nlms64
 
 RATE = 1000.0
@@ -529,11 +529,20 @@ def on_good(fn, x, good):
 
 
 def parked_at(est):
-    """The sample the ekf parked on (unstable equilibrium, ekf.h "Range"),
-    read off plumb-hostsim's output, which has no RANGE column: from that
-    sample on the outputs (alpha_r, alpha_c, alpha_s) are held, bit for bit,
-    and valid is 0, to the end of the record. None if the output still moves
-    at its last sample."""
+    """The sample the ekf parked on (unstable equilibrium, ekf.h "Range"):
+    the first with the out_of_range bit of the `flags` column, when it
+    stays set (or the samples are rejected) to the end of the record. An
+    older plumb-hostsim without `flags`: read off the output, whose
+    alpha_r, alpha_c, alpha_s are held bit for bit from the park on, valid
+    0, to the end. None if not parked at the end."""
+    if "flags" in est:  # the last park, if it lasts to the end (rejected samples may follow)
+        f = est["flags"].astype(np.int64)
+        out = (f & EST_FLAGS["out_of_range"]) != 0
+        held = out | ((f & EST_FLAGS["rejected"]) != 0)
+        free = np.flatnonzero(~held)
+        start = int(free[-1]) + 1 if len(free) else 0
+        rng = np.flatnonzero(out[start:])
+        return start + int(rng[0]) if len(rng) else None
     cols = np.column_stack([est["alpha_r"], est["alpha_c"], est["alpha_s"]])
     moved = np.nonzero(np.any(cols[1:] != cols[:-1], axis=1))[0]  # NaN != NaN: moved
     i = int(moved[-1]) + 1 if len(moved) else 0

@@ -12,7 +12,7 @@ Alarms (docs/formats.md, "Health alarms"):
               one every 100 ms, 2.4 s)
   sensor fault  mode FAULT (STATUS page 0, HEARTBEAT state): the sensor
               checks raised the fault (docs/faults.md)
-  out of range  the ekf's estimate is beyond the linear model's interval
+  out of range  the estimate is beyond the linear model's interval
               (protocol 1.6): the last ESTIMATE_INFO's out_of_range, or STATUS
               page 23's ekf_parked when that came later (unstable
               equilibrium: the state left the interval, the filter parks
@@ -140,9 +140,9 @@ class Health:
 
     def range_words(self) -> str:
         """Why the estimate is out of range, in words (for the alarm)."""
-        text = "the ekf's state is beyond the linear model's interval (not valid)"
+        text = "the state is beyond the linear model's interval (not valid)"
         if self.ekf_range.get("parked"):
-            text = ("unstable equilibrium: the ekf's state left the linear model's interval; "
+            text = ("unstable equilibrium: the state left the linear model's interval; "
                     "parked, not valid, until the measurement comes back")
         exits = self.ekf_range.get("exits")
         if exits is not None and exits > 0:

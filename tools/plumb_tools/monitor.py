@@ -42,7 +42,7 @@ EPILOG = f"""alarms (first rows of a node's view; also in its health row):
                {STATUS_PAGES} STATUS pages ({STATUS_PAGES * STATUS_PERIOD_S:g} s)
   sensor fault mode FAULT;  reset by watchdog / fault / brownout: the RESET_REPORT, with
                the fault's pc and CFSR bits by name
-  out of range the ekf's estimate is beyond the linear model's interval (ESTIMATE_INFO
+  out of range the estimate is beyond the linear model's interval (ESTIMATE_INFO
                out_of_range, STATUS page 23 ekf_parked; unstable equilibrium: the state
                left it, the filter parks until the measurement comes back)
 A --log is judged at its last frame's time.

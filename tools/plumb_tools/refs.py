@@ -320,8 +320,10 @@ def ekf64(x: np.ndarray, dt: float, w0: float, sigma: float, xi: float = 0.0,
         valid[i] = (st["acquired"] and st["since"] >= B + EKF_VALID_AFTER
                     and P[0, 0] <= c["valid_std"] ** 2 and in_range)
         out[i] = xs[0]
-        if not in_range and not stable:   # parks: from the next sample on, holds this alpha_r
-            park_r = float(xs[0])
+        if not in_range and not stable:   # parks: from the next sample on, holds alpha_r
+            park_r = float(r)             # as it was before this sample (ekf.h "Range")
+            xs[0] = park_r
+            out[i] = park_r
             res["range_at"].append(i)
     return {"alpha_r": out, "valid": valid, "w": float(st["x"][3]), "parked": park_r is not None,
             **res}

@@ -78,10 +78,10 @@ def test_out_of_range_is_an_alarm():
     out = hb + [D("ESTIMATE_INFO", 0.1, seq=1, valid=0, out_of_range=1, step=0, diverged=0)]
     al = health.alarms(out, now=0.2)
     assert kinds(al) == ["out_of_range"]
-    assert str(al[0]) == "out of range: the ekf's state is beyond the linear model's interval (not valid)"
+    assert str(al[0]) == "out of range: the state is beyond the linear model's interval (not valid)"
     parked = out + [D("STATUS", 0.15, page=23, range_exits=2, ekf_parked=1)]
     assert str(health.alarms(parked, now=0.2)[0]) == (
-        "out of range: unstable equilibrium: the ekf's state left the linear model's interval; "
+        "out of range: unstable equilibrium: the state left the linear model's interval; "
         "parked, not valid, until the measurement comes back (2 range exits)")
     back = parked + [D("ESTIMATE_INFO", 0.3, seq=2, valid=1, out_of_range=0, step=0, diverged=0)]
     assert health.alarms(back, now=0.4) == []  # the newer one: in range again
@@ -207,7 +207,7 @@ def test_ping_reports_an_estimate_out_of_range(channel, capsys):
         node.close()
     assert out == "node 0: ok: ping 5 -> 5\n"
     assert rc == cmd.EXIT_ALARM
-    assert err == ("node 0: alarm: out of range: the ekf's state is beyond the linear model's "
+    assert err == ("node 0: alarm: out of range: the state is beyond the linear model's "
                    "interval (not valid)\n")
 
 

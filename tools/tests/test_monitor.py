@@ -250,7 +250,7 @@ def test_ekf_out_of_range_step_diverged_in_words(tmp_path):
            + est(0.5, out_of_range=1))
     rc, out, _ = headless("--log", str(log))
     assert rc == 0
-    assert ("ALARM  out of range: unstable equilibrium: the ekf's state left the linear model's "
+    assert ("ALARM  out of range: unstable equilibrium: the state left the linear model's "
             "interval; parked, not valid, until the measurement comes back (1 range exit)") in out
     assert "estimate  seq 5, OUT OF RANGE (unstable equilibrium: state left the linear interval)," in out
     assert "health  OUT OF RANGE" in out
@@ -259,7 +259,7 @@ def test_ekf_out_of_range_step_diverged_in_words(tmp_path):
     log_of(log, base + est(0.5, out_of_range=1))
     rc, out, _ = headless("--log", str(log))
     assert "estimate  seq 5, OUT OF RANGE (|alpha_v| beyond the linear model's interval)," in out
-    assert "ALARM  out of range: the ekf's state is beyond the linear model's interval (not valid)" in out
+    assert "ALARM  out of range: the state is beyond the linear model's interval (not valid)" in out
     # back in range (a later ESTIMATE_INFO without the bit): no alarm
     log_of(log, base + [(0.4, enc("STATUS", 0, page=23, range_exits=1, ekf_parked=1))]
            + est(0.5, out_of_range=1) + est(0.6, valid=1))

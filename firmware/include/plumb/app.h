@@ -167,6 +167,9 @@ typedef struct {
                                            (the companion's included) */
     _Atomic uint32_t weights_resets;  /**< float ADALINE weights found not finite after a
                                            non-finite estimate: the design rebuilt */
+    _Atomic uint32_t range_exits;     /**< unstable equilibrium, estimators without a range
+                                           check of their own (all but the ekf): times the
+                                           angle left the linear interval (the app parks them) */
 } plumb_app_counters;
 
 /** The sensor checks' state (sample path; `fault` read by the main loop). */
@@ -206,6 +209,13 @@ typedef struct {
     uint8_t comp;      /**< PLUMB_APP_COMP_* bits */
     _Atomic uint8_t lost; /**< 1: the ADALINE's weights are not finite: no estimate until
                                plumb_app_poll has rebuilt the design (sample path sets it) */
+    uint8_t guard;     /**< 1: the unstable equilibrium and an estimator without a range check
+                            of its own (kf, lsq, adaline and their q31 variants): the app parks
+                            it while the angle is beyond PLUMB_LINEAR_RANGE_RAD of the last
+                            valid alpha_r (docs/estimators.md "Range") */
+    uint8_t parked;    /**< guard: parked now (sample path) */
+    uint8_t has_last;  /**< guard: `last` holds a valid record */
+    plumb_record last; /**< guard: the last valid record (sample path) */
     plumb_est_any est;
 } plumb_app_slot;
 
@@ -449,6 +459,10 @@ int plumb_app_adaline_info(const plumb_app *app, uint32_t *updates, int *trained
  *  with the sample level masked): 0, or -1 (nothing written) when the
  *  selected estimator is not an ekf. Main loop only (STATUS, --stats). */
 int plumb_app_ekf_health(const plumb_app *app, plumb_ekf_health *h);
+/** The running estimator's range state (unstable equilibrium): times the
+ *  state left the linear interval and whether it is parked now, from the
+ *  ekf's health or from the app's guard of the others (main loop). */
+void plumb_app_range(const plumb_app *app, uint32_t *exits, uint8_t *parked);
 /** 1 while the sensor fault state is raised (PLUMB_SENSOR_FAULT_N rejected
  *  samples in a row, until PLUMB_SENSOR_CLEAR_N good ones), else 0. Any
  *  context (one atomic load). */

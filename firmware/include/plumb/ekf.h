@@ -41,12 +41,13 @@
  * amplitudes, where q_w holds P_ww above the first rule). The estimate is
  * valid one period (+ PLUMB_EKF_VALID_AFTER samples) after that.
  * Unstable equilibrium: the amplitude grows e-fold per block and var(w)
- * falls as 1 / amplitude^2, so P_ww (u^2 + v^2) has a floor of a few
- * hundredths of sigma_0^2 / T^2, above the first rule's (reopen_frac
- * sigma_0)^2 for the default 0.1; there the first rule is at most one
- * sigma_0 (P_ww (u^2 + v^2) T^2 <= max(reopen_frac, 1)^2 sigma_0^2) and
- * the 3 % rule looks at P_ww (u^2 + v^2). Otherwise an oscillation that
- * starts above a few sigma_0 leaves the interval before it is acquired.
+ * falls as 1 / amplitude^2, so P_ww (u^2 + v^2) T^2 falls to a floor
+ * (measured 0.3 .. 0.5 sigma_0^2 at 2 Hz, 1 kHz), far above the first
+ * rule's (reopen_frac sigma_0)^2 for the default 0.1; there the first rule
+ * is at sigma_0 (P_ww (u^2 + v^2) T^2 <= max(reopen_frac, 1)^2 sigma_0^2,
+ * about twice the floor: met on its way down) and the 3 % rule looks at
+ * P_ww (u^2 + v^2). Otherwise an oscillation that starts above a few
+ * sigma_0 leaves the interval before it is acquired.
  *
  * Steps. The normalised innovations e = nu / sqrt(S) are summed over
  * blocks of one period (B = round(2 pi / (w0 dt)) samples, at least 32;
@@ -86,7 +87,9 @@
  * equilibrium: the state does not come back, and a filter run on beyond
  * the model would only raise false steps, divergences and non-finite
  * resets, so it parks (`range_exits` counted, health `parked`): from the
- * next sample on it holds its state and outputs it with RANGE alone
+ * next sample on it holds its state, alpha_r as it was before the sample
+ * that left (the update by a sample beyond the model, a glitch say, is
+ * not kept), and outputs it with RANGE alone
  * (valid 0; innovation = z - alpha_r held, innov_var = sigma_0^2),
  * without prediction, update, detector or NIS, until a measurement is
  * back within alpha_v_max of the alpha_r it holds (the element re-caged
@@ -94,7 +97,10 @@
  * warm-up, acquisition; the amplitudes' time origin at that sample), and
  * is the new run's first. ekf-q31 parks on a clipped input code too (the
  * state is then beyond the converter, whatever alpha_v_max says) and
- * re-enters only on an unclipped one.
+ * re-enters only on an unclipped one. `_reset` leaves a parked filter
+ * parked (the app resets the estimator after rejected samples: an element
+ * beyond the converter's rails; its new run starts when the angle is
+ * back, by the rule above).
  *
  * Cost (Cortex-M4F): about 150 float multiply-adds, one sqrt, two
  * divisions per sample; no libm in _step. plumb-isr-bench has the figures.

@@ -94,6 +94,10 @@ typedef struct {
 /** Validate a model config (every estimator's `_init` calls this first). */
 plumb_status plumb_model_validate(const plumb_model_config *m);
 
+/** The linear model's interval, |alpha_v| <= this (rad): the ekf's default
+ *  alpha_v_max and the app's range guard of the other estimators. */
+#define PLUMB_LINEAR_RANGE_RAD 0.2
+
 /** Estimate flags (bit mask in plumb_estimate.flags). */
 enum {
     PLUMB_EST_VALID = 1u << 0,     /**< window full / filter converged */

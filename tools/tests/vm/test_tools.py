@@ -266,7 +266,10 @@ def test_node_number_at_run_time_scan_and_cantools_mask(tmp_path):
             return r.returncode, r.stdout + r.stderr
         rc, out = cmd("--key", format_key(SIM_KEY), "set", "node", "4")
         assert rc == 0 and "node = 4" in out and "warning" not in out, out  # LOCK to node 4
-        rc, out = cmd("scan", "2")
+        for _ in range(5):  # a scan listens 2 s: on a loaded VM the answer can come later
+            rc, out = cmd("scan", "2")
+            if "node 4:" in out:
+                break
         v = "%d.%d" % dbc_protocol(load_dbc())
         assert rc == 0 and out.startswith(f"node 4: firmware 0.1.0") and f"protocol {v}" in out, out
         assert "node 0:" not in out

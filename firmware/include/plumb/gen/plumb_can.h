@@ -696,7 +696,7 @@ struct plumb_can_estimate_info_t {
     uint8_t sensor_fault;
 
     /**
-     * Protocol 1.6 on. ekf, ekf-q31: the oscillation |alpha_v| is beyond the linear model's interval (alpha_v_max) at this sample, valid 0. Unstable equilibrium: the state left the interval (it grows exponentially) and the filter is parked, holding its last state, until a measurement is back within the interval (STATUS page 23: range_exits, ekf_parked); stable: the filter runs on while the oscillation decays. 0 for the other estimators.
+     * Protocol 1.6 on. The state is beyond the linear model's interval at this sample, valid 0. ekf, ekf-q31: the oscillation |alpha_v| beyond alpha_v_max; stable equilibrium: the filter runs on while the oscillation decays; unstable: the state left the interval (it grows exponentially) and the filter is parked, holding its last state, until a measurement is back within the interval. The other estimators, unstable equilibrium only: the angle beyond 0.2 rad of the last valid alpha_r (the app parks the estimator the same way and shows its last valid estimate). STATUS page 23: range_exits, ekf_parked.
      *
      * Range: 0..1 (0..1 -)
      * Scale: 1
@@ -955,7 +955,7 @@ struct plumb_can_status_t {
     uint16_t rejected_nonfinite;
 
     /**
-     * Protocol 1.6 on. Times the running ekf's state left the linear model's interval with the unstable equilibrium (each time it parked) since it was configured; 0 for the other estimators.
+     * Protocol 1.6 on. Unstable equilibrium: times the running estimator's state left the linear model's interval (each time it parked): the ekf's own count since it was configured, for the others the app's since start.
      *
      * Range: 0..4294967295 (0..4294967295 -)
      * Scale: 1
@@ -1182,7 +1182,7 @@ struct plumb_can_status_t {
     uint16_t cov_resets;
 
     /**
-     * Protocol 1.6 on. The running ekf is parked now: unstable equilibrium, its state out of the linear model's interval, estimates held with ESTIMATE_INFO out_of_range (valid 0) until a measurement is back within it; 0 for the other estimators.
+     * Protocol 1.6 on. The running estimator (despite the name: any, the ekf by its own check, the others by the app's) is parked now: unstable equilibrium, the state out of the linear model's interval, estimates held with ESTIMATE_INFO out_of_range (valid 0) until a measurement is back within it.
      *
      * Range: 0..1 (0..1 -)
      * Scale: 1
