@@ -569,7 +569,7 @@ MAIN_LOOP static void slot_conversions(plumb_app_slot *s, const plumb_app_config
                 estimators[cfg->estimator].health == NULL)
                    ? 1u
                    : 0u;
-    s->parked = 0u;
+    atomic_store_explicit(&s->parked, 0u, memory_order_relaxed);
     s->has_last = 0u;
 }
 
@@ -883,7 +883,7 @@ MAIN_LOOP void plumb_app_range(const plumb_app *app, uint32_t *exits, uint8_t *p
     }
     const plumb_app_slot *s = active_slot(app);
     *exits = atomic_load_explicit(&app->cnt.range_exits, memory_order_relaxed);
-    *parked = (s != NULL && s->parked != 0u) ? 1u : 0u;
+    *parked = (s != NULL && atomic_load_explicit(&s->parked, memory_order_relaxed) != 0u) ? 1u : 0u;
 }
 
 MAIN_LOOP int plumb_app_companion_health(const plumb_app *app, plumb_ekf_health *h)
@@ -1406,16 +1406,17 @@ static int range_guard(plumb_app *app, plumb_app_slot *s, const plumb_estimator_
     const float d = angle - s->last.est.alpha_r;
     const float ad = d < 0.0f ? -d : d;
     const bool inside = ad <= (float)PLUMB_LINEAR_RANGE_RAD; /* false for a NaN */
+    const uint8_t parked = atomic_load_explicit(&s->parked, memory_order_relaxed);
     if (inside) {
-        if (s->parked != 0u) { /* back: a new run from this sample */
-            s->parked = 0u;
+        if (parked != 0u) { /* back: a new run from this sample */
+            atomic_store_explicit(&s->parked, 0u, memory_order_relaxed);
             s->has_last = 0u;
             e->reset(&s->est);
         }
         return 0;
     }
-    if (s->parked == 0u) {
-        s->parked = 1u;
+    if (parked == 0u) {
+        atomic_store_explicit(&s->parked, 1u, memory_order_relaxed);
         cnt_inc(&app->cnt.range_exits);
     }
     r->est = s->last.est;

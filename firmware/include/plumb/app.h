@@ -213,7 +213,7 @@ typedef struct {
                             of its own (kf, lsq, adaline and their q31 variants): the app parks
                             it while the angle is beyond PLUMB_LINEAR_RANGE_RAD of the last
                             valid alpha_r (docs/estimators.md "Range") */
-    uint8_t parked;    /**< guard: parked now (sample path) */
+    _Atomic uint8_t parked; /**< guard: parked now (sample path writes, STATUS reads) */
     uint8_t has_last;  /**< guard: `last` holds a valid record */
     plumb_record last; /**< guard: the last valid record (sample path) */
     plumb_est_any est;
