@@ -167,11 +167,12 @@ void plumb_ekf_q31_step(plumb_ekf_q31 *s, int32_t code, plumb_estimate_q31 *out)
         v_now = to_codes(s->x[2]);
     }
     const float au = u_now < 0.0f ? -u_now : u_now;
-    if (!(au <= c->vmax)) { flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE; }
-    if (c->stable == 0u && ((flags & PLUMB_EST_RANGE) | clipped) != 0u) {
+    if (!(au <= c->vmax) || (c->stable == 0u && clipped != 0u)) {
         flags = (flags & ~(uint32_t)PLUMB_EST_VALID) | PLUMB_EST_RANGE;
-        ekf_park(c);
-        s->x[0] = r_prior; /* held: alpha_r before the sample that left */
+        if (c->stable == 0u) {
+            ekf_park(c);
+            s->x[0] = r_prior; /* held: alpha_r before the sample that left */
+        }
     }
     out->alpha_r = to_q8(s->x[0], &sat);
     float ac, as;

@@ -103,9 +103,19 @@ def test_unstable_ekf_acquires_a_larger_oscillation(tmp_path, estimator):
     assert np.sqrt(np.mean((e["alpha_r"][v] - r.truth[v, 0]) ** 2)) < 1e-5
 
 
-def _run(tmp_path, t, angle, truth, estimator="ekf", **opts):
+def _growing(n, seed):
+    """alpha_r 1e-3 rad and an unstable oscillation from 1e-6 rad (w 2 %
+    off the nominal 2 Hz) at 1 kHz, n samples: t, the oscillation, noise."""
+    t = np.arange(n) / 1000.0
+    noise = 1e-5 * np.random.default_rng(seed).standard_normal(n)
+    return t, 1e-6 * np.cosh(2 * np.pi * 2.0 * 1.02 * t), noise
+
+
+def _run(tmp_path, t, osc, angle, estimator, **opts):
+    """offline on `angle`, the truth alpha_r 1e-3 rad and the oscillation osc."""
     from plumb_tools.recording import Recording, write_recording
     rec, out = tmp_path / "r.csv", tmp_path / "e.csv"
+    truth = np.column_stack([np.full(len(t), 1e-3), osc, np.zeros(len(t))])
     write_recording(str(rec), Recording(t, angle, truth))
     err = run_offline(HOSTSIM, str(rec), str(out), estimator, 2.0, 1e-5, stats=True,
                       equilibrium="unstable", **opts)
@@ -126,17 +136,13 @@ def _run(tmp_path, t, angle, truth, estimator="ekf", **opts):
 @pytest.mark.skipif(HOSTSIM is None, reason="plumb-hostsim not built")
 @pytest.mark.parametrize("estimator", ["ekf", "ekf-q31"])
 def test_rejected_samples_do_not_unpark(tmp_path, estimator):
-    rng = np.random.default_rng(7)
-    w1 = 2 * np.pi * 2.0 * 1.02
-    t = np.arange(8000) / 1000.0
-    osc = 1e-6 * np.cosh(w1 * t)
+    t, osc, noise = _growing(8000, 7)
     grow = np.flatnonzero(osc > 1.2)[0]          # past the rails for a while
     osc[grow + 200:grow + 1700] = 0.5            # at rest on a stop
     osc[grow + 1700:] = 0.3
-    angle = 1e-3 + osc + 1e-5 * rng.standard_normal(len(t))
+    angle = 1e-3 + osc + noise
     angle[grow:grow + 200] = 1.2
-    truth = np.column_stack([np.full(len(t), 1e-3), osc, np.zeros(len(t))])
-    e, exits, parked = _run(tmp_path, t, angle, truth, estimator, lsb_rad=1e-7)
+    e, exits, parked = _run(tmp_path, t, osc, angle, estimator, lsb_rad=1e-7)
     flags = e["flags"].astype(np.int64)
     first = int(np.flatnonzero(flags & RANGE)[0])
     assert (exits, parked) == (1, 1)
@@ -154,14 +160,10 @@ def test_rejected_samples_do_not_unpark(tmp_path, estimator):
 @pytest.mark.skipif(HOSTSIM is None, reason="plumb-hostsim not built")
 @pytest.mark.parametrize("estimator", ["ekf", "ekf-q31"])
 def test_a_glitch_parks_for_one_sample(tmp_path, estimator):
-    rng = np.random.default_rng(8)
-    w1 = 2 * np.pi * 2.0 * 1.02
-    t = np.arange(1000) / 1000.0
-    osc = 1e-6 * np.cosh(w1 * t)
-    angle = 1e-3 + osc + 1e-5 * rng.standard_normal(len(t))
+    t, osc, noise = _growing(1000, 8)
+    angle = 1e-3 + osc + noise
     angle[10] = 0.3
-    truth = np.column_stack([np.full(len(t), 1e-3), osc, np.zeros(len(t))])
-    e, exits, parked = _run(tmp_path, t, angle, truth, estimator, lsb_rad=1e-7)
+    e, exits, parked = _run(tmp_path, t, osc, angle, estimator, lsb_rad=1e-7)
     flags = e["flags"].astype(np.int64)
     assert np.flatnonzero(flags & RANGE).tolist() == [10]
     assert (exits, parked) == (1, 0)

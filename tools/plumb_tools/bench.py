@@ -529,26 +529,17 @@ def on_good(fn, x, good):
 
 
 def parked_at(est):
-    """The sample the ekf parked on (unstable equilibrium, ekf.h "Range"):
-    the first with the out_of_range bit of the `flags` column, when it
-    stays set (or the samples are rejected) to the end of the record. An
-    older plumb-hostsim without `flags`: read off the output, whose
-    alpha_r, alpha_c, alpha_s are held bit for bit from the park on, valid
-    0, to the end. None if not parked at the end."""
-    if "flags" in est:  # the last park, if it lasts to the end (rejected samples may follow)
-        f = est["flags"].astype(np.int64)
-        out = (f & EST_FLAGS["out_of_range"]) != 0
-        held = out | ((f & EST_FLAGS["rejected"]) != 0)
-        free = np.flatnonzero(~held)
-        start = int(free[-1]) + 1 if len(free) else 0
-        rng = np.flatnonzero(out[start:])
-        return start + int(rng[0]) if len(rng) else None
-    cols = np.column_stack([est["alpha_r"], est["alpha_c"], est["alpha_s"]])
-    moved = np.nonzero(np.any(cols[1:] != cols[:-1], axis=1))[0]  # NaN != NaN: moved
-    i = int(moved[-1]) + 1 if len(moved) else 0
-    if i >= len(cols) - 1 or np.any(est["valid"][i:] > 0):
-        return None
-    return i
+    """The sample the ekf last parked on (unstable equilibrium, ekf.h
+    "Range"), from the `flags` column: the first out_of_range sample of the
+    run of out_of_range (or rejected) samples that lasts to the end of the
+    record. None if not parked at the end."""
+    f = est["flags"].astype(np.int64)
+    out = (f & EST_FLAGS["out_of_range"]) != 0
+    held = out | ((f & EST_FLAGS["rejected"]) != 0)
+    free = np.flatnonzero(~held)
+    start = int(free[-1]) + 1 if len(free) else 0
+    rng = np.flatnonzero(out[start:])
+    return start + int(rng[0]) if len(rng) else None
 
 
 def track_numerics(name, est, angle, sc_xi, sigma, p, first_eval, last_eval=None, eq="stable",
@@ -706,7 +697,7 @@ def bench_track(hostsim, tr: Track, work, nseeds, avail, log=print):
                           "bounds": b, "delay": delay,
                           "first_valid_s": float(fv[0]) / RATE if len(fv) else None}
                 if tr.unstable and r.startswith("ekf"):
-                    # RANGE (parked) read off the output; a fixed-point row stops at the rails first
+                    # RANGE (parked) from the flags column; a fixed-point row stops at the rails first
                     pk = parked_at(est)
                     fixed = r.endswith("-q31")
                     lost = pk if pk is not None else (i_rails if fixed else None)
@@ -1053,7 +1044,7 @@ def unstable_text(rows):
             "ch(w1 t) e^(-xi t), sh(w1 t) e^(-xi t) and d alpha / d w, at the true w and "
             "amplitudes) of the samples the row rests on. The record runs past the interval: "
             "the ekf then parks (RANGE, valid 0, alpha_r held; ekf.h \"Range\"), read off "
-            "plumb-hostsim's output (held outputs, valid 0 to the end); the fixed-point row's "
+            "plumb-hostsim's flags column (out_of_range to the end); the fixed-point row's "
             "24-bit codes (LSB 1e-8 rad) reach the rails at about 0.084 rad first, and the app "
             "rejects those samples (no estimate, valid 0)." + w_known_text(rows))
 

@@ -156,30 +156,26 @@ def channel(monkeypatch, request):
     return request.node.name
 
 
-def ping(capsys, ch):
-    rc = cmd.main(["--can", ch, "ping", "5"])
+def ping(capsys, ch, **telemetry):
+    """plumb-cmd ping against a FakeNode and a Telemetry(ch, **telemetry)."""
+    node, tel = FakeNode(ch), Telemetry(ch, **telemetry)
+    try:
+        rc = cmd.main(["--can", ch, "ping", "5"])
+    finally:
+        tel.close()
+        node.close()
     out = capsys.readouterr()
     return rc, out.out, out.err
 
 
 def test_ping_of_a_healthy_node_is_ok(channel, capsys):
-    node, tel = FakeNode(channel), Telemetry(channel)
-    try:
-        rc, out, err = ping(capsys, channel)
-    finally:
-        tel.close()
-        node.close()
+    rc, out, err = ping(capsys, channel)
     assert rc == 0 and out == "node 0: ok: ping 5 -> 5\n" and err == ""
 
 
 def test_ping_without_heartbeat_is_node_lost(channel, capsys):
     """The node answers, but no HEARTBEAT comes within 1.5 periods: alarm, exit 7."""
-    node, tel = FakeNode(channel), Telemetry(channel, heartbeat=False)
-    try:
-        rc, out, err = ping(capsys, channel)
-    finally:
-        tel.close()
-        node.close()
+    rc, out, err = ping(capsys, channel, heartbeat=False)
     assert out == "node 0: ok: ping 5 -> 5\n"
     assert rc == cmd.EXIT_ALARM == 7
     assert "node 0: alarm: node lost: no HEARTBEAT in 1.5 s (one is due every 1 s)" in err
@@ -187,24 +183,14 @@ def test_ping_without_heartbeat_is_node_lost(channel, capsys):
 
 
 def test_ping_without_samples(channel, capsys):
-    node, tel = FakeNode(channel), Telemetry(channel, received=0)
-    try:
-        rc, out, err = ping(capsys, channel)
-    finally:
-        tel.close()
-        node.close()
+    rc, out, err = ping(capsys, channel, received=0)
     assert rc == cmd.EXIT_ALARM
     assert err == "node 0: alarm: no samples: samples_received 0 (STATUS page 1: none since the node started)\n"
 
 
 def test_ping_reports_an_estimate_out_of_range(channel, capsys):
     """Protocol 1.6: the ekf's ESTIMATE_INFO says out_of_range: alarm, exit 7."""
-    node, tel = FakeNode(channel), Telemetry(channel, out_of_range=1)
-    try:
-        rc, out, err = ping(capsys, channel)
-    finally:
-        tel.close()
-        node.close()
+    rc, out, err = ping(capsys, channel, out_of_range=1)
     assert out == "node 0: ok: ping 5 -> 5\n"
     assert rc == cmd.EXIT_ALARM
     assert err == ("node 0: alarm: out of range: the state is beyond the linear model's "
@@ -214,12 +200,7 @@ def test_ping_reports_an_estimate_out_of_range(channel, capsys):
 def test_ping_waits_for_page_1_at_the_firmwares_cadence(channel, capsys):
     """Review: STATUS page 1 comes once per 2.4 s; ping heard the heartbeat
     and waits for it (beyond the 1.5 s of the heartbeat check)."""
-    node, tel = FakeNode(channel), Telemetry(channel, received=0, real_cadence=True)
-    try:
-        rc, out, err = ping(capsys, channel)
-    finally:
-        tel.close()
-        node.close()
+    rc, out, err = ping(capsys, channel, received=0, real_cadence=True)
     assert rc == cmd.EXIT_ALARM and "no samples: samples_received 0" in err, err
 
 

@@ -144,3 +144,21 @@ def test_offline_train_save_and_load_weights(tmp_path, teacher):
     err = run_offline(HOSTSIM, str(tr), str(tmp_path / "te.csv"), "adaline", 2.0, 1e-5,
                       train=True, teacher=teacher, weights=str(w), save_weights=str(w), **opts)
     assert "version 2," in err and weights.read(str(w)).version == 2
+
+
+def test_est_flags_are_the_firmwares():
+    """recording.EST_FLAGS and docs/formats.md's flags table carry the
+    values of PLUMB_EST_* in firmware/include/plumb/types.h (the source)."""
+    import pathlib
+    import re
+    from plumb_tools.recording import EST_FLAGS
+    root = pathlib.Path(__file__).resolve().parents[2]
+    src = (root / "firmware/include/plumb/types.h").read_text()
+    fw = {}
+    for name, shift, hexv in re.findall(r"PLUMB_EST_(\w+) = (?:1u << (\d+)|0x([0-9A-Fa-f]+)u)", src):
+        fw[name] = 1 << int(shift) if shift else int(hexv, 16)
+    names = {"NOTARGET": "no_target", "RANGE": "out_of_range"}
+    assert {names.get(k, k.lower()): v for k, v in fw.items()} == EST_FLAGS
+    doc = (root / "docs/formats.md").read_text()
+    rows = dict((n, int(v)) for v, n in re.findall(r"^\| \d+ \| (\d+) \| (\w+) \|", doc, re.M))
+    assert rows == EST_FLAGS
